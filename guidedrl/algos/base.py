@@ -1,0 +1,112 @@
+"""What every algorithm shares: the batch it learns from, its interface, and the losses.
+
+An algorithm owns its networks, losses and optimisers, and exposes one jitted
+``update(state, batches) -> (state, metrics)`` that runs ``G`` gradient steps in a
+``lax.scan`` over a ``(G, B, ...)`` stack of batches sampled once in NumPy. The acting
+policy is separate (:mod:`guidedrl.policy`): the loop asks an algorithm only for the
+deployable actor's parameters.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple, Protocol
+
+import jax
+import jax.numpy as jnp
+import optax
+
+
+class Batch(NamedTuple):
+    """Transitions as arrays with leading ``(G, B)`` (or ``(B,)``) axes.
+
+    ``obs``/``next_obs`` are the actor's inputs: the flat history ``h_t``/``h_{t+1}``
+    (or ``o_t`` when H = 0). ``state``/``next_state`` are the privileged full states.
+    ``action`` is in [-1, 1]; ``terminated`` is 1.0 only for a true terminal state
+    (never for time-limit truncation, which bootstraps).
+    """
+
+    obs: Any
+    action: Any
+    reward: Any
+    next_obs: Any
+    terminated: Any
+    state: Any
+    next_state: Any
+
+
+def select_input(batch: Batch, source: str, *, next_: bool = False) -> jax.Array:
+    """The network input named by ``source``: ``observation`` (h_t), ``state`` or both."""
+    obs = batch.next_obs if next_ else batch.obs
+    state = batch.next_state if next_ else batch.state
+    if source == "observation":
+        return obs
+    if source == "state":
+        return state
+    if source == "observation+state":
+        return jnp.concatenate([obs, state], axis=-1)
+    raise ValueError(f"unknown input source {source!r}")
+
+
+class Algorithm(Protocol):
+    """The contract between an algorithm and the training loop."""
+
+    name: str
+    policy_kind: str  # "gaussian" (SAC family) or "deterministic" (TD3)
+    metric_names: tuple[str, ...]
+
+    def init(self, key: jax.Array, obs_dim: int, state_dim: int) -> Any: ...
+
+    def update(self, state: Any, batches: Batch) -> tuple[Any, dict[str, jax.Array]]: ...
+
+    def actor_params(self, state: Any) -> Any: ...
+
+
+# --- losses, as small pure functions (tested on hand-computed fixtures) -------------
+
+
+def clipped_double_q(q: jax.Array) -> jax.Array:
+    """``min_i Q_i`` over the leading critic axis (Fujimoto et al. 2018, eq. 10)."""
+    return jnp.min(q, axis=0)
+
+
+def soft_td_target(reward, terminated, gamma, next_q, alpha, next_logp) -> jax.Array:
+    """Soft Bellman backup ``r + gamma (1 - d) (min_i Q'_i - alpha log pi(a'|s'))``.
+
+    Haarnoja et al. 2018 (SAC v2), eq. 3 with the clipped double-Q of eq. 10 in TD3.
+    """
+    return reward + gamma * (1.0 - terminated) * (clipped_double_q(next_q) - alpha * next_logp)
+
+
+def td_target(reward, terminated, gamma, next_q) -> jax.Array:
+    """TD3 backup ``r + gamma (1 - d) min_i Q'_i(s', a')`` (Fujimoto et al. 2018, eq. 15)."""
+    return reward + gamma * (1.0 - terminated) * clipped_double_q(next_q)
+
+
+def critic_mse(q: jax.Array, target: jax.Array) -> jax.Array:
+    """Sum over the twin critics of the mean squared TD error (Spinning Up's loss_q)."""
+    return jnp.sum(jnp.mean((q - jax.lax.stop_gradient(target)) ** 2, axis=-1))
+
+
+def sac_actor_loss(alpha, logp, q) -> jax.Array:
+    """``E[alpha log pi(a~|s) - min_i Q_i(s, a~)]`` (Haarnoja et al. 2018, eq. 7)."""
+    return jnp.mean(alpha * logp - clipped_double_q(q))
+
+
+def temperature_loss(log_alpha, logp, target_entropy) -> jax.Array:
+    """``-log(alpha) E[log pi + target_entropy]`` (Haarnoja et al. 2018b, eq. 18; SB3 form)."""
+    return -jnp.mean(log_alpha * jax.lax.stop_gradient(logp + target_entropy))
+
+
+def polyak(target, online, tau):
+    """``target <- (1 - tau) target + tau online`` over a whole parameter tree."""
+    return optax.incremental_update(online, target, tau)
+
+
+def adam_step(tx: optax.GradientTransformation, params, opt_state, grads):
+    updates, opt_state = tx.update(grads, opt_state, params)
+    return optax.apply_updates(params, updates), opt_state
+
+
+def copy_tree(tree):
+    """A real copy, so target parameters never alias (or get donated with) the online ones."""
+    return jax.tree.map(jnp.array, tree)

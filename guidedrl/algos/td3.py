@@ -1,0 +1,125 @@
+"""TD3: twin critics, target-policy smoothing, delayed actor and target updates.
+
+Fujimoto et al. 2018, "Addressing Function Approximation Error in Actor-Critic Methods",
+with Spinning Up's defaults (actor loss on Q1; targets updated on the delayed step).
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from guidedrl.algos.base import (
+    Batch,
+    adam_step,
+    copy_tree,
+    critic_mse,
+    polyak,
+    select_input,
+    td_target,
+)
+from guidedrl.config import TrainConfig
+from guidedrl.networks import DeterministicActor, TwinCritic
+
+
+class TD3State(struct.PyTreeNode):
+    actor: Any
+    actor_target: Any
+    actor_opt: Any
+    critic: Any
+    critic_target: Any
+    critic_opt: Any
+    key: jax.Array
+    step: jax.Array  # int32 gradient-step counter
+
+
+class TD3:
+    name = "td3"
+    policy_kind = "deterministic"
+    metric_names = ("critic_loss", "actor_loss", "q_mean")
+
+    def __init__(self, cfg: TrainConfig, act_dim: int):
+        self.cfg = cfg
+        self.act_dim = act_dim
+        self.input = cfg.policy_input
+        self.actor_net = DeterministicActor(cfg.hidden_sizes, act_dim)
+        self.critic_net = TwinCritic(cfg.hidden_sizes)
+        self.actor_tx = optax.adam(cfg.actor_lr)
+        self.critic_tx = optax.adam(cfg.critic_lr)
+        self.update = jax.jit(self._update, donate_argnums=0)
+
+    def init(self, key: jax.Array, obs_dim: int, state_dim: int) -> TD3State:
+        k_actor, k_critic, key = jax.random.split(key, 3)
+        x = jnp.zeros((1, obs_dim if self.input == "observation" else state_dim))
+        a = jnp.zeros((1, self.act_dim))
+        actor = self.actor_net.init(k_actor, x)
+        critic = self.critic_net.init(k_critic, x, a)
+        return TD3State(
+            actor=actor, actor_target=copy_tree(actor), actor_opt=self.actor_tx.init(actor),
+            critic=critic, critic_target=copy_tree(critic),
+            critic_opt=self.critic_tx.init(critic),
+            key=key, step=jnp.zeros((), jnp.int32),
+        )
+
+    def actor_params(self, state: TD3State) -> Any:
+        return state.actor
+
+    def critic_target(self, state: TD3State, batch: Batch, key: jax.Array) -> jax.Array:
+        """``y`` with target-policy smoothing: ``a' = clip(mu'(s') + clip(eps), -1, 1)``."""
+        c = self.cfg.td3
+        next_x = select_input(batch, self.input, next_=True)
+        mu = self.actor_net.apply(state.actor_target, next_x)
+        noise = jnp.clip(c.target_noise * jax.random.normal(key, mu.shape), -c.noise_clip,
+                         c.noise_clip)
+        next_a = jnp.clip(mu + noise, -1.0, 1.0)
+        next_q = self.critic_net.apply(state.critic_target, next_x, next_a)
+        return jax.lax.stop_gradient(
+            td_target(batch.reward, batch.terminated, self.cfg.gamma, next_q)
+        )
+
+    def _gradient_step(self, state: TD3State, batch: Batch):
+        key, k_target = jax.random.split(state.key)
+        x = select_input(batch, self.input)
+        y = self.critic_target(state, batch, k_target)
+
+        def critic_loss_fn(params):
+            q = self.critic_net.apply(params, x, batch.action)
+            return critic_mse(q, y), q
+
+        (critic_loss, q), grads = jax.value_and_grad(critic_loss_fn, has_aux=True)(state.critic)
+        critic, critic_opt = adam_step(self.critic_tx, state.critic, state.critic_opt, grads)
+        state = state.replace(critic=critic, critic_opt=critic_opt, key=key, step=state.step + 1)
+
+        def delayed(s: TD3State):
+            def actor_loss_fn(params):
+                q1 = self.critic_net.apply(s.critic, x, self.actor_net.apply(params, x))[0]
+                return -jnp.mean(q1)
+
+            loss, g = jax.value_and_grad(actor_loss_fn)(s.actor)
+            actor, actor_opt = adam_step(self.actor_tx, s.actor, s.actor_opt, g)
+            s = s.replace(
+                actor=actor, actor_opt=actor_opt,
+                actor_target=polyak(s.actor_target, actor, self.cfg.tau),
+                critic_target=polyak(s.critic_target, s.critic, self.cfg.tau),
+            )
+            return s, loss
+
+        def skip(s: TD3State):
+            return s, jnp.asarray(jnp.nan, jnp.float32)
+
+        # The counter was incremented above: step 1 is the first critic update, so the
+        # actor moves on critic updates 2, 4, ... for policy_delay 2 (as Spinning Up's j % 2).
+        state, actor_loss = jax.lax.cond(
+            state.step % self.cfg.td3.policy_delay == 0, delayed, skip, state
+        )
+        return state, {"critic_loss": critic_loss, "actor_loss": actor_loss,
+                       "q_mean": jnp.mean(q)}
+
+    def _update(self, state: TD3State, batches: Batch):
+        state, metrics = jax.lax.scan(self._gradient_step, state, batches)
+        return state, jax.tree.map(partial(jnp.nanmean, axis=0), metrics)

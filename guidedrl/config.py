@@ -1,0 +1,237 @@
+"""Configuration as data: frozen dataclasses, one docstring per field.
+
+The CLI (:mod:`guidedrl.cli`) generates its flags and ``--help`` from these classes,
+``config.json`` in every run directory is ``dataclasses.asdict`` of a resolved
+:class:`TrainConfig`, and every value is validated here, in ``__post_init__``, so the
+CLI and the Python API reject the same bad values with the same messages.
+
+This module must not import JAX: the CLI sets XLA's thread flags after parsing.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from guidedrl.errors import ConfigError
+
+ALGOS = ("sac", "td3")
+
+
+def _positive(name: str, value: float) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not (
+        math.isfinite(value) and value > 0
+    ):
+        raise ConfigError(f"--{name.replace('_', '-')} must be a positive number, got {value!r}")
+
+
+def _non_negative(name: str, value: float) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not (
+        math.isfinite(value) and value >= 0
+    ):
+        raise ConfigError(f"--{name.replace('_', '-')} must be >= 0, got {value!r}")
+
+
+def _unit_interval(name: str, value: float, *, open_low: bool = False) -> None:
+    ok = isinstance(value, int | float) and math.isfinite(value) and 0.0 <= value <= 1.0
+    if not ok or (open_low and value == 0.0):
+        side = "(0, 1]" if open_low else "[0, 1]"
+        raise ConfigError(f"--{name.replace('_', '-')} must be in {side}, got {value!r}")
+
+
+def _choice(name: str, value: Any, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise ConfigError(
+            f"--{name.replace('_', '-')} must be one of {', '.join(choices)}, got {value!r}"
+        )
+
+
+def check_env_id(env_id: str) -> None:
+    """Raise :class:`ConfigError` for an id Gymnasium does not know, suggesting close ones."""
+    import gymnasium as gym
+
+    import guidedrl  # noqa: F401  (registers our ids)
+
+    if env_id in gym.registry:
+        return
+    close = difflib.get_close_matches(env_id, list(gym.registry), n=3, cutoff=0.5)
+    hint = f"; did you mean {', '.join(close)}?" if close else ""
+    raise ConfigError(f"unknown environment id {env_id!r}{hint}")
+
+
+@dataclass(frozen=True)
+class SACConfig:
+    """Soft actor-critic (Haarnoja et al. 2018, twin-Q form without a value network)."""
+
+    alpha: float = 0.2
+    """Entropy temperature; fixed as published, or the initial value with --tune-alpha."""
+    tune_alpha: bool = False
+    """Tune the temperature by gradient descent toward --target-entropy."""
+    alpha_lr: float = 1e-3
+    """Adam learning rate of log(alpha) when tuning."""
+    target_entropy: float | None = None
+    """Target entropy for tuning; default -dim(A)."""
+
+    def __post_init__(self) -> None:
+        _positive("alpha", self.alpha)
+        _positive("alpha_lr", self.alpha_lr)
+        if self.target_entropy is not None and not math.isfinite(self.target_entropy):
+            raise ConfigError(f"--target-entropy must be finite, got {self.target_entropy!r}")
+
+
+@dataclass(frozen=True)
+class TD3Config:
+    """Twin delayed DDPG (Fujimoto et al. 2018), Spinning Up's defaults."""
+
+    act_noise: float = 0.1
+    """Std of the Gaussian exploration noise, in [-1, 1] action units."""
+    target_noise: float = 0.2
+    """Std of the target-policy smoothing noise (Fujimoto et al. eq. 14)."""
+    noise_clip: float = 0.5
+    """Clip of the target-policy smoothing noise."""
+    policy_delay: int = 2
+    """Actor and target networks are updated once per this many critic updates."""
+
+    def __post_init__(self) -> None:
+        _non_negative("act_noise", self.act_noise)
+        _non_negative("target_noise", self.target_noise)
+        _non_negative("noise_clip", self.noise_clip)
+        if not isinstance(self.policy_delay, int) or self.policy_delay < 1:
+            raise ConfigError(f"--policy-delay must be an integer >= 1, got {self.policy_delay!r}")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run: environment, algorithm, budget, schedule and evaluation."""
+
+    algo: Literal["sac", "td3"] = "sac"
+    """Algorithm to train."""
+    env: str = "guidedrl/POMDP-Hopper-v4"
+    """Gymnasium environment id (guidedrl/POMDP-*-v4|v5, or a plain id such as Hopper-v4)."""
+    steps: int = 1_000_000
+    """Total environment steps."""
+    seed: int = 0
+    """Seed of everything random in the run (networks, exploration, environments)."""
+    out: str | None = None
+    """Run directory; default runs/<algo>-<env>-seed<seed>."""
+    overwrite: bool = False
+    """Replace an existing run directory at --out."""
+
+    history: int = 0
+    """History length H: the policy sees the last H observation-action pairs and o_t."""
+    history_actions: bool = True
+    """Include the previous actions in the history."""
+    policy_input: Literal["observation", "state"] = "observation"
+    """What the actor and critic see: the (history of) observations, or the full state."""
+
+    gamma: float = 0.99
+    """Discount factor."""
+    tau: float = 0.005
+    """Polyak rate of the target networks: targ <- (1 - tau) targ + tau net."""
+    actor_lr: float = 1e-3
+    """Adam learning rate of the actor."""
+    critic_lr: float = 1e-3
+    """Adam learning rate of the critics."""
+    hidden_sizes: tuple[int, ...] = (256, 256)
+    """Hidden layer widths of every actor and critic (ReLU)."""
+    batch_size: int = 100
+    """Minibatch size of each gradient step."""
+    buffer_size: int = 1_000_000
+    """Replay buffer capacity in transitions."""
+    start_steps: int = 10_000
+    """Uniform-random actions for this many initial steps."""
+    update_after: int = 1_000
+    """No gradient step before this many environment steps."""
+    update_every: int = 50
+    """Every this many steps, run this many gradient steps (one per step on average)."""
+    max_episode_steps: int | None = None
+    """Time limit of training and evaluation episodes; default the environment's own."""
+
+    eval_every: int = 10_000
+    """Evaluate the deterministic policy every this many environment steps."""
+    eval_episodes: int = 10
+    """Episodes per evaluation, on a separate, separately seeded environment."""
+
+    threads: int = 1
+    """XLA CPU threads; 1 makes runs bit-reproducible (set before JAX is imported)."""
+    progress: bool = True
+    """Show a progress bar."""
+    tensorboard: bool = True
+    """Write TensorBoard event files to <out>/tb."""
+
+    sac: SACConfig = field(default_factory=SACConfig)
+    td3: TD3Config = field(default_factory=TD3Config)
+
+    def __post_init__(self) -> None:
+        _choice("algo", self.algo, ALGOS)
+        _choice("policy_input", self.policy_input, ("observation", "state"))
+        for name in ("steps", "batch_size", "buffer_size", "update_every", "eval_every",
+                     "eval_episodes", "threads"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
+                raise ConfigError(
+                    f"--{name.replace('_', '-')} must be a positive integer, got {value!r}"
+                )
+        for name in ("start_steps", "update_after"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ConfigError(f"--{name.replace('_', '-')} must be an integer >= 0, got {value!r}")
+        if not isinstance(self.seed, int) or not 0 <= self.seed < 2**31:
+            raise ConfigError(f"--seed must be an integer in [0, 2^31), got {self.seed!r}")
+        if not isinstance(self.history, int) or self.history < 0:
+            raise ConfigError(f"--history must be an integer >= 0, got {self.history!r}")
+        if self.policy_input == "state" and self.history > 0:
+            raise ConfigError(
+                f"--history {self.history} needs --policy-input observation "
+                "(the full state is Markov; it needs no history)"
+            )
+        _unit_interval("gamma", self.gamma)
+        _unit_interval("tau", self.tau, open_low=True)
+        _positive("actor_lr", self.actor_lr)
+        _positive("critic_lr", self.critic_lr)
+        if not self.hidden_sizes or any(
+            isinstance(h, bool) or not isinstance(h, int) or h <= 0 for h in self.hidden_sizes
+        ):
+            raise ConfigError(
+                f"--hidden-sizes must be one or more positive integers, got {self.hidden_sizes!r}"
+            )
+        if self.max_episode_steps is not None and (
+            not isinstance(self.max_episode_steps, int) or self.max_episode_steps <= 0
+        ):
+            raise ConfigError(
+                f"--max-episode-steps must be a positive integer, got {self.max_episode_steps!r}"
+            )
+        if self.batch_size > self.buffer_size:
+            raise ConfigError(
+                f"--batch-size {self.batch_size} exceeds --buffer-size {self.buffer_size}"
+            )
+        if not isinstance(self.env, str) or not self.env:
+            raise ConfigError(f"--env must be a Gymnasium id, got {self.env!r}")
+        check_env_id(self.env)
+
+    @property
+    def run_dir(self) -> str:
+        if self.out is not None:
+            return self.out
+        return f"runs/{self.algo}-{self.env.replace('/', '_')}-seed{self.seed}"
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
+        """Rebuild a config saved by :meth:`to_dict` (validating it again)."""
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ConfigError(f"unknown config keys: {', '.join(unknown)}")
+        data = dict(data)
+        for name, sub in (("sac", SACConfig), ("td3", TD3Config)):
+            if name in data and isinstance(data[name], dict):
+                data[name] = sub(**data[name])
+        if "hidden_sizes" in data:
+            data["hidden_sizes"] = tuple(data["hidden_sizes"])
+        return cls(**data)

@@ -1,0 +1,71 @@
+"""Deterministic evaluation of a policy on its own, separately seeded environment."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+
+from guidedrl.errors import GuidedRLError
+from guidedrl.history import HistoryTracker
+from guidedrl.policy import Policy
+
+
+@dataclass(frozen=True)
+class EvalResult:
+    returns: np.ndarray
+    lengths: np.ndarray
+
+    @property
+    def mean(self) -> float:
+        return float(np.mean(self.returns))
+
+    def row(self) -> dict[str, float]:
+        r = self.returns
+        return {"eval_return_mean": float(r.mean()), "eval_return_std": float(r.std()),
+                "eval_return_min": float(r.min()), "eval_return_max": float(r.max()),
+                "eval_length_mean": float(np.mean(self.lengths))}
+
+
+def eval_seeds(seed: int, round_: int, episodes: int) -> list[int]:
+    """Reset seeds of evaluation round ``round_``: fixed by (seed, round), not by history,
+    so an evaluation never depends on how many episodes came before it."""
+    ss = np.random.SeedSequence([seed, 0xE7A1, round_])
+    return [int(s) for s in ss.generate_state(episodes, dtype=np.uint32)]
+
+
+def policy_input(policy: Policy, tracker: HistoryTracker, obs, info) -> np.ndarray:
+    if policy.input.source == "state":
+        if "state" not in info:
+            raise GuidedRLError("this policy reads the full state, but the environment does "
+                                "not report info['state']")
+        return np.asarray(info["state"], np.float32)
+    return tracker.input(obs)
+
+
+def evaluate(policy: Policy, env: gym.Env, seeds: list[int]) -> EvalResult:
+    """Run one deterministic episode per seed and return the undiscounted returns.
+
+    A history policy reads only observations; ``info["state"]`` is read only by a policy
+    whose input is the full state.
+    """
+    tracker = HistoryTracker(policy.input.history_spec)
+    returns, lengths = [], []
+    for seed in seeds:
+        obs, info = env.reset(seed=seed)
+        tracker.reset()
+        done, total, n = False, 0.0, 0
+        while not done:
+            x = policy_input(policy, tracker, obs, info)
+            a = policy.act(x)
+            if not np.all(np.isfinite(a)):
+                raise GuidedRLError(f"policy produced a non-finite action {a.tolist()}")
+            tracker.push(obs, a)
+            obs, r, terminated, truncated, info = env.step(policy.to_env(a))
+            total += float(r)
+            n += 1
+            done = terminated or truncated
+        returns.append(total)
+        lengths.append(n)
+    return EvalResult(np.asarray(returns), np.asarray(lengths))

@@ -1,0 +1,100 @@
+"""Flax networks: MLPs, the squashed-Gaussian and deterministic actors, the twin critic.
+
+Layer names are explicit (``hidden_0``, ..., ``mean``, ``log_std``, ``out``) because the
+deployable policy (:mod:`guidedrl.policy`) re-implements the actor forward pass in NumPy
+from the same parameter names.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0  # Spinning Up's clip of the actor's log-std
+_LOG2 = 0.6931471805599453
+
+
+class MLP(nn.Module):
+    """ReLU MLP with a linear output layer."""
+
+    hidden_sizes: Sequence[int]
+    out_dim: int
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        for i, width in enumerate(self.hidden_sizes):
+            x = nn.relu(nn.Dense(width, name=f"hidden_{i}")(x))
+        return nn.Dense(self.out_dim, name="out")(x)
+
+
+class GaussianActor(nn.Module):
+    """Outputs the mean and clipped log-std of the pre-squash Gaussian ``u``; ``a = tanh(u)``."""
+
+    hidden_sizes: Sequence[int]
+    act_dim: int
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> tuple[jax.Array, jax.Array]:
+        for i, width in enumerate(self.hidden_sizes):
+            x = nn.relu(nn.Dense(width, name=f"hidden_{i}")(x))
+        mean = nn.Dense(self.act_dim, name="mean")(x)
+        log_std = jnp.clip(nn.Dense(self.act_dim, name="log_std")(x), LOG_STD_MIN, LOG_STD_MAX)
+        return mean, log_std
+
+
+class DeterministicActor(nn.Module):
+    """``a = tanh(MLP(x))`` in [-1, 1] (TD3)."""
+
+    hidden_sizes: Sequence[int]
+    act_dim: int
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        return jnp.tanh(MLP(self.hidden_sizes, self.act_dim, name="mlp")(x))
+
+
+class TwinCritic(nn.Module):
+    """Two Q-networks as one module: parameters carry a leading axis of size 2.
+
+    Returns ``(2, batch)`` Q-values; callers take ``min(axis=0)`` for the clipped double-Q.
+    """
+
+    hidden_sizes: Sequence[int]
+
+    @nn.compact
+    def __call__(self, x: jax.Array, action: jax.Array) -> jax.Array:
+        batched = nn.vmap(
+            MLP,
+            variable_axes={"params": 0},
+            split_rngs={"params": True},
+            in_axes=None,
+            out_axes=0,
+            axis_size=2,
+        )
+        q = batched(self.hidden_sizes, 1, name="q")(jnp.concatenate([x, action], axis=-1))
+        return q[..., 0]
+
+
+def squashed_gaussian_sample(
+    key: jax.Array, mean: jax.Array, log_std: jax.Array
+) -> tuple[jax.Array, jax.Array]:
+    """Reparameterised sample ``a = tanh(mean + std * eps)`` and its log-probability.
+
+    The tanh change of variables (Haarnoja et al. 2018, appendix C, eq. 21) subtracts
+    ``sum log(1 - tanh(u)^2)``; written as ``2 (log 2 - u - softplus(-2u))`` it stays
+    finite when ``|u|`` is large, where ``1 - tanh(u)^2`` underflows to 0 (Spinning Up).
+    """
+    std = jnp.exp(log_std)
+    u = mean + std * jax.random.normal(key, mean.shape, mean.dtype)
+    return jnp.tanh(u), squashed_gaussian_log_prob(u, mean, log_std)
+
+
+def squashed_gaussian_log_prob(u: jax.Array, mean: jax.Array, log_std: jax.Array) -> jax.Array:
+    """log pi(tanh(u)) for the pre-squash value ``u``, summed over action dimensions."""
+    z = (u - mean) * jnp.exp(-log_std)
+    gauss = -0.5 * z**2 - log_std - 0.5 * jnp.log(2.0 * jnp.pi)
+    correction = 2.0 * (_LOG2 - u - jax.nn.softplus(-2.0 * u))
+    return jnp.sum(gauss - correction, axis=-1)

@@ -1,0 +1,184 @@
+"""The deployable policy: observation (or history) in, action out, in NumPy.
+
+Acting in NumPy from a copy of the actor's parameters costs ~14 µs per step on this
+CPU against ~190 µs for a jitted call (see ``shared/jax-notes.md``), and it makes
+deployment independent of JAX. The forward pass mirrors :mod:`guidedrl.networks`
+layer by layer; ``tests/test_policy.py`` pins the two to float tolerance.
+
+``policy.safetensors`` holds the actor's parameters by layer name plus JSON metadata
+(what the input is, the action bounds, the environment) — no pickle.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from guidedrl.errors import PolicyFileError
+from guidedrl.history import HistorySpec
+from guidedrl.networks import LOG_STD_MAX, LOG_STD_MIN
+
+POLICY_FORMAT = "guidedrl-policy"
+POLICY_FORMAT_VERSION = 1
+POLICY_KINDS = ("gaussian", "deterministic")
+
+
+@dataclass(frozen=True)
+class PolicyInput:
+    """What the policy reads: ``observation`` (with a history of ``history`` steps) or ``state``."""
+
+    source: str
+    obs_dim: int
+    act_dim: int
+    history: int = 0
+    history_actions: bool = True
+
+    @property
+    def history_spec(self) -> HistorySpec:
+        return HistorySpec(self.obs_dim, self.act_dim, self.history, self.history_actions)
+
+
+def flatten_params(tree: Any, prefix: str = "") -> dict[str, np.ndarray]:
+    """``{"hidden_0.kernel": array, ...}`` from a nested parameter dict."""
+    out: dict[str, np.ndarray] = {}
+    for k, v in tree.items():
+        name = f"{prefix}{k}"
+        if isinstance(v, dict) or hasattr(v, "items"):
+            out.update(flatten_params(v, name + "."))
+        else:
+            out[name] = np.asarray(v, dtype=np.float32)
+    return out
+
+
+class Policy:
+    """A NumPy actor. ``act(x)`` is deterministic (mean action); ``explore`` samples."""
+
+    def __init__(self, kind: str, params: dict[str, np.ndarray], input: PolicyInput,
+                 action_low: np.ndarray, action_high: np.ndarray, act_noise: float = 0.1,
+                 meta: dict[str, Any] | None = None):
+        if kind not in POLICY_KINDS:
+            raise ValueError(f"unknown policy kind {kind!r}")
+        self.kind = kind
+        self.input = input
+        self.action_low = np.asarray(action_low, np.float32)
+        self.action_high = np.asarray(action_high, np.float32)
+        self.act_noise = float(act_noise)
+        self.meta = dict(meta or {})
+        self.set_params(params)
+
+    def set_params(self, params: dict[str, np.ndarray]) -> None:
+        """Replace the weights (after an update phase) with host copies of ``params``."""
+        flat = flatten_params(params)
+        flat = {k.removeprefix("params.").removeprefix("mlp."): v for k, v in flat.items()}
+        self.params = flat
+        n = 0
+        while f"hidden_{n}.kernel" in flat:
+            n += 1
+        self._hidden = [(flat[f"hidden_{i}.kernel"], flat[f"hidden_{i}.bias"]) for i in range(n)]
+        head = ("mean",) if self.kind == "gaussian" else ("out",)
+        self._head = (flat[f"{head[0]}.kernel"], flat[f"{head[0]}.bias"])
+        self._log_std = (flat["log_std.kernel"], flat["log_std.bias"]) if (
+            self.kind == "gaussian") else None
+
+    def _trunk(self, x: np.ndarray) -> np.ndarray:
+        h = np.asarray(x, np.float32)
+        for w, b in self._hidden:
+            h = np.maximum(h @ w + b, 0.0)
+        return h
+
+    def act(self, x: np.ndarray) -> np.ndarray:
+        """Deterministic action in [-1, 1]: ``tanh(mean)``."""
+        w, b = self._head
+        return np.tanh(self._trunk(x) @ w + b)
+
+    def explore(self, x: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Exploration action in [-1, 1]: a squashed-Gaussian sample, or mean + N(0, noise)."""
+        h = self._trunk(x)
+        w, b = self._head
+        mean = h @ w + b
+        if self.kind == "gaussian":
+            ws, bs = self._log_std
+            std = np.exp(np.clip(h @ ws + bs, LOG_STD_MIN, LOG_STD_MAX))
+            return np.tanh(mean + std * rng.standard_normal(mean.shape).astype(np.float32))
+        a = np.tanh(mean) + self.act_noise * rng.standard_normal(mean.shape).astype(np.float32)
+        return np.clip(a, -1.0, 1.0)
+
+    def to_env(self, action: np.ndarray) -> np.ndarray:
+        """Map an action in [-1, 1] to the environment's bounds."""
+        return self.action_low + (action + 1.0) * 0.5 * (self.action_high - self.action_low)
+
+    # --- files -----------------------------------------------------------------------
+
+    def save(self, path: str | Path) -> None:
+        from safetensors.numpy import save_file
+
+        meta = {
+            "format": POLICY_FORMAT,
+            "format_version": str(POLICY_FORMAT_VERSION),
+            "kind": self.kind,
+            "input": json.dumps(asdict(self.input)),
+            "action_low": json.dumps(self.action_low.tolist()),
+            "action_high": json.dumps(self.action_high.tolist()),
+            "extra": json.dumps(self.meta),
+        }
+        path = Path(path)
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        save_file({k: np.ascontiguousarray(v) for k, v in self.params.items()}, str(tmp),
+                  metadata=meta)
+        tmp.replace(path)
+
+    @classmethod
+    def load(cls, path: str | Path) -> Policy:
+        """Load and validate ``policy.safetensors``; anything else raises :class:`PolicyFileError`."""
+        from safetensors import safe_open
+
+        path = Path(path)
+        if not path.is_file():
+            raise PolicyFileError(f"policy file not found: {path}")
+        try:
+            with safe_open(str(path), framework="numpy") as f:
+                meta = f.metadata() or {}
+                tensors = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118
+        except Exception as e:  # safetensors raises several types for a foreign file
+            raise PolicyFileError(f"{path} is not a valid safetensors file ({e})") from None
+        if meta.get("format") != POLICY_FORMAT:
+            raise PolicyFileError(f"{path} is not a guidedrl policy (format={meta.get('format')!r})")
+        if meta.get("format_version") != str(POLICY_FORMAT_VERSION):
+            raise PolicyFileError(
+                f"{path} has policy format version {meta.get('format_version')!r}, "
+                f"this guidedrl reads {POLICY_FORMAT_VERSION}"
+            )
+        try:
+            inp = PolicyInput(**json.loads(meta["input"]))
+            low = np.asarray(json.loads(meta["action_low"]), np.float32)
+            high = np.asarray(json.loads(meta["action_high"]), np.float32)
+            extra = json.loads(meta.get("extra", "{}"))
+            policy = cls(meta["kind"], tensors, inp, low, high, meta=extra)
+        except (KeyError, TypeError, ValueError, json.JSONDecodeError) as e:
+            raise PolicyFileError(f"{path} has inconsistent policy metadata ({e})") from None
+        policy._check_shapes(path)
+        return policy
+
+    def _check_shapes(self, path: Path) -> None:
+        in_dim = (self.input.history_spec.dim if self.input.source == "observation"
+                  else self.input.obs_dim)
+        prev = in_dim
+        for i, (w, b) in enumerate(self._hidden):
+            if w.ndim != 2 or w.shape[0] != prev or b.shape != (w.shape[1],):
+                raise PolicyFileError(f"{path}: layer hidden_{i} has shape {w.shape}, "
+                                      f"expected ({prev}, ·)")
+            prev = w.shape[1]
+        heads = [self._head] + ([self._log_std] if self._log_std else [])
+        for w, b in heads:
+            if w.shape != (prev, self.input.act_dim) or b.shape != (self.input.act_dim,):
+                raise PolicyFileError(f"{path}: output layer has shape {w.shape}, "
+                                      f"expected ({prev}, {self.input.act_dim})")
+        if self.action_low.shape != (self.input.act_dim,) or self.action_high.shape != (
+            self.input.act_dim,
+        ):
+            raise PolicyFileError(f"{path}: action bounds do not match act_dim "
+                                  f"{self.input.act_dim}")

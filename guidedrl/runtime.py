@@ -1,0 +1,23 @@
+"""Process-level settings that must happen before JAX is imported."""
+
+from __future__ import annotations
+
+import os
+import sys
+
+
+def configure_threads(threads: int) -> None:
+    """Limit XLA's CPU threads; with 1 thread identical runs are bit-identical.
+
+    Has effect only before ``jax`` is first imported; afterwards it does nothing.
+    """
+    if "jax" in sys.modules:
+        return
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "intra_op_parallelism_threads" in flags:
+        return  # the user chose
+    if threads == 1:
+        extra = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+    else:
+        extra = f"intra_op_parallelism_threads={threads}"
+    os.environ["XLA_FLAGS"] = f"{flags} {extra}".strip()
