@@ -1,0 +1,110 @@
+"""The CLI contract: flags, a smoke run, eval, plot, and one-line errors for bad input."""
+
+import csv
+import json
+import subprocess
+import sys
+
+import pytest
+
+from guidedrl.cli import main
+
+TINY = ["--steps", "600", "--start-steps", "200", "--update-after", "200", "--eval-every",
+        "300", "--eval-episodes", "2", "--hidden-sizes", "32", "32", "--no-progress"]
+
+
+def cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "guidedrl", *args], capture_output=True,
+                          text=True, cwd=cwd, timeout=300)
+
+
+def test_help_is_generated_from_docstrings():
+    out = cli("train", "--help").stdout
+    for flag in ("--algo", "--env", "--steps", "--seed", "--out", "--history", "--batch-size",
+                 "--start-steps", "--update-after", "--eval-every", "--eval-episodes",
+                 "--tune-alpha", "--policy-delay", "--target-noise"):
+        assert flag in out
+    assert "Minibatch size of each gradient step" in out
+    assert "{sac,td3}" in out
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3"])
+def test_train_eval_plot_smoke(tmp_path, algo):
+    run = tmp_path / "run"
+    r = cli("train", "--algo", algo, "--env", "guidedrl/POMDP-InvertedDoublePendulum-v4",
+            "--history", "2", "--seed", "3", "--out", str(run), *TINY)
+    assert r.returncode == 0, r.stderr
+    config = json.loads((run / "config.json").read_text())
+    assert config["algo"] == algo and config["history"] == 2 and config["guidedrl_version"]
+    assert config["hidden_sizes"] == [32, 32]
+    rows = list(csv.DictReader(open(run / "progress.csv")))
+    assert [int(r["step"]) for r in rows] == [300, 600]
+    for col in ("step", "eval_return_mean", "eval_return_std", "eval_return_min",
+                "eval_return_max", "train_return_mean", "steps_per_second", "critic_loss",
+                "actor_loss"):
+        assert col in rows[0]
+    if algo == "sac":
+        assert float(rows[-1]["alpha"]) == pytest.approx(0.2)
+    assert (run / "policy.safetensors").is_file()
+    assert any((run / "tb").iterdir())
+    r = cli("eval", str(run), "--episodes", "2")
+    assert r.returncode == 0, r.stderr
+    assert "mean return" in r.stdout
+    r = cli("plot", str(run), "--out", str(tmp_path / "c.png"))
+    assert r.returncode == 0 and (tmp_path / "c.png").stat().st_size > 1000
+
+
+BAD = [
+    (["train", "--env", "Hoper-v4"], "Hoper-v4", "did you mean Hopper-v4"),
+    (["train", "--algo", "ppo"], "ppo", None),
+    (["train", "--actor-lr", "-0.001"], "-0.001", None),
+    (["train", "--critic-lr", "0"], "--critic-lr", None),
+    (["train", "--batch-size", "0"], "--batch-size", None),
+    (["train", "--batch-size", "-5"], "-5", None),
+    (["train", "--steps", "0"], "--steps", None),
+    (["train", "--steps", "-100"], "-100", None),
+    (["train", "--history", "-1"], "--history", None),
+    (["train", "--steps", "ten"], "ten", None),
+    (["train", "--gamma", "1.5"], "1.5", None),
+    (["train", "--tau", "nan"], "nan", None),
+    (["train", "--hidden-sizes", "0"], "--hidden-sizes", None),
+    (["train", "--policy-delay", "0"], "--policy-delay", None),
+    (["train", "--alpha", "-1"], "--alpha", None),
+    (["train", "--no-such-flag"], "--no-such-flag", None),
+    (["eval", "/nonexistent/run"], "/nonexistent/run", None),
+]
+
+
+@pytest.mark.parametrize("args,named,hint", BAD, ids=[" ".join(b[0]) for b in BAD])
+def test_bad_input_one_line_nonzero_no_traceback(args, named, hint, tmp_path):
+    r = cli(*args, "--out", str(tmp_path / "x")) if args[0] == "train" else cli(*args)
+    assert r.returncode != 0
+    err = r.stderr.strip()
+    assert "Traceback" not in err
+    assert len(err.splitlines()) == 1, err
+    assert named in err
+    if hint:
+        assert hint in err
+    assert not (tmp_path / "x").exists()  # no run directory left behind
+
+
+def test_existing_run_needs_overwrite(tmp_path, capsys):
+    run = tmp_path / "run"
+    args = ["train", "--env", "Pendulum-v1", "--out", str(run), *TINY, "--steps", "300",
+            "--no-tensorboard"]
+    assert main(args) == 0
+    before = (run / "progress.csv").read_text()
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "already exists" in err[0] and "--overwrite" in err[0]
+    assert (run / "progress.csv").read_text() == before  # untouched
+    assert main([*args, "--overwrite"]) == 0
+
+
+def test_eval_refuses_a_foreign_policy_file(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "policy.safetensors").write_bytes(b"\x80\x04not a safetensors file")
+    r = cli("eval", str(run))
+    assert r.returncode != 0 and "Traceback" not in r.stderr
+    assert "policy.safetensors" in r.stderr and len(r.stderr.strip().splitlines()) == 1
