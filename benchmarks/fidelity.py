@@ -54,10 +54,23 @@ def run_sb3(env_id: str, seed: int, steps: int, out: Path) -> None:
                 self.rows.append((self.num_timesteps, float(np.mean(rets))))
             return True
 
-    model = SAC("MlpPolicy", gym.make(env_id), learning_rate=1e-3, buffer_size=1_000_000,
-                learning_starts=START, batch_size=100, tau=0.005, gamma=0.99, train_freq=50,
-                gradient_steps=50, ent_coef=0.2, policy_kwargs=dict(net_arch=[256, 256]),
-                seed=seed, device="cpu", verbose=0)
+    model = SAC(
+        "MlpPolicy",
+        gym.make(env_id),
+        learning_rate=1e-3,
+        buffer_size=1_000_000,
+        learning_starts=START,
+        batch_size=100,
+        tau=0.005,
+        gamma=0.99,
+        train_freq=50,
+        gradient_steps=50,
+        ent_coef=0.2,
+        policy_kwargs=dict(net_arch=[256, 256]),
+        seed=seed,
+        device="cpu",
+        verbose=0,
+    )
     cb = Evaluate()
     model.learn(steps, callback=cb)
     write(out, cb.rows)
@@ -68,9 +81,19 @@ def run_ours(env_id: str, seed: int, steps: int, out: Path) -> None:
     from guidedrl.train import train
 
     run = out.parent / "runs" / f"guidedrl-seed{seed}"
-    cfg = TrainConfig(algo="sac", env=env_id, steps=steps, seed=seed, out=str(run),
-                      overwrite=True, start_steps=START, update_after=START,
-                      eval_every=EVAL_EVERY, eval_episodes=EVAL_EPISODES, progress=False)
+    cfg = TrainConfig(
+        algo="sac",
+        env=env_id,
+        steps=steps,
+        seed=seed,
+        out=str(run),
+        overwrite=True,
+        start_steps=START,
+        update_after=START,
+        eval_every=EVAL_EVERY,
+        eval_episodes=EVAL_EPISODES,
+        progress=False,
+    )
     train(cfg)
     rows = list(csv.DictReader(open(run / "progress.csv")))
     write(out, [(int(r["step"]), float(r["eval_return_mean"])) for r in rows])
@@ -86,8 +109,10 @@ def write(out: Path, rows) -> None:
 
 
 def summary(out_dir: Path, seeds) -> str:
-    lines = ["| package | seeds | final return (mean ± std) | max average return (mean ± std) |",
-             "|---|---|---|---|"]
+    lines = [
+        "| package | seeds | final return (mean ± std) | max average return (mean ± std) |",
+        "|---|---|---|---|",
+    ]
     for package in ("guidedrl", "sb3"):
         finals, maxes = [], []
         for s in seeds:
@@ -97,8 +122,10 @@ def summary(out_dir: Path, seeds) -> str:
                 finals.append(r[-1])
                 maxes.append(r.max())
         if finals:
-            lines.append(f"| {package} | {len(finals)} | {np.mean(finals):.1f} ± "
-                         f"{np.std(finals):.1f} | {np.mean(maxes):.1f} ± {np.std(maxes):.1f} |")
+            lines.append(
+                f"| {package} | {len(finals)} | {np.mean(finals):.1f} ± "
+                f"{np.std(finals):.1f} | {np.mean(maxes):.1f} ± {np.std(maxes):.1f} |"
+            )
     return "\n".join(lines)
 
 
@@ -118,13 +145,27 @@ def main() -> None:
         target = out_dir / f"{package}-seed{seed}.csv"
         (run_ours if package == "guidedrl" else run_sb3)(a.env, int(seed), a.steps, target)
         return
-    todo = [(pkg, s) for s in a.seeds for pkg in ("sb3", "guidedrl")
-            if not (out_dir / f"{pkg}-seed{s}.csv").is_file()]
+    todo = [
+        (pkg, s)
+        for s in a.seeds
+        for pkg in ("sb3", "guidedrl")
+        if not (out_dir / f"{pkg}-seed{s}.csv").is_file()
+    ]
 
     def one(job):
         pkg, s = job
-        cmd = [sys.executable, __file__, "--env", a.env, "--steps", str(a.steps), "--out",
-               str(out_dir), "--only", f"{pkg}:{s}"]
+        cmd = [
+            sys.executable,
+            __file__,
+            "--env",
+            a.env,
+            "--steps",
+            str(a.steps),
+            "--out",
+            str(out_dir),
+            "--only",
+            f"{pkg}:{s}",
+        ]
         rc = subprocess.run(cmd).returncode
         print(f"{pkg} seed {s}: {'done' if rc == 0 else f'failed ({rc})'}", flush=True)
 
@@ -133,7 +174,8 @@ def main() -> None:
     table = summary(out_dir, a.seeds)
     (out_dir / "summary.md").write_text(
         f"{a.env}, {a.steps:,} steps, seeds {a.seeds}; command: python benchmarks/fidelity.py "
-        f"--env {a.env} --steps {a.steps} --seeds {' '.join(map(str, a.seeds))}\n\n{table}\n")
+        f"--env {a.env} --steps {a.steps} --seeds {' '.join(map(str, a.seeds))}\n\n{table}\n"
+    )
     print(table)
 
 

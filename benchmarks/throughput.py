@@ -19,8 +19,15 @@ import sys
 import tempfile
 import time
 
-HYPER = dict(batch_size=100, lr=1e-3, gamma=0.99, tau=0.005, buffer_size=1_000_000,
-             learning_starts=1_000, every=50)
+HYPER = dict(
+    batch_size=100,
+    lr=1e-3,
+    gamma=0.99,
+    tau=0.005,
+    buffer_size=1_000_000,
+    learning_starts=1_000,
+    every=50,
+)
 
 
 def run_sb3(algo: str, env_id: str, warmup: int, measure: int, package: str) -> float:
@@ -43,11 +50,19 @@ def run_sb3(algo: str, env_id: str, warmup: int, measure: int, package: str) -> 
             return True
 
     cls = {"sac": SAC, "td3": TD3}[algo]
-    kwargs = dict(learning_rate=HYPER["lr"], buffer_size=HYPER["buffer_size"],
-                  learning_starts=HYPER["learning_starts"], batch_size=HYPER["batch_size"],
-                  tau=HYPER["tau"], gamma=HYPER["gamma"], train_freq=HYPER["every"],
-                  gradient_steps=HYPER["every"], policy_kwargs=dict(net_arch=[256, 256]),
-                  seed=0, verbose=0)
+    kwargs = dict(
+        learning_rate=HYPER["lr"],
+        buffer_size=HYPER["buffer_size"],
+        learning_starts=HYPER["learning_starts"],
+        batch_size=HYPER["batch_size"],
+        tau=HYPER["tau"],
+        gamma=HYPER["gamma"],
+        train_freq=HYPER["every"],
+        gradient_steps=HYPER["every"],
+        policy_kwargs=dict(net_arch=[256, 256]),
+        seed=0,
+        verbose=0,
+    )
     if algo == "sac":
         kwargs["ent_coef"] = 0.2
     else:
@@ -71,11 +86,23 @@ def run_ours(algo: str, env_id: str, warmup: int, measure: int, threads: int) ->
     from guidedrl.train import train
 
     with tempfile.TemporaryDirectory() as d:
-        cfg = TrainConfig(algo=algo, env=env_id, steps=warmup + measure, seed=0, out=d,
-                          overwrite=True, start_steps=HYPER["learning_starts"],
-                          update_after=HYPER["learning_starts"], update_every=HYPER["every"],
-                          batch_size=HYPER["batch_size"], eval_every=warmup, eval_episodes=1,
-                          progress=False, tensorboard=False, threads=threads)
+        cfg = TrainConfig(
+            algo=algo,
+            env=env_id,
+            steps=warmup + measure,
+            seed=0,
+            out=d,
+            overwrite=True,
+            start_steps=HYPER["learning_starts"],
+            update_after=HYPER["learning_starts"],
+            update_every=HYPER["every"],
+            batch_size=HYPER["batch_size"],
+            eval_every=warmup,
+            eval_episodes=1,
+            progress=False,
+            tensorboard=False,
+            threads=threads,
+        )
         run = train(cfg)
         rows = list(csv.DictReader(open(run / "progress.csv")))
     # Row 2 covers steps warmup..warmup+measure, including one evaluation episode.
@@ -108,16 +135,25 @@ def main() -> None:
             contenders.append(("sbx", algo, 0))
     results: dict[tuple[str, str], float] = {}
     for package, algo, threads in contenders:
-        cmd = [sys.executable, __file__, "--env", a.env, "--warmup", str(a.warmup),
-               "--measure", str(a.measure), "--only", f"{package}:{algo}:{threads}"]
+        cmd = [
+            sys.executable,
+            __file__,
+            "--env",
+            a.env,
+            "--warmup",
+            str(a.warmup),
+            "--measure",
+            str(a.measure),
+            "--only",
+            f"{package}:{algo}:{threads}",
+        ]
         out = subprocess.run(cmd, capture_output=True, text=True)
         if out.returncode != 0:
             print(f"{package} {algo}: failed\n{out.stderr[-2000:]}", file=sys.stderr)
             continue
         results[(package, algo)] = json.loads(out.stdout.strip().splitlines()[-1])["sps"]
         note = " (1 XLA thread)" if package == "guidedrl" else " (default threads)"
-        print(f"{package:>9} {algo}: {results[(package, algo)]:7.1f} env-steps/s{note}",
-              flush=True)
+        print(f"{package:>9} {algo}: {results[(package, algo)]:7.1f} env-steps/s{note}", flush=True)
     if "sbx" not in {p for p, _ in results}:
         print("      sbx: not installed (pip install sbx-rl) - skipped")
     print(f"\n{a.env}, steps {a.warmup}..{a.warmup + a.measure}, same hyperparameters")

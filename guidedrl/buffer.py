@@ -20,8 +20,9 @@ from guidedrl.history import HistorySpec
 class ReplayBuffer:
     """A preallocated ring of transitions, float32 throughout."""
 
-    def __init__(self, capacity: int, obs_dim: int, state_dim: int, act_dim: int,
-                 history: HistorySpec):
+    def __init__(
+        self, capacity: int, obs_dim: int, state_dim: int, act_dim: int, history: HistorySpec
+    ):
         if capacity <= 0:
             raise ValueError(f"buffer capacity must be positive, got {capacity}")
         self.capacity = capacity
@@ -42,12 +43,22 @@ class ReplayBuffer:
 
     @property
     def nbytes(self) -> int:
-        arrays = (self.obs, self.next_obs, self.state, self.next_state, self.action,
-                  self.reward, self.terminated, self.episode_step, self.time)
+        arrays = (
+            self.obs,
+            self.next_obs,
+            self.state,
+            self.next_state,
+            self.action,
+            self.reward,
+            self.terminated,
+            self.episode_step,
+            self.time,
+        )
         return sum(a.nbytes for a in arrays)
 
-    def add(self, obs, state, action, reward, terminated, next_obs, next_state,
-            episode_step: int) -> None:
+    def add(
+        self, obs, state, action, reward, terminated, next_obs, next_state, episode_step: int
+    ) -> None:
         i = self.ptr
         self.obs[i] = obs
         self.state[i] = state
@@ -85,8 +96,12 @@ class ReplayBuffer:
         """The transitions at ``idx`` (any shape), as fresh arrays (never views)."""
         h, h_next = self.histories(idx)
         return Batch(
-            obs=h, action=self.action[idx], reward=self.reward[idx], next_obs=h_next,
-            terminated=self.terminated[idx], state=self.state[idx],
+            obs=h,
+            action=self.action[idx],
+            reward=self.reward[idx],
+            next_obs=h_next,
+            terminated=self.terminated[idx],
+            state=self.state[idx],
             next_state=self.next_state[idx],
         )
 

@@ -35,9 +35,13 @@ def field_docs(cls: type) -> dict[str, str]:
     body = tree.body[0].body  # type: ignore[attr-defined]
     docs: dict[str, str] = {}
     for node, nxt in zip(body, body[1:], strict=False):
-        if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)
-                and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant)
-                and isinstance(nxt.value.value, str)):
+        if (
+            isinstance(node, ast.AnnAssign)
+            and isinstance(node.target, ast.Name)
+            and isinstance(nxt, ast.Expr)
+            and isinstance(nxt.value, ast.Constant)
+            and isinstance(nxt.value.value, str)
+        ):
             docs[node.target.id] = " ".join(nxt.value.value.split())
     return docs
 
@@ -96,8 +100,11 @@ def config_from_args(cls: type, ns: argparse.Namespace) -> Any:
     for f in dataclasses.fields(cls):
         sub = typing.get_type_hints(cls)[f.name]
         if dataclasses.is_dataclass(sub):
-            sub_kwargs = {g.name: given[f"{f.name}.{g.name}"] for g in dataclasses.fields(sub)
-                          if f"{f.name}.{g.name}" in given}
+            sub_kwargs = {
+                g.name: given[f"{f.name}.{g.name}"]
+                for g in dataclasses.fields(sub)
+                if f"{f.name}.{g.name}" in given
+            }
             kwargs[f.name] = sub(**sub_kwargs)
         elif f.name in given:
             value = given[f.name]
@@ -111,22 +118,31 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="guidedrl", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
-    p = sub.add_parser("train", help="train one run",
-                       description="Train one run; writes config.json, progress.csv, tb/ and "
-                                   "policy.safetensors under --out.")
+    p = sub.add_parser(
+        "train",
+        help="train one run",
+        description="Train one run; writes config.json, progress.csv, tb/ and "
+        "policy.safetensors under --out.",
+    )
     add_config_flags(p, TrainConfig)
 
-    p = sub.add_parser("eval", help="evaluate a run's saved policy",
-                       description="Reload RUN_DIR/policy.safetensors and run deterministic "
-                                   "episodes on the run's environment.")
+    p = sub.add_parser(
+        "eval",
+        help="evaluate a run's saved policy",
+        description="Reload RUN_DIR/policy.safetensors and run deterministic "
+        "episodes on the run's environment.",
+    )
     p.add_argument("run_dir", metavar="RUN_DIR")
     p.add_argument("--episodes", type=int, default=10, help="episodes (default: 10)")
     p.add_argument("--seed", type=int, default=12345, help="first reset seed (default: 12345)")
     p.add_argument("--env", default=None, help="environment id (default: the run's)")
 
-    p = sub.add_parser("plot", help="plot learning curves of run directories",
-                       description="Evaluation return vs. environment steps; runs that share "
-                                   "env and algorithm are averaged with a shaded std.")
+    p = sub.add_parser(
+        "plot",
+        help="plot learning curves of run directories",
+        description="Evaluation return vs. environment steps; runs that share "
+        "env and algorithm are averaged with a shaded std.",
+    )
     p.add_argument("run_dirs", metavar="RUN_DIR", nargs="+")
     p.add_argument("--out", default="curves.png", help="output PNG (default: curves.png)")
     return parser
@@ -170,9 +186,11 @@ def _cmd_eval(ns: argparse.Namespace) -> int:
     check_env_id(env_id)
     env = gym.make(env_id)
     result = evaluate(policy, env, [ns.seed + i for i in range(ns.episodes)])
-    print(f"{env_id}: mean return {result.mean:.2f} ± {np.std(result.returns):.2f} "
-          f"over {ns.episodes} episodes (min {result.returns.min():.2f}, "
-          f"max {result.returns.max():.2f})")
+    print(
+        f"{env_id}: mean return {result.mean:.2f} ± {np.std(result.returns):.2f} "
+        f"over {ns.episodes} episodes (min {result.returns.min():.2f}, "
+        f"max {result.returns.max():.2f})"
+    )
     return 0
 
 

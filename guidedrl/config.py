@@ -22,15 +22,19 @@ ALGOS = ("sac", "td3")
 
 
 def _positive(name: str, value: float) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not (
-        math.isfinite(value) and value > 0
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int | float)
+        or not (math.isfinite(value) and value > 0)
     ):
         raise ConfigError(f"--{name.replace('_', '-')} must be a positive number, got {value!r}")
 
 
 def _non_negative(name: str, value: float) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not (
-        math.isfinite(value) and value >= 0
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int | float)
+        or not (math.isfinite(value) and value >= 0)
     ):
         raise ConfigError(f"--{name.replace('_', '-')} must be >= 0, got {value!r}")
 
@@ -168,8 +172,15 @@ class TrainConfig:
     def __post_init__(self) -> None:
         _choice("algo", self.algo, ALGOS)
         _choice("policy_input", self.policy_input, ("observation", "state"))
-        for name in ("steps", "batch_size", "buffer_size", "update_every", "eval_every",
-                     "eval_episodes", "threads"):
+        for name in (
+            "steps",
+            "batch_size",
+            "buffer_size",
+            "update_every",
+            "eval_every",
+            "eval_episodes",
+            "threads",
+        ):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
                 raise ConfigError(
@@ -178,7 +189,8 @@ class TrainConfig:
         for name in ("start_steps", "update_after"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                raise ConfigError(f"--{name.replace('_', '-')} must be an integer >= 0, got {value!r}")
+                flag = "--" + name.replace("_", "-")
+                raise ConfigError(f"{flag} must be an integer >= 0, got {value!r}")
         if not isinstance(self.seed, int) or not 0 <= self.seed < 2**31:
             raise ConfigError(f"--seed must be an integer in [0, 2^31), got {self.seed!r}")
         if not isinstance(self.history, int) or self.history < 0:

@@ -23,9 +23,13 @@ class EvalResult:
 
     def row(self) -> dict[str, float]:
         r = self.returns
-        return {"eval_return_mean": float(r.mean()), "eval_return_std": float(r.std()),
-                "eval_return_min": float(r.min()), "eval_return_max": float(r.max()),
-                "eval_length_mean": float(np.mean(self.lengths))}
+        return {
+            "eval_return_mean": float(r.mean()),
+            "eval_return_std": float(r.std()),
+            "eval_return_min": float(r.min()),
+            "eval_return_max": float(r.max()),
+            "eval_length_mean": float(np.mean(self.lengths)),
+        }
 
 
 def eval_seeds(seed: int, round_: int, episodes: int) -> list[int]:
@@ -38,8 +42,10 @@ def eval_seeds(seed: int, round_: int, episodes: int) -> list[int]:
 def policy_input(policy: Policy, tracker: HistoryTracker, obs, info) -> np.ndarray:
     if policy.input.source == "state":
         if "state" not in info:
-            raise GuidedRLError("this policy reads the full state, but the environment does "
-                                "not report info['state']")
+            raise GuidedRLError(
+                "this policy reads the full state, but the environment does "
+                "not report info['state']"
+            )
         return np.asarray(info["state"], np.float32)
     return tracker.input(obs)
 

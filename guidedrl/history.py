@@ -38,8 +38,9 @@ class HistorySpec:
     def dim(self) -> int:
         return self.length * self.slot_dim + self.obs_dim
 
-    def assemble(self, past_obs: np.ndarray, past_act: np.ndarray, valid: np.ndarray,
-                 obs: np.ndarray) -> np.ndarray:
+    def assemble(
+        self, past_obs: np.ndarray, past_act: np.ndarray, valid: np.ndarray, obs: np.ndarray
+    ) -> np.ndarray:
         """Flatten ``(..., H, ·)`` past steps and the current ``(..., obs_dim)`` observation.
 
         Padding is zeroed here, whatever ``past_obs``/``past_act`` hold where ``valid`` is 0.
@@ -84,5 +85,4 @@ class HistoryTracker:
 
     def input(self, obs: np.ndarray) -> np.ndarray:
         """The flat history ending in the current observation ``obs``."""
-        return self.spec.assemble(self._obs, self._act, self._valid,
-                                  np.asarray(obs, np.float32))
+        return self.spec.assemble(self._obs, self._act, self._valid, np.asarray(obs, np.float32))

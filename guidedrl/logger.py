@@ -7,9 +7,17 @@ import math
 from pathlib import Path
 
 BASE_COLUMNS = (
-    "step", "episodes", "eval_return_mean", "eval_return_std", "eval_return_min",
-    "eval_return_max", "eval_length_mean", "train_return_mean", "train_episodes",
-    "steps_per_second", "time_elapsed",
+    "step",
+    "episodes",
+    "eval_return_mean",
+    "eval_return_std",
+    "eval_return_min",
+    "eval_return_max",
+    "eval_length_mean",
+    "train_return_mean",
+    "train_episodes",
+    "steps_per_second",
+    "time_elapsed",
 )
 # Columns that measure wall time: the only ones that differ between identical runs.
 TIMING_COLUMNS = ("steps_per_second", "time_elapsed")

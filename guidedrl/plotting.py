@@ -20,8 +20,7 @@ def read_progress(run_dir: str | Path) -> dict[str, np.ndarray]:
         rows = list(csv.DictReader(f))
     if not rows:
         raise GuidedRLError(f"{path} has no evaluation rows yet")
-    return {k: np.array([float(r[k]) if r[k] != "" else np.nan for r in rows])
-            for k in rows[0]}
+    return {k: np.array([float(r[k]) if r[k] != "" else np.nan for r in rows]) for k in rows[0]}
 
 
 def plot_runs(run_dirs: list[str], out: str | Path) -> Path:

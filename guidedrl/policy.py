@@ -57,9 +57,16 @@ def flatten_params(tree: Any, prefix: str = "") -> dict[str, np.ndarray]:
 class Policy:
     """A NumPy actor. ``act(x)`` is deterministic (mean action); ``explore`` samples."""
 
-    def __init__(self, kind: str, params: dict[str, np.ndarray], input: PolicyInput,
-                 action_low: np.ndarray, action_high: np.ndarray, act_noise: float = 0.1,
-                 meta: dict[str, Any] | None = None):
+    def __init__(
+        self,
+        kind: str,
+        params: dict[str, np.ndarray],
+        input: PolicyInput,
+        action_low: np.ndarray,
+        action_high: np.ndarray,
+        act_noise: float = 0.1,
+        meta: dict[str, Any] | None = None,
+    ):
         if kind not in POLICY_KINDS:
             raise ValueError(f"unknown policy kind {kind!r}")
         self.kind = kind
@@ -81,8 +88,9 @@ class Policy:
         self._hidden = [(flat[f"hidden_{i}.kernel"], flat[f"hidden_{i}.bias"]) for i in range(n)]
         head = ("mean",) if self.kind == "gaussian" else ("out",)
         self._head = (flat[f"{head[0]}.kernel"], flat[f"{head[0]}.bias"])
-        self._log_std = (flat["log_std.kernel"], flat["log_std.bias"]) if (
-            self.kind == "gaussian") else None
+        self._log_std = (
+            (flat["log_std.kernel"], flat["log_std.bias"]) if (self.kind == "gaussian") else None
+        )
 
     def _trunk(self, x: np.ndarray) -> np.ndarray:
         h = np.asarray(x, np.float32)
@@ -127,13 +135,14 @@ class Policy:
         }
         path = Path(path)
         tmp = path.with_suffix(path.suffix + ".tmp")
-        save_file({k: np.ascontiguousarray(v) for k, v in self.params.items()}, str(tmp),
-                  metadata=meta)
+        save_file(
+            {k: np.ascontiguousarray(v) for k, v in self.params.items()}, str(tmp), metadata=meta
+        )
         tmp.replace(path)
 
     @classmethod
     def load(cls, path: str | Path) -> Policy:
-        """Load and validate ``policy.safetensors``; anything else raises :class:`PolicyFileError`."""
+        """Load and validate ``policy.safetensors``; raises :class:`PolicyFileError` if bad."""
         from safetensors import safe_open
 
         path = Path(path)
@@ -146,7 +155,8 @@ class Policy:
         except Exception as e:  # safetensors raises several types for a foreign file
             raise PolicyFileError(f"{path} is not a valid safetensors file ({e})") from None
         if meta.get("format") != POLICY_FORMAT:
-            raise PolicyFileError(f"{path} is not a guidedrl policy (format={meta.get('format')!r})")
+            fmt = meta.get("format")
+            raise PolicyFileError(f"{path} is not a guidedrl policy (format={fmt!r})")
         if meta.get("format_version") != str(POLICY_FORMAT_VERSION):
             raise PolicyFileError(
                 f"{path} has policy format version {meta.get('format_version')!r}, "
@@ -164,21 +174,28 @@ class Policy:
         return policy
 
     def _check_shapes(self, path: Path) -> None:
-        in_dim = (self.input.history_spec.dim if self.input.source == "observation"
-                  else self.input.obs_dim)
+        in_dim = (
+            self.input.history_spec.dim
+            if self.input.source == "observation"
+            else self.input.obs_dim
+        )
         prev = in_dim
         for i, (w, b) in enumerate(self._hidden):
             if w.ndim != 2 or w.shape[0] != prev or b.shape != (w.shape[1],):
-                raise PolicyFileError(f"{path}: layer hidden_{i} has shape {w.shape}, "
-                                      f"expected ({prev}, ·)")
+                raise PolicyFileError(
+                    f"{path}: layer hidden_{i} has shape {w.shape}, expected ({prev}, ·)"
+                )
             prev = w.shape[1]
         heads = [self._head] + ([self._log_std] if self._log_std else [])
         for w, b in heads:
             if w.shape != (prev, self.input.act_dim) or b.shape != (self.input.act_dim,):
-                raise PolicyFileError(f"{path}: output layer has shape {w.shape}, "
-                                      f"expected ({prev}, {self.input.act_dim})")
+                raise PolicyFileError(
+                    f"{path}: output layer has shape {w.shape}, "
+                    f"expected ({prev}, {self.input.act_dim})"
+                )
         if self.action_low.shape != (self.input.act_dim,) or self.action_high.shape != (
             self.input.act_dim,
         ):
-            raise PolicyFileError(f"{path}: action bounds do not match act_dim "
-                                  f"{self.input.act_dim}")
+            raise PolicyFileError(
+                f"{path}: action bounds do not match act_dim {self.input.act_dim}"
+            )

@@ -37,8 +37,10 @@ def make_env(cfg: TrainConfig) -> gym.Env:
         # No privileged state: the task is fully observable and its state is the observation.
         env = PrivilegedState(env)
     if not isinstance(env.action_space, gym.spaces.Box):
-        raise GuidedRLError(f"{cfg.env} has a {type(env.action_space).__name__} action space; "
-                            "guidedrl needs a continuous (Box) action space")
+        raise GuidedRLError(
+            f"{cfg.env} has a {type(env.action_space).__name__} action space; "
+            "guidedrl needs a continuous (Box) action space"
+        )
     if not np.all(np.isfinite(env.action_space.low)) or not np.all(
         np.isfinite(env.action_space.high)
     ):
@@ -50,8 +52,10 @@ def prepare_run_dir(cfg: TrainConfig) -> Path:
     run = Path(cfg.run_dir)
     if run.exists() and any(run.iterdir()):
         if not cfg.overwrite:
-            raise GuidedRLError(f"run directory {run} already exists; pass --overwrite to "
-                                "replace it or choose another --out")
+            raise GuidedRLError(
+                f"run directory {run} already exists; pass --overwrite to "
+                "replace it or choose another --out"
+            )
         shutil.rmtree(run)
     run.mkdir(parents=True, exist_ok=True)
     config = {"guidedrl_version": guidedrl.__version__, **cfg.to_dict()}
@@ -98,10 +102,15 @@ def train(cfg: TrainConfig) -> Path:
 
     algo = make_algorithm(cfg, act_dim)
     agent = algo.init(key, x_dim, state_dim)
-    policy = Policy(algo.policy_kind, jax.device_get(algo.actor_params(agent)), inp,
-                    env.action_space.low, env.action_space.high, act_noise=cfg.td3.act_noise,
-                    meta={"algo": cfg.algo, "env": cfg.env,
-                          "guidedrl_version": guidedrl.__version__})
+    policy = Policy(
+        algo.policy_kind,
+        jax.device_get(algo.actor_params(agent)),
+        inp,
+        env.action_space.low,
+        env.action_space.high,
+        act_noise=cfg.td3.act_noise,
+        meta={"algo": cfg.algo, "env": cfg.env, "guidedrl_version": guidedrl.__version__},
+    )
     buffer = ReplayBuffer(min(cfg.buffer_size, cfg.steps), obs_dim, state_dim, act_dim, hist)
     tracker = HistoryTracker(hist)
     logger = ProgressLogger(run, algo.metric_names, cfg.tensorboard)
@@ -147,12 +156,17 @@ def train(cfg: TrainConfig) -> Path:
             if t % cfg.eval_every == 0 or t == cfg.steps:
                 result = evaluate(policy, eval_env, eval_seeds(cfg.seed, t, cfg.eval_episodes))
                 now = time.perf_counter()
-                row = {"step": t, "episodes": episode, **result.row(),
-                       "train_return_mean": (float(np.mean(returns_since_eval))
-                                             if returns_since_eval else None),
-                       "train_episodes": len(returns_since_eval),
-                       "steps_per_second": (t - last_step) / (now - last_t),
-                       "time_elapsed": now - t0}
+                row = {
+                    "step": t,
+                    "episodes": episode,
+                    **result.row(),
+                    "train_return_mean": (
+                        float(np.mean(returns_since_eval)) if returns_since_eval else None
+                    ),
+                    "train_episodes": len(returns_since_eval),
+                    "steps_per_second": (t - last_step) / (now - last_t),
+                    "time_elapsed": now - t0,
+                }
                 if phase_metrics:
                     stacked = jax.device_get(phase_metrics)
                     for name in algo.metric_names:
@@ -163,8 +177,11 @@ def train(cfg: TrainConfig) -> Path:
                 returns_since_eval, phase_metrics = [], []
                 last_t, last_step = time.perf_counter(), t
                 if bar is not None:
-                    bar.set_postfix(eval=f"{result.mean:.1f}",
-                                    sps=f"{row['steps_per_second']:.0f}", refresh=False)
+                    bar.set_postfix(
+                        eval=f"{result.mean:.1f}",
+                        sps=f"{row['steps_per_second']:.0f}",
+                        refresh=False,
+                    )
             if bar is not None and t % 100 == 0:
                 bar.update(100)
     finally:

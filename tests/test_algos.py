@@ -14,10 +14,15 @@ from guidedrl.config import TD3Config, TrainConfig
 
 def tiny_batch(rng, n=4, x_dim=3, a_dim=2, lead=()):
     f = lambda *s: rng.standard_normal(lead + (n,) + s).astype(np.float32)  # noqa: E731
-    return Batch(obs=f(x_dim), action=np.tanh(f(a_dim)), reward=f(),
-                 next_obs=f(x_dim),
-                 terminated=(rng.random(lead + (n,)) < 0.5).astype(np.float32),
-                 state=f(x_dim), next_state=f(x_dim))
+    return Batch(
+        obs=f(x_dim),
+        action=np.tanh(f(a_dim)),
+        reward=f(),
+        next_obs=f(x_dim),
+        terminated=(rng.random(lead + (n,)) < 0.5).astype(np.float32),
+        state=f(x_dim),
+        next_state=f(x_dim),
+    )
 
 
 def np_mlp(params, x):
@@ -41,8 +46,9 @@ def test_soft_and_td3_backups_by_hand():
     next_q = jnp.array([[3.0, 5.0], [4.0, 1.0]])  # min over critics: [3, 1]
     logp = jnp.array([0.5, -1.0])
     # y = r + 0.9 (1 - d) (min Q - 0.2 logp)
-    np.testing.assert_allclose(soft_td_target(r, d, 0.9, next_q, 0.2, logp),
-                               [1.0 + 0.9 * (3.0 - 0.1), -2.0])
+    np.testing.assert_allclose(
+        soft_td_target(r, d, 0.9, next_q, 0.2, logp), [1.0 + 0.9 * (3.0 - 0.1), -2.0]
+    )
     np.testing.assert_allclose(td_target(r, d, 0.9, next_q), [1.0 + 0.9 * 3.0, -2.0])
     q = jnp.array([[1.0, 2.0], [0.0, 0.0]])
     y = jnp.array([0.0, 1.0])
@@ -73,8 +79,9 @@ def test_sac_target_on_tiny_batch_matches_numpy():
 
 
 def test_td3_target_on_tiny_batch_matches_numpy():
-    cfg = TrainConfig(algo="td3", env="Pendulum-v1", hidden_sizes=(8,), gamma=0.8,
-                      td3=TD3Config(target_noise=0.0))
+    cfg = TrainConfig(
+        algo="td3", env="Pendulum-v1", hidden_sizes=(8,), gamma=0.8, td3=TD3Config(target_noise=0.0)
+    )
     td3 = make_algorithm(cfg, 2)
     st = td3.init(jax.random.key(0), 3, 3)
     b = tiny_batch(np.random.default_rng(1))
@@ -109,8 +116,9 @@ def test_update_compiles_once_and_reduces_critic_loss(algo):
 
 
 def test_td3_actor_moves_only_on_delayed_steps():
-    cfg = TrainConfig(algo="td3", env="Pendulum-v1", hidden_sizes=(8,),
-                      td3=TD3Config(policy_delay=3))
+    cfg = TrainConfig(
+        algo="td3", env="Pendulum-v1", hidden_sizes=(8,), td3=TD3Config(policy_delay=3)
+    )
     td3 = make_algorithm(cfg, 1)
     st = td3.init(jax.random.key(0), 3, 3)
     rng = np.random.default_rng(0)
@@ -127,8 +135,12 @@ def test_td3_actor_moves_only_on_delayed_steps():
 def test_sac_tuned_temperature_moves_toward_target_entropy():
     from guidedrl.config import SACConfig
 
-    cfg = TrainConfig(env="Pendulum-v1", hidden_sizes=(8,), actor_lr=1e-9,
-                      sac=SACConfig(tune_alpha=True, alpha_lr=0.05, target_entropy=-50.0))
+    cfg = TrainConfig(
+        env="Pendulum-v1",
+        hidden_sizes=(8,),
+        actor_lr=1e-9,
+        sac=SACConfig(tune_alpha=True, alpha_lr=0.05, target_entropy=-50.0),
+    )
     sac = make_algorithm(cfg, 2)
     st = sac.init(jax.random.key(0), 3, 3)
     # Entropy of the initial policy (~ +1) is far above -50: alpha must shrink.

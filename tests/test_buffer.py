@@ -34,8 +34,9 @@ def test_histories_stop_at_episode_start():
     # step 6: the last of episode 2 sees steps 3, 4, 5, oldest first
     np.testing.assert_allclose(slots[4], [[3, 0.03, 1], [4, 0.04, 1], [5, 0.05, 1]])
     # h_{t+1} of step 6 sees 4, 5, 6 and ends in next_obs 7
-    np.testing.assert_allclose(h_next[4, :9].reshape(3, 3),
-                               [[4, 0.04, 1], [5, 0.05, 1], [6, 0.06, 1]])
+    np.testing.assert_allclose(
+        h_next[4, :9].reshape(3, 3), [[4, 0.04, 1], [5, 0.05, 1], [6, 0.06, 1]]
+    )
     assert h_next[4, -1] == 7
 
 

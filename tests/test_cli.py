@@ -9,20 +9,52 @@ import pytest
 
 from guidedrl.cli import main
 
-TINY = ["--steps", "600", "--start-steps", "200", "--update-after", "200", "--eval-every",
-        "300", "--eval-episodes", "2", "--hidden-sizes", "32", "32", "--no-progress"]
+TINY = [
+    "--steps",
+    "600",
+    "--start-steps",
+    "200",
+    "--update-after",
+    "200",
+    "--eval-every",
+    "300",
+    "--eval-episodes",
+    "2",
+    "--hidden-sizes",
+    "32",
+    "32",
+    "--no-progress",
+]
 
 
 def cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "guidedrl", *args], capture_output=True,
-                          text=True, cwd=cwd, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "guidedrl", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=300,
+    )
 
 
 def test_help_is_generated_from_docstrings():
     out = cli("train", "--help").stdout
-    for flag in ("--algo", "--env", "--steps", "--seed", "--out", "--history", "--batch-size",
-                 "--start-steps", "--update-after", "--eval-every", "--eval-episodes",
-                 "--tune-alpha", "--policy-delay", "--target-noise"):
+    for flag in (
+        "--algo",
+        "--env",
+        "--steps",
+        "--seed",
+        "--out",
+        "--history",
+        "--batch-size",
+        "--start-steps",
+        "--update-after",
+        "--eval-every",
+        "--eval-episodes",
+        "--tune-alpha",
+        "--policy-delay",
+        "--target-noise",
+    ):
         assert flag in out
     assert "Minibatch size of each gradient step" in out
     assert "{sac,td3}" in out
@@ -31,17 +63,37 @@ def test_help_is_generated_from_docstrings():
 @pytest.mark.parametrize("algo", ["sac", "td3"])
 def test_train_eval_plot_smoke(tmp_path, algo):
     run = tmp_path / "run"
-    r = cli("train", "--algo", algo, "--env", "guidedrl/POMDP-InvertedDoublePendulum-v4",
-            "--history", "2", "--seed", "3", "--out", str(run), *TINY)
+    r = cli(
+        "train",
+        "--algo",
+        algo,
+        "--env",
+        "guidedrl/POMDP-InvertedDoublePendulum-v4",
+        "--history",
+        "2",
+        "--seed",
+        "3",
+        "--out",
+        str(run),
+        *TINY,
+    )
     assert r.returncode == 0, r.stderr
     config = json.loads((run / "config.json").read_text())
     assert config["algo"] == algo and config["history"] == 2 and config["guidedrl_version"]
     assert config["hidden_sizes"] == [32, 32]
     rows = list(csv.DictReader(open(run / "progress.csv")))
     assert [int(r["step"]) for r in rows] == [300, 600]
-    for col in ("step", "eval_return_mean", "eval_return_std", "eval_return_min",
-                "eval_return_max", "train_return_mean", "steps_per_second", "critic_loss",
-                "actor_loss"):
+    for col in (
+        "step",
+        "eval_return_mean",
+        "eval_return_std",
+        "eval_return_min",
+        "eval_return_max",
+        "train_return_mean",
+        "steps_per_second",
+        "critic_loss",
+        "actor_loss",
+    ):
         assert col in rows[0]
     if algo == "sac":
         assert float(rows[-1]["alpha"]) == pytest.approx(0.2)
@@ -90,8 +142,17 @@ def test_bad_input_one_line_nonzero_no_traceback(args, named, hint, tmp_path):
 
 def test_existing_run_needs_overwrite(tmp_path, capsys):
     run = tmp_path / "run"
-    args = ["train", "--env", "Pendulum-v1", "--out", str(run), *TINY, "--steps", "300",
-            "--no-tensorboard"]
+    args = [
+        "train",
+        "--env",
+        "Pendulum-v1",
+        "--out",
+        str(run),
+        *TINY,
+        "--steps",
+        "300",
+        "--no-tensorboard",
+    ]
     assert main(args) == 0
     before = (run / "progress.csv").read_text()
     assert main(args) == 2

@@ -130,21 +130,21 @@ def test_history_wrapper_ordering_and_padding():
     assert h.shape == (3 * slot + od,)
     # Right after reset: all three past slots are zero padding with mask 0.
     assert np.all(h[: 3 * slot] == 0)
-    observations = [h[3 * slot:].copy()]
+    observations = [h[3 * slot :].copy()]
     actions = [np.array([1.0]), np.array([-2.0]), np.array([0.5]), np.array([2.0])]
     for a in actions:
         h, *_ = env.step(a.astype(np.float32))
-        observations.append(h[3 * slot:].copy())
+        observations.append(h[3 * slot :].copy())
     # After 4 steps: slots hold (o1, a1), (o2, a2), (o3, a3), oldest first, then o4.
     slots = h[: 3 * slot].reshape(3, slot)
     for k, (o, a) in enumerate(zip(observations[1:4], actions[1:4], strict=True)):
         np.testing.assert_allclose(slots[k, :od], o)
         np.testing.assert_allclose(slots[k, od], a[0] / 2.0)  # scaled to [-1, 1]
         assert slots[k, -1] == 1.0
-    np.testing.assert_allclose(h[3 * slot:], observations[4])
+    np.testing.assert_allclose(h[3 * slot :], observations[4])
     # After one step only the newest slot is filled.
     h, _ = env.reset(seed=2)
-    o0 = h[3 * slot:].copy()
+    o0 = h[3 * slot :].copy()
     h, *_ = env.step(np.array([1.0], np.float32))
     slots = h[: 3 * slot].reshape(3, slot)
     assert np.all(slots[:2] == 0)

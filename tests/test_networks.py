@@ -26,8 +26,9 @@ def numerical_log_density(a, mean, std, h=1e-6):
 def test_squashed_log_prob_matches_numerical_density(mean, log_std):
     u = np.array([-2.0, -0.3, 0.0, 0.4, 1.7])
     a = np.tanh(u)
-    ours = squashed_gaussian_log_prob(jnp.asarray(u)[:, None], jnp.full((5, 1), mean),
-                                      jnp.full((5, 1), log_std))
+    ours = squashed_gaussian_log_prob(
+        jnp.asarray(u)[:, None], jnp.full((5, 1), mean), jnp.full((5, 1), log_std)
+    )
     ref = numerical_log_density(a, mean, np.exp(log_std))
     np.testing.assert_allclose(np.asarray(ours), ref, rtol=2e-4, atol=2e-4)
 
@@ -65,29 +66,42 @@ def test_numpy_policy_matches_flax_gaussian():
     x = np.random.default_rng(0).standard_normal((7, 5)).astype(np.float32)
     p = net.init(jax.random.key(1), x)
     mean, log_std = net.apply(p, x)
-    pol = Policy("gaussian", jax.device_get(p), PolicyInput("observation", 5, 3),
-                 -np.ones(3), np.ones(3))
+    pol = Policy(
+        "gaussian", jax.device_get(p), PolicyInput("observation", 5, 3), -np.ones(3), np.ones(3)
+    )
     np.testing.assert_allclose(pol.act(x), np.tanh(np.asarray(mean)), rtol=1e-5, atol=1e-6)
     # Exploration uses the same std: reproduce it with the same generator.
     eps = np.random.default_rng(3).standard_normal((7, 3)).astype(np.float32)
     ref = np.tanh(np.asarray(mean) + np.exp(np.asarray(log_std)) * eps)
-    np.testing.assert_allclose(pol.explore(x, np.random.default_rng(3)), ref, rtol=1e-5,
-                               atol=1e-6)
+    np.testing.assert_allclose(pol.explore(x, np.random.default_rng(3)), ref, rtol=1e-5, atol=1e-6)
 
 
 def test_numpy_policy_matches_flax_deterministic():
     net = DeterministicActor((16,), 2)
     x = np.random.default_rng(0).standard_normal((4, 6)).astype(np.float32)
     p = net.init(jax.random.key(1), x)
-    pol = Policy("deterministic", jax.device_get(p), PolicyInput("observation", 6, 2),
-                 -np.ones(2), np.ones(2), act_noise=0.0)
+    pol = Policy(
+        "deterministic",
+        jax.device_get(p),
+        PolicyInput("observation", 6, 2),
+        -np.ones(2),
+        np.ones(2),
+        act_noise=0.0,
+    )
     np.testing.assert_allclose(pol.act(x), np.asarray(net.apply(p, x)), rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(pol.explore(x, np.random.default_rng(0)), pol.act(x), atol=1e-7)
 
 
 def test_action_scaling_to_env_bounds():
-    pol = Policy("deterministic", {"hidden_0": {"kernel": np.zeros((1, 1)), "bias": np.zeros(1)},
-                                   "out": {"kernel": np.zeros((1, 2)), "bias": np.zeros(2)}},
-                 PolicyInput("observation", 1, 2), np.array([-2.0, 0.0]), np.array([2.0, 1.0]))
+    pol = Policy(
+        "deterministic",
+        {
+            "hidden_0": {"kernel": np.zeros((1, 1)), "bias": np.zeros(1)},
+            "out": {"kernel": np.zeros((1, 2)), "bias": np.zeros(2)},
+        },
+        PolicyInput("observation", 1, 2),
+        np.array([-2.0, 0.0]),
+        np.array([2.0, 1.0]),
+    )
     np.testing.assert_allclose(pol.to_env(np.array([-1.0, 1.0])), [-2.0, 1.0])
     np.testing.assert_allclose(pol.to_env(np.array([0.0, 0.0])), [0.0, 0.5])

@@ -49,8 +49,14 @@ class SAC:
     policy_kind = "gaussian"
     metric_names = ("critic_loss", "actor_loss", "alpha", "entropy", "q_mean")
 
-    def __init__(self, cfg: TrainConfig, act_dim: int, *, actor_input: str | None = None,
-                 critic_input: str | None = None):
+    def __init__(
+        self,
+        cfg: TrainConfig,
+        act_dim: int,
+        *,
+        actor_input: str | None = None,
+        critic_input: str | None = None,
+    ):
         self.cfg = cfg
         self.act_dim = act_dim
         self.actor_input = actor_input or cfg.policy_input
@@ -68,8 +74,11 @@ class SAC:
 
     def init(self, key: jax.Array, obs_dim: int, state_dim: int) -> SACState:
         k_actor, k_critic, key = jax.random.split(key, 3)
-        dims = {"observation": obs_dim, "state": state_dim,
-                "observation+state": obs_dim + state_dim}
+        dims = {
+            "observation": obs_dim,
+            "state": state_dim,
+            "observation+state": obs_dim + state_dim,
+        }
         x = jnp.zeros((1, dims[self.actor_input]))
         cx = jnp.zeros((1, dims[self.critic_input]))
         a = jnp.zeros((1, self.act_dim))
@@ -105,8 +114,14 @@ class SAC:
         next_q = self.critic_net.apply(
             state.critic_target, select_input(batch, self.critic_input, next_=True), next_a
         )
-        y = soft_td_target(batch.reward, batch.terminated, self.cfg.gamma, next_q,
-                           jnp.exp(state.log_alpha), next_logp)
+        y = soft_td_target(
+            batch.reward,
+            batch.terminated,
+            self.cfg.gamma,
+            next_q,
+            jnp.exp(state.log_alpha),
+            next_logp,
+        )
         return jax.lax.stop_gradient(y)
 
     def critic_step(self, state: SACState, batch: Batch, y: jax.Array):
@@ -146,18 +161,33 @@ class SAC:
         critic, critic_opt, critic_loss, q_mean = self.critic_step(state, batch, y)
         alpha = jnp.exp(state.log_alpha)
         actor, actor_opt, actor_loss, logp = self.actor_step(
-            state.actor, state.actor_opt, critic, alpha,
-            select_input(batch, self.actor_input), select_input(batch, self.critic_input),
+            state.actor,
+            state.actor_opt,
+            critic,
+            alpha,
+            select_input(batch, self.actor_input),
+            select_input(batch, self.critic_input),
             k_actor,
         )
         log_alpha, alpha_opt = self.temperature_step(state.log_alpha, state.alpha_opt, logp)
         state = state.replace(
-            actor=actor, actor_opt=actor_opt, critic=critic, critic_opt=critic_opt,
+            actor=actor,
+            actor_opt=actor_opt,
+            critic=critic,
+            critic_opt=critic_opt,
             critic_target=polyak(state.critic_target, critic, self.cfg.tau),
-            log_alpha=log_alpha, alpha_opt=alpha_opt, key=key, step=state.step + 1,
+            log_alpha=log_alpha,
+            alpha_opt=alpha_opt,
+            key=key,
+            step=state.step + 1,
         )
-        metrics = {"critic_loss": critic_loss, "actor_loss": actor_loss, "alpha": alpha,
-                   "entropy": -jnp.mean(logp), "q_mean": q_mean}
+        metrics = {
+            "critic_loss": critic_loss,
+            "actor_loss": actor_loss,
+            "alpha": alpha,
+            "entropy": -jnp.mean(logp),
+            "q_mean": q_mean,
+        }
         return state, metrics
 
     def _update(self, state: SACState, batches: Batch):

@@ -60,10 +60,14 @@ class TD3:
         actor = self.actor_net.init(k_actor, x)
         critic = self.critic_net.init(k_critic, x, a)
         return TD3State(
-            actor=actor, actor_target=copy_tree(actor), actor_opt=self.actor_tx.init(actor),
-            critic=critic, critic_target=copy_tree(critic),
+            actor=actor,
+            actor_target=copy_tree(actor),
+            actor_opt=self.actor_tx.init(actor),
+            critic=critic,
+            critic_target=copy_tree(critic),
             critic_opt=self.critic_tx.init(critic),
-            key=key, step=jnp.zeros((), jnp.int32),
+            key=key,
+            step=jnp.zeros((), jnp.int32),
         )
 
     def actor_params(self, state: TD3State) -> Any:
@@ -74,8 +78,9 @@ class TD3:
         c = self.cfg.td3
         next_x = select_input(batch, self.input, next_=True)
         mu = self.actor_net.apply(state.actor_target, next_x)
-        noise = jnp.clip(c.target_noise * jax.random.normal(key, mu.shape), -c.noise_clip,
-                         c.noise_clip)
+        noise = jnp.clip(
+            c.target_noise * jax.random.normal(key, mu.shape), -c.noise_clip, c.noise_clip
+        )
         next_a = jnp.clip(mu + noise, -1.0, 1.0)
         next_q = self.critic_net.apply(state.critic_target, next_x, next_a)
         return jax.lax.stop_gradient(
@@ -103,7 +108,8 @@ class TD3:
             loss, g = jax.value_and_grad(actor_loss_fn)(s.actor)
             actor, actor_opt = adam_step(self.actor_tx, s.actor, s.actor_opt, g)
             s = s.replace(
-                actor=actor, actor_opt=actor_opt,
+                actor=actor,
+                actor_opt=actor_opt,
                 actor_target=polyak(s.actor_target, actor, self.cfg.tau),
                 critic_target=polyak(s.critic_target, s.critic, self.cfg.tau),
             )
@@ -117,8 +123,7 @@ class TD3:
         state, actor_loss = jax.lax.cond(
             state.step % self.cfg.td3.policy_delay == 0, delayed, skip, state
         )
-        return state, {"critic_loss": critic_loss, "actor_loss": actor_loss,
-                       "q_mean": jnp.mean(q)}
+        return state, {"critic_loss": critic_loss, "actor_loss": actor_loss, "q_mean": jnp.mean(q)}
 
     def _update(self, state: TD3State, batches: Batch):
         state, metrics = jax.lax.scan(self._gradient_step, state, batches)

@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# Set up a fresh environment and run the whole test suite (what CI runs).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+python3 -m venv .venv
+. .venv/bin/activate
+pip install -q --upgrade pip
+# torch first, pinned: it comes from a local CPU wheel; stable-baselines3 would
+# otherwise pull a multi-GB CUDA build.
+pip install -q torch==2.13.0
+pip install -q -e ".[test]"
+ruff check guidedrl tests benchmarks
+ruff format --check guidedrl tests benchmarks
+python -m pytest -q -p no:cacheprovider

@@ -1,0 +1,164 @@
+"""The training loop: reproducibility, learning, and the saved policy."""
+
+import csv
+
+import numpy as np
+import pytest
+
+from guidedrl.config import SACConfig, TrainConfig
+from guidedrl.logger import TIMING_COLUMNS
+from guidedrl.policy import Policy
+from guidedrl.train import train
+
+
+def rows(run):
+    with open(run / "progress.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def without_timing(rs):
+    return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in rs]
+
+
+@pytest.mark.parametrize("algo,history", [("sac", 2), ("td3", 0)])
+def test_same_seed_same_progress(tmp_path, algo, history):
+    def go(name, seed=0):
+        cfg = TrainConfig(
+            algo=algo,
+            env="guidedrl/POMDP-Hopper-v4",
+            steps=1500,
+            seed=seed,
+            out=str(tmp_path / name),
+            history=history,
+            start_steps=500,
+            update_after=500,
+            eval_every=500,
+            eval_episodes=2,
+            hidden_sizes=(32, 32),
+            progress=False,
+            tensorboard=False,
+        )
+        return rows(train(cfg))
+
+    a, b = go("a"), go("b")
+    assert len(a) == 3
+    assert without_timing(a) == without_timing(b)  # every digit of every column
+    c = go("c", seed=1)
+    assert without_timing(a) != without_timing(c)
+
+
+@pytest.mark.slow
+def test_sac_learns_pendulum_within_15000_steps(tmp_path):
+    cfg = TrainConfig(
+        algo="sac",
+        env="Pendulum-v1",
+        steps=15_000,
+        seed=0,
+        out=str(tmp_path / "run"),
+        start_steps=2_000,
+        update_after=1_000,
+        eval_every=5_000,
+        eval_episodes=10,
+        progress=False,
+        tensorboard=False,
+    )
+    run = train(cfg)
+    final = float(rows(run)[-1]["eval_return_mean"])
+    assert final > -400, f"final evaluation return {final}"
+    # The saved policy is the trained one: reloading it reproduces a good return.
+    from guidedrl.evaluation import evaluate
+    from guidedrl.train import make_env
+
+    policy = Policy.load(run / "policy.safetensors")
+    result = evaluate(policy, make_env(cfg), [100 + i for i in range(5)])
+    assert result.mean > -400
+
+
+@pytest.mark.slow
+def test_sac_with_tuned_alpha_and_td3_learn_pendulum(tmp_path):
+    for name, kw in (
+        ("sac-tuned", dict(algo="sac", sac=SACConfig(tune_alpha=True))),
+        ("td3", dict(algo="td3")),
+    ):
+        cfg = TrainConfig(
+            env="Pendulum-v1",
+            steps=12_000,
+            seed=1,
+            out=str(tmp_path / name),
+            start_steps=2_000,
+            update_after=1_000,
+            eval_every=6_000,
+            eval_episodes=5,
+            progress=False,
+            tensorboard=False,
+            **kw,
+        )
+        final = float(rows(train(cfg))[-1]["eval_return_mean"])
+        assert final > -400, f"{name}: final evaluation return {final}"
+
+
+def test_policy_input_state_uses_privileged_state(tmp_path):
+    cfg = TrainConfig(
+        env="guidedrl/POMDP-Hopper-v4",
+        steps=300,
+        policy_input="state",
+        start_steps=100,
+        update_after=100,
+        eval_every=300,
+        eval_episodes=1,
+        hidden_sizes=(16,),
+        out=str(tmp_path / "r"),
+        progress=False,
+        tensorboard=False,
+    )
+    policy = Policy.load(train(cfg) / "policy.safetensors")
+    assert policy.input.source == "state" and policy.input.obs_dim == 11
+    assert policy.params["hidden_0.kernel"].shape == (11, 16)
+
+
+def test_saved_policy_round_trip_and_refusals(tmp_path):
+    cfg = TrainConfig(
+        env="guidedrl/POMDP-Hopper-v4",
+        steps=200,
+        history=4,
+        start_steps=100,
+        update_after=100,
+        eval_every=200,
+        eval_episodes=1,
+        hidden_sizes=(16,),
+        out=str(tmp_path / "r"),
+        progress=False,
+        tensorboard=False,
+    )
+    path = train(cfg) / "policy.safetensors"
+    p = Policy.load(path)
+    assert p.meta["algo"] == "sac" and p.meta["env"] == "guidedrl/POMDP-Hopper-v4"
+    assert p.input.history == 4 and p.params["hidden_0.kernel"].shape == (4 * 15 + 11, 16)
+    x = np.zeros(4 * 15 + 11, np.float32)
+    np.testing.assert_array_equal(Policy.load(path).act(x), p.act(x))
+
+    from guidedrl.errors import PolicyFileError
+
+    data = path.read_bytes()
+    (tmp_path / "trunc.safetensors").write_bytes(data[: len(data) // 2])
+    with pytest.raises(PolicyFileError, match="trunc.safetensors"):
+        Policy.load(tmp_path / "trunc.safetensors")
+    # A pickle renamed to .safetensors is refused without being unpickled.
+    import pickle
+
+    marker = tmp_path / "pwned"
+
+    class Payload:
+        def __reduce__(self):
+            return (open, (str(marker), "w"))
+
+    (tmp_path / "evil.safetensors").write_bytes(pickle.dumps(Payload()))
+    with pytest.raises(PolicyFileError, match="evil.safetensors"):
+        Policy.load(tmp_path / "evil.safetensors")
+    assert not marker.exists()
+    # A valid safetensors file that is not a guidedrl policy.
+    from safetensors.numpy import save_file
+
+    save_file({"w": np.zeros(3, np.float32)}, str(tmp_path / "other.safetensors"))
+    with pytest.raises(PolicyFileError, match="not a guidedrl policy"):
+        Policy.load(tmp_path / "other.safetensors")
