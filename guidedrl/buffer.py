@@ -37,6 +37,7 @@ class ReplayBuffer:
         self.terminated = np.zeros(n, np.float32)
         self.episode_step = np.zeros(n, np.int32)  # position of the step in its episode
         self.time = np.full(n, -1, np.int64)  # global index of the step; -1 = empty
+        self.actor = np.zeros(n, np.int8)  # which acting policy chose the action (guided SAC)
         self.ptr = 0
         self.size = 0
         self.total = 0
@@ -53,11 +54,21 @@ class ReplayBuffer:
             self.terminated,
             self.episode_step,
             self.time,
+            self.actor,
         )
         return sum(a.nbytes for a in arrays)
 
     def add(
-        self, obs, state, action, reward, terminated, next_obs, next_state, episode_step: int
+        self,
+        obs,
+        state,
+        action,
+        reward,
+        terminated,
+        next_obs,
+        next_state,
+        episode_step: int,
+        actor: int = 0,
     ) -> None:
         i = self.ptr
         self.obs[i] = obs
@@ -68,6 +79,7 @@ class ReplayBuffer:
         self.next_obs[i] = next_obs
         self.next_state[i] = next_state
         self.episode_step[i] = episode_step
+        self.actor[i] = actor
         self.time[i] = self.total
         self.total += 1
         self.ptr = (i + 1) % self.capacity

@@ -94,8 +94,23 @@ def add_config_flags(parser: argparse.ArgumentParser, cls: type) -> None:
 
 
 def config_from_args(cls: type, ns: argparse.Namespace) -> Any:
-    """Build ``cls`` from the flags that were given (others keep their defaults)."""
+    """Build ``cls`` from the flags that were given (others keep their defaults).
+
+    A flag of an algorithm section that the chosen ``--algo`` does not read is an error,
+    not a silent no-op.
+    """
+    from guidedrl.config import ALGOS, SECTIONS
+
     given = vars(ns)
+    algo = given.get("algo", "sac")
+    if algo in ALGOS:
+        for dest in given:
+            section, _, name = dest.partition(".")
+            if name and section not in SECTIONS[algo]:
+                users = [a for a in ALGOS if section in SECTIONS[a]]
+                raise GuidedRLError(
+                    f"{_flag(name)} applies to --algo {' or '.join(users)}, not --algo {algo}"
+                )
     kwargs: dict[str, Any] = {}
     for f in dataclasses.fields(cls):
         sub = typing.get_type_hints(cls)[f.name]
@@ -203,6 +218,11 @@ def _cmd_plot(ns: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    import warnings
+
+    # -v4 MuJoCo tasks are our deliberate default (the original's observation layout);
+    # Gymnasium's "out of date" notice on every make() would bury the real messages.
+    warnings.filterwarnings("ignore", message=r".*is out of date", category=DeprecationWarning)
     parser = build_parser()
     ns = parser.parse_args(argv)
     commands = {"train": _cmd_train, "eval": _cmd_eval, "plot": _cmd_plot}

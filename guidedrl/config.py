@@ -18,7 +18,16 @@ from typing import Any, Literal
 
 from guidedrl.errors import ConfigError
 
-ALGOS = ("sac", "td3")
+ALGOS = ("sac", "td3", "guided-sac", "asym-sac")
+# Algorithms whose training reads the privileged state info["state"].
+PRIVILEGED_ALGOS = ("guided-sac", "asym-sac")
+# Nested config sections that each algorithm reads (the CLI rejects flags of others).
+SECTIONS = {
+    "sac": ("sac",),
+    "td3": ("td3",),
+    "guided-sac": ("sac", "guided"),
+    "asym-sac": ("sac",),
+}
 
 
 def _positive(name: str, value: float) -> None:
@@ -108,10 +117,53 @@ class TD3Config:
 
 
 @dataclass(frozen=True)
+class GuidedSACConfig:
+    """Guided SAC: a guide on (h_t, s_t) and a control actor on h_t share one twin critic.
+
+    Both temperatures are always tuned; their initial value, learning rate and target
+    entropy are the SAC section's --alpha, --alpha-lr and --target-entropy.
+    """
+
+    critic_input: Literal["history+state", "state", "history"] = "history+state"
+    """What the critic sees besides the action."""
+    schedule: Literal["alternate-step", "alternate-episode", "guide-prob"] = "alternate-step"
+    """Which actor acts: the guide on even episode steps (or episodes), or at random."""
+    guide_prob: float | None = None
+    """Probability that the guide acts at a step; only with --schedule guide-prob (default 0.5)."""
+    imitation: Literal["mse", "kl", "none"] = "mse"
+    """Imitation term of the control actor: MSE of mean actions, KL of pre-squash Gaussians."""
+    imitation_weight: float = 1.0
+    """Weight beta of the imitation term."""
+    imitation_normalize: bool = False
+    """Divide beta by the batch's mean |Q| (as TD3+BC), so it keeps its scale on any task."""
+    alpha_mode: Literal["per-actor", "shared"] = "per-actor"
+    """One tuned temperature per actor, or one shared by both."""
+    target_actor: Literal["control", "guide"] = "control"
+    """Actor whose next action and entropy enter the critic target."""
+
+    def __post_init__(self) -> None:
+        _choice("critic_input", self.critic_input, ("history+state", "state", "history"))
+        _choice("schedule", self.schedule, ("alternate-step", "alternate-episode", "guide-prob"))
+        _choice("imitation", self.imitation, ("mse", "kl", "none"))
+        _choice("alpha_mode", self.alpha_mode, ("per-actor", "shared"))
+        _choice("target_actor", self.target_actor, ("control", "guide"))
+        if self.schedule == "guide-prob":
+            if self.guide_prob is None:
+                object.__setattr__(self, "guide_prob", 0.5)
+            _unit_interval("guide_prob", self.guide_prob)
+        elif self.guide_prob is not None:
+            raise ConfigError(
+                f"--guide-prob {self.guide_prob} needs --schedule guide-prob "
+                f"(the schedule is {self.schedule})"
+            )
+        _non_negative("imitation_weight", self.imitation_weight)
+
+
+@dataclass(frozen=True)
 class TrainConfig:
     """One training run: environment, algorithm, budget, schedule and evaluation."""
 
-    algo: Literal["sac", "td3"] = "sac"
+    algo: Literal["sac", "td3", "guided-sac", "asym-sac"] = "sac"
     """Algorithm to train."""
     env: str = "guidedrl/POMDP-Hopper-v4"
     """Gymnasium environment id (guidedrl/POMDP-*-v4|v5, or a plain id such as Hopper-v4)."""
@@ -124,8 +176,9 @@ class TrainConfig:
     overwrite: bool = False
     """Replace an existing run directory at --out."""
 
-    history: int = 0
-    """History length H: the policy sees the last H observation-action pairs and o_t."""
+    history: int | None = None
+    """History length H (last H observation-action pairs and o_t); default 0 for sac/td3,
+    4 for guided-sac/asym-sac."""
     history_actions: bool = True
     """Include the previous actions in the history."""
     policy_input: Literal["observation", "state"] = "observation"
@@ -168,9 +221,18 @@ class TrainConfig:
 
     sac: SACConfig = field(default_factory=SACConfig)
     td3: TD3Config = field(default_factory=TD3Config)
+    guided: GuidedSACConfig = field(default_factory=GuidedSACConfig)
 
     def __post_init__(self) -> None:
         _choice("algo", self.algo, ALGOS)
+        if self.history is None:
+            default = 4 if self.algo in PRIVILEGED_ALGOS else 0
+            object.__setattr__(self, "history", default)
+        if self.algo in PRIVILEGED_ALGOS and self.policy_input != "observation":
+            raise ConfigError(
+                f"--algo {self.algo} trains a control actor on observations; "
+                f"--policy-input {self.policy_input} is not allowed"
+            )
         _choice("policy_input", self.policy_input, ("observation", "state"))
         for name in (
             "steps",
@@ -241,7 +303,7 @@ class TrainConfig:
         if unknown:
             raise ConfigError(f"unknown config keys: {', '.join(unknown)}")
         data = dict(data)
-        for name, sub in (("sac", SACConfig), ("td3", TD3Config)):
+        for name, sub in (("sac", SACConfig), ("td3", TD3Config), ("guided", GuidedSACConfig)):
             if name in data and isinstance(data[name], dict):
                 data[name] = sub(**data[name])
         if "hidden_sizes" in data:

@@ -40,14 +40,19 @@ def eval_seeds(seed: int, round_: int, episodes: int) -> list[int]:
 
 
 def policy_input(policy: Policy, tracker: HistoryTracker, obs, info) -> np.ndarray:
-    if policy.input.source == "state":
-        if "state" not in info:
-            raise GuidedRLError(
-                "this policy reads the full state, but the environment does "
-                "not report info['state']"
-            )
-        return np.asarray(info["state"], np.float32)
-    return tracker.input(obs)
+    """What ``policy`` reads now; ``info["state"]`` is touched only by a policy that needs it."""
+    source = policy.input.source
+    if source == "observation":
+        return tracker.input(obs)
+    if "state" not in info:
+        raise GuidedRLError(
+            f"this policy reads the full state ({source}), but the environment does not "
+            "report info['state']"
+        )
+    state = np.asarray(info["state"], np.float32)
+    if source == "state":
+        return state
+    return np.concatenate([tracker.input(obs), state])
 
 
 def evaluate(policy: Policy, env: gym.Env, seeds: list[int]) -> EvalResult:

@@ -30,13 +30,15 @@ def plot_runs(run_dirs: list[str], out: str | Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from guidedrl.analysis import run_label
+
     groups: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
     for d in run_dirs:
         cfg_path = Path(d) / "config.json"
         if not cfg_path.is_file():
             raise GuidedRLError(f"{d} is not a run directory (no config.json)")
         cfg = json.loads(cfg_path.read_text())
-        label = cfg["algo"] + (f" H={cfg['history']}" if cfg.get("history") else "")
+        label = run_label(cfg)
         groups[cfg["env"]][label].append(read_progress(d))
     fig, axes = plt.subplots(1, len(groups), figsize=(5.5 * len(groups), 4), squeeze=False)
     for ax, (env, by_algo) in zip(axes[0], sorted(groups.items()), strict=True):

@@ -29,13 +29,23 @@ POLICY_KINDS = ("gaussian", "deterministic")
 
 @dataclass(frozen=True)
 class PolicyInput:
-    """What the policy reads: ``observation`` (with a history of ``history`` steps) or ``state``."""
+    """What the policy reads: ``observation`` (the history ``h_t`` of ``history`` steps),
+    ``state`` (the full state, ``obs_dim`` wide), or ``observation+state`` (``h_t`` then
+    the ``state_dim``-wide full state: guided SAC's guide)."""
 
     source: str
     obs_dim: int
     act_dim: int
     history: int = 0
     history_actions: bool = True
+    state_dim: int = 0
+
+    @property
+    def dim(self) -> int:
+        if self.source == "state":
+            return self.obs_dim
+        extra = self.state_dim if self.source == "observation+state" else 0
+        return self.history_spec.dim + extra
 
     @property
     def history_spec(self) -> HistorySpec:
@@ -69,6 +79,8 @@ class Policy:
     ):
         if kind not in POLICY_KINDS:
             raise ValueError(f"unknown policy kind {kind!r}")
+        if input.source not in ("observation", "state", "observation+state"):
+            raise ValueError(f"unknown policy input {input.source!r}")
         self.kind = kind
         self.input = input
         self.action_low = np.asarray(action_low, np.float32)
@@ -174,12 +186,7 @@ class Policy:
         return policy
 
     def _check_shapes(self, path: Path) -> None:
-        in_dim = (
-            self.input.history_spec.dim
-            if self.input.source == "observation"
-            else self.input.obs_dim
-        )
-        prev = in_dim
+        prev = self.input.dim
         for i, (w, b) in enumerate(self._hidden):
             if w.ndim != 2 or w.shape[0] != prev or b.shape != (w.shape[1],):
                 raise PolicyFileError(

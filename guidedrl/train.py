@@ -12,14 +12,13 @@ from __future__ import annotations
 import json
 import shutil
 import time
-from collections import deque
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
 import guidedrl
-from guidedrl.config import TrainConfig
+from guidedrl.config import PRIVILEGED_ALGOS, TrainConfig
 from guidedrl.errors import GuidedRLError
 from guidedrl.runtime import configure_threads
 
@@ -34,6 +33,11 @@ def make_env(cfg: TrainConfig) -> gym.Env:
     env = gym.make(cfg.env, **kwargs)
     _, info = env.reset(seed=0)
     if "state" not in info:
+        if cfg.algo in PRIVILEGED_ALGOS:
+            raise GuidedRLError(
+                f"--algo {cfg.algo} needs the privileged state info['state'], which {cfg.env} "
+                "does not provide (use a guidedrl/POMDP-* id)"
+            )
         # No privileged state: the task is fully observable and its state is the observation.
         env = PrivilegedState(env)
     if not isinstance(env.action_space, gym.spaces.Box):
@@ -75,10 +79,11 @@ def train(cfg: TrainConfig) -> Path:
 
     from guidedrl.algos import make_algorithm
     from guidedrl.buffer import ReplayBuffer
-    from guidedrl.evaluation import eval_seeds, evaluate
+    from guidedrl.evaluation import eval_seeds, evaluate, policy_input
     from guidedrl.history import HistorySpec, HistoryTracker
     from guidedrl.logger import ProgressLogger
     from guidedrl.policy import Policy, PolicyInput
+    from guidedrl.schedule import Schedule
 
     env, eval_env = make_env(cfg), make_env(cfg)
     run = prepare_run_dir(cfg)
@@ -88,32 +93,51 @@ def train(cfg: TrainConfig) -> Path:
     obs, info = env.reset(seed=episode_seed(cfg.seed, 0))
     state_dim = np.asarray(info["state"]).shape[0]
     hist = HistorySpec(obs_dim, act_dim, cfg.history, cfg.history_actions)
-    if cfg.policy_input == "state":
-        inp = PolicyInput("state", state_dim, act_dim)
-        x_dim = state_dim
-    else:
-        inp = PolicyInput("observation", obs_dim, act_dim, cfg.history, cfg.history_actions)
-        x_dim = hist.dim
 
-    seeds = np.random.SeedSequence(cfg.seed).spawn(3)
+    seeds = np.random.SeedSequence(cfg.seed).spawn(4)
     act_rng = np.random.default_rng(seeds[0])
     sample_rng = np.random.default_rng(seeds[1])
     key = jax.random.key(int(seeds[2].generate_state(1)[0]))
 
     algo = make_algorithm(cfg, act_dim)
+    # x_dim: the width of the (history) observation input the algorithm builds on.
+    x_dim = state_dim if cfg.policy_input == "state" else hist.dim
     agent = algo.init(key, x_dim, state_dim)
-    policy = Policy(
-        algo.policy_kind,
-        jax.device_get(algo.actor_params(agent)),
-        inp,
-        env.action_space.low,
-        env.action_space.high,
-        act_noise=cfg.td3.act_noise,
-        meta={"algo": cfg.algo, "env": cfg.env, "guidedrl_version": guidedrl.__version__},
+
+    def make_input(source: str) -> PolicyInput:
+        if source == "state":
+            return PolicyInput("state", state_dim, act_dim)
+        extra = state_dim if source == "observation+state" else 0
+        return PolicyInput(source, obs_dim, act_dim, cfg.history, cfg.history_actions, extra)
+
+    meta = {"algo": cfg.algo, "env": cfg.env, "guidedrl_version": guidedrl.__version__}
+    policies = [
+        Policy(
+            algo.policy_kind,
+            params,
+            make_input(source),
+            env.action_space.low,
+            env.action_space.high,
+            act_noise=cfg.td3.act_noise,
+            meta={**meta, "actor": name},
+        )
+        for name, source, params in zip(
+            algo.actor_names,
+            algo.actor_inputs,
+            jax.device_get(algo.actor_params(agent)),
+            strict=True,
+        )
+    ]
+    schedule = (
+        Schedule(cfg.guided.schedule, cfg.guided.guide_prob, np.random.default_rng(seeds[3]))
+        if len(policies) > 1
+        else None
     )
     buffer = ReplayBuffer(min(cfg.buffer_size, cfg.steps), obs_dim, state_dim, act_dim, hist)
     tracker = HistoryTracker(hist)
-    logger = ProgressLogger(run, algo.metric_names, cfg.tensorboard)
+    # The first actor is the deployed control actor; the others are evaluated beside it.
+    extra_eval = tuple(f"eval_{name}_return_mean" for name in algo.actor_names[1:])
+    logger = ProgressLogger(run, extra_eval + algo.metric_names, cfg.tensorboard)
 
     bar = None
     if cfg.progress:
@@ -122,25 +146,24 @@ def train(cfg: TrainConfig) -> Path:
         bar = tqdm(total=cfg.steps, unit="step", dynamic_ncols=True, mininterval=1.0)
 
     episode, ep_step, ep_return = 0, 0, 0.0
-    recent_returns: deque[float] = deque(maxlen=10)
     returns_since_eval: list[float] = []
     phase_metrics: list = []
     t0 = last_t = time.perf_counter()
     last_step = 0
     try:
         for t in range(1, cfg.steps + 1):
+            who = schedule.actor(episode, ep_step) if schedule is not None else 0
             state = np.asarray(info["state"], np.float32)
-            x = state if inp.source == "state" else tracker.input(obs)
             if t <= cfg.start_steps:
                 a = act_rng.uniform(-1.0, 1.0, act_dim).astype(np.float32)
             else:
-                a = policy.explore(x, act_rng).astype(np.float32)
-            next_obs, reward, terminated, truncated, info = env.step(policy.to_env(a))
-            buffer.add(obs, state, a, reward, terminated, next_obs, info["state"], ep_step)
+                x = policy_input(policies[who], tracker, obs, info)
+                a = policies[who].explore(x, act_rng).astype(np.float32)
+            next_obs, reward, terminated, truncated, info = env.step(policies[0].to_env(a))
+            buffer.add(obs, state, a, reward, terminated, next_obs, info["state"], ep_step, who)
             tracker.push(obs, a)
             obs, ep_step, ep_return = next_obs, ep_step + 1, ep_return + float(reward)
             if terminated or truncated:
-                recent_returns.append(ep_return)
                 returns_since_eval.append(ep_return)
                 episode += 1
                 obs, info = env.reset(seed=episode_seed(cfg.seed, episode))
@@ -151,22 +174,28 @@ def train(cfg: TrainConfig) -> Path:
                 batches = buffer.sample(sample_rng, cfg.batch_size, cfg.update_every)
                 agent, metrics = algo.update(agent, batches)
                 phase_metrics.append(metrics)
-                policy.set_params(jax.device_get(algo.actor_params(agent)))
+                for policy, params in zip(
+                    policies, jax.device_get(algo.actor_params(agent)), strict=True
+                ):
+                    policy.set_params(params)
 
             if t % cfg.eval_every == 0 or t == cfg.steps:
-                result = evaluate(policy, eval_env, eval_seeds(cfg.seed, t, cfg.eval_episodes))
+                seeds_t = eval_seeds(cfg.seed, t, cfg.eval_episodes)
+                result = evaluate(policies[0], eval_env, seeds_t)
+                row = {"step": t, "episodes": episode, **result.row()}
+                for column, policy in zip(extra_eval, policies[1:], strict=True):
+                    row[column] = evaluate(policy, eval_env, seeds_t).mean
                 now = time.perf_counter()
-                row = {
-                    "step": t,
-                    "episodes": episode,
-                    **result.row(),
-                    "train_return_mean": (
-                        float(np.mean(returns_since_eval)) if returns_since_eval else None
-                    ),
-                    "train_episodes": len(returns_since_eval),
-                    "steps_per_second": (t - last_step) / (now - last_t),
-                    "time_elapsed": now - t0,
-                }
+                row.update(
+                    {
+                        "train_return_mean": (
+                            float(np.mean(returns_since_eval)) if returns_since_eval else None
+                        ),
+                        "train_episodes": len(returns_since_eval),
+                        "steps_per_second": (t - last_step) / (now - last_t),
+                        "time_elapsed": now - t0,
+                    }
+                )
                 if phase_metrics:
                     stacked = jax.device_get(phase_metrics)
                     for name in algo.metric_names:
@@ -190,7 +219,7 @@ def train(cfg: TrainConfig) -> Path:
         logger.close()
         env.close()
         eval_env.close()
-    policy.save(run / "policy.safetensors")
+    policies[0].save(run / "policy.safetensors")
     return run
 
 

@@ -124,6 +124,14 @@ BAD = [
     (["train", "--alpha", "-1"], "--alpha", None),
     (["train", "--no-such-flag"], "--no-such-flag", None),
     (["eval", "/nonexistent/run"], "/nonexistent/run", None),
+    (["train", "--algo", "guided-sac", "--env", "Hopper-v4"], "info['state']", None),
+    (["train", "--algo", "guided-sac", "--guide-prob", "0.3"], "--schedule guide-prob", None),
+    (["train", "--algo", "sac", "--imitation", "kl"], "--imitation", "guided-sac"),
+    (["train", "--algo", "td3", "--tune-alpha"], "--tune-alpha", None),
+    (["train", "--algo", "guided-sac", "--imitation-weight", "-1"], "-1", None),
+    (["train", "--algo", "guided-sac", "--schedule", "sometimes"], "sometimes", None),
+    (["train", "--algo", "guided-sac", "--schedule", "guide-prob", "--guide-prob", "2"], "2", None),
+    (["train", "--algo", "asym-sac", "--policy-input", "state"], "--policy-input", None),
 ]
 
 

@@ -52,13 +52,21 @@ class Algorithm(Protocol):
 
     name: str
     policy_kind: str  # "gaussian" (SAC family) or "deterministic" (TD3)
+    actor_names: tuple[str, ...]  # acting policies; the first is the deployed control actor
     metric_names: tuple[str, ...]
+
+    @property
+    def actor_inputs(self) -> tuple[str, ...]:
+        """Input source of each acting policy (see :func:`select_input`)."""
+        ...
 
     def init(self, key: jax.Array, obs_dim: int, state_dim: int) -> Any: ...
 
     def update(self, state: Any, batches: Batch) -> tuple[Any, dict[str, jax.Array]]: ...
 
-    def actor_params(self, state: Any) -> Any: ...
+    def actor_params(self, state: Any) -> list[Any]:
+        """Parameters of each acting policy, in :attr:`actor_names` order."""
+        ...
 
 
 # --- losses, as small pure functions (tested on hand-computed fixtures) -------------

@@ -47,6 +47,7 @@ class SAC:
 
     name = "sac"
     policy_kind = "gaussian"
+    actor_names = ("control",)
     metric_names = ("critic_loss", "actor_loss", "alpha", "entropy", "q_mean")
 
     def __init__(
@@ -97,8 +98,12 @@ class SAC:
             step=jnp.zeros((), jnp.int32),
         )
 
-    def actor_params(self, state: SACState) -> Any:
-        return state.actor
+    @property
+    def actor_inputs(self) -> tuple[str, ...]:
+        return (self.actor_input,)
+
+    def actor_params(self, state: SACState) -> list[Any]:
+        return [state.actor]
 
     # --- pieces (pure; reused by guided SAC) -----------------------------------------
 
@@ -106,44 +111,51 @@ class SAC:
         mean, log_std = self.actor_net.apply(actor_params, x)
         return squashed_gaussian_sample(key, mean, log_std)
 
-    def critic_target(self, state: SACState, batch: Batch, key: jax.Array) -> jax.Array:
-        """The soft backup ``y`` for every transition of ``batch`` (stop-gradient)."""
+    def soft_target(self, actor, actor_input, alpha, critic_target, batch: Batch, key):
+        """The soft backup ``y`` with ``a' ~ actor(. | x')`` (stop-gradient)."""
         next_a, next_logp = self.sample_action(
-            state.actor, select_input(batch, self.actor_input, next_=True), key
+            actor, select_input(batch, actor_input, next_=True), key
         )
         next_q = self.critic_net.apply(
-            state.critic_target, select_input(batch, self.critic_input, next_=True), next_a
+            critic_target, select_input(batch, self.critic_input, next_=True), next_a
         )
-        y = soft_td_target(
-            batch.reward,
-            batch.terminated,
-            self.cfg.gamma,
-            next_q,
-            jnp.exp(state.log_alpha),
-            next_logp,
-        )
+        y = soft_td_target(batch.reward, batch.terminated, self.cfg.gamma, next_q, alpha, next_logp)
         return jax.lax.stop_gradient(y)
 
-    def critic_step(self, state: SACState, batch: Batch, y: jax.Array):
+    def critic_target(self, state: SACState, batch: Batch, key: jax.Array) -> jax.Array:
+        """The soft backup ``y`` for every transition of ``batch``."""
+        alpha = jnp.exp(state.log_alpha)
+        return self.soft_target(
+            state.actor, self.actor_input, alpha, state.critic_target, batch, key
+        )
+
+    def critic_step(self, critic, critic_opt, batch: Batch, y: jax.Array):
+        """One gradient step of the twin critics toward ``y``."""
         cx = select_input(batch, self.critic_input)
 
         def loss_fn(params):
             q = self.critic_net.apply(params, cx, batch.action)
             return critic_mse(q, y), q
 
-        (loss, q), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.critic)
-        critic, critic_opt = adam_step(self.critic_tx, state.critic, state.critic_opt, grads)
+        (loss, q), grads = jax.value_and_grad(loss_fn, has_aux=True)(critic)
+        critic, critic_opt = adam_step(self.critic_tx, critic, critic_opt, grads)
         return critic, critic_opt, loss, jnp.mean(q)
 
+    def actor_objective(self, params, critic, alpha, x, cx, key):
+        """``E[alpha log pi(a~|x) - min_i Q_i(cx, a~)]`` with ``a~`` reparameterised.
+
+        Returns the loss and ``(logp, q, mean, log_std)`` so that a caller can add terms
+        that read the same forward pass (guided SAC's imitation).
+        """
+        mean, log_std = self.actor_net.apply(params, x)
+        a, logp = squashed_gaussian_sample(key, mean, log_std)
+        q = self.critic_net.apply(critic, cx, a)
+        return sac_actor_loss(alpha, logp, q), (logp, q, mean, log_std)
+
     def actor_step(self, actor, actor_opt, critic, alpha, x, cx, key):
-        """One gradient step of ``E[alpha log pi - min Q]``; returns new params, loss, logp."""
-
-        def loss_fn(params):
-            a, logp = self.sample_action(params, x, key)
-            q = self.critic_net.apply(critic, cx, a)
-            return sac_actor_loss(alpha, logp, q), logp
-
-        (loss, logp), grads = jax.value_and_grad(loss_fn, has_aux=True)(actor)
+        """One gradient step of :meth:`actor_objective`; returns new params, loss, logp."""
+        grad_fn = jax.value_and_grad(self.actor_objective, has_aux=True)
+        (loss, (logp, *_)), grads = grad_fn(actor, critic, alpha, x, cx, key)
         actor, actor_opt = adam_step(self.actor_tx, actor, actor_opt, grads)
         return actor, actor_opt, loss, logp
 
@@ -158,7 +170,9 @@ class SAC:
     def _gradient_step(self, state: SACState, batch: Batch):
         key, k_target, k_actor = jax.random.split(state.key, 3)
         y = self.critic_target(state, batch, k_target)
-        critic, critic_opt, critic_loss, q_mean = self.critic_step(state, batch, y)
+        critic, critic_opt, critic_loss, q_mean = self.critic_step(
+            state.critic, state.critic_opt, batch, y
+        )
         alpha = jnp.exp(state.log_alpha)
         actor, actor_opt, actor_loss, logp = self.actor_step(
             state.actor,

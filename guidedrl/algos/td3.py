@@ -41,6 +41,7 @@ class TD3State(struct.PyTreeNode):
 class TD3:
     name = "td3"
     policy_kind = "deterministic"
+    actor_names = ("control",)
     metric_names = ("critic_loss", "actor_loss", "q_mean")
 
     def __init__(self, cfg: TrainConfig, act_dim: int):
@@ -70,8 +71,12 @@ class TD3:
             step=jnp.zeros((), jnp.int32),
         )
 
-    def actor_params(self, state: TD3State) -> Any:
-        return state.actor
+    @property
+    def actor_inputs(self) -> tuple[str, ...]:
+        return (self.input,)
+
+    def actor_params(self, state: TD3State) -> list[Any]:
+        return [state.actor]
 
     def critic_target(self, state: TD3State, batch: Batch, key: jax.Array) -> jax.Array:
         """``y`` with target-policy smoothing: ``a' = clip(mu'(s') + clip(eps), -1, 1)``."""

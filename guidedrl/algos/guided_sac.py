@@ -1,0 +1,217 @@
+"""Guided SAC: a guiding actor with privileged state teaches a control actor on histories.
+
+Two squashed-Gaussian actors share one twin-Q critic (``../shared/spec/guided-sac.md``):
+
+- the control actor ``pi_f(a | h_t)`` sees the history only and is the deployed policy;
+- the guide ``pi_g(a | h_t, s_t)`` also sees the privileged full state;
+- the critic ``Q_i(x, a)`` sees ``x = (h_t, s_t)`` by default (``--critic-input``).
+
+One gradient step: (1) soft backup with ``a' ~ pi_f(.|h')`` (or the guide's, with
+``--target-actor guide``); (2) critic MSE; (3) an SAC actor step for each actor on the new
+critic; (4) the control actor also minimises ``beta * D(pi_f, pi_g)`` with the guide
+detached (``--imitation``); (5) both temperatures toward ``-dim(A)``; (6) polyak. The SAC
+pieces (backup, critic step, actor objective, temperature loss) are :class:`SAC`'s.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from guidedrl.algos.base import Batch, adam_step, copy_tree, polyak, select_input
+from guidedrl.algos.base import temperature_loss as _temperature_loss
+from guidedrl.algos.sac import SAC
+from guidedrl.config import TrainConfig
+
+CRITIC_SOURCES = {"history+state": "observation+state", "history": "observation", "state": "state"}
+CONTROL_INPUT, GUIDE_INPUT = "observation", "observation+state"
+
+
+class GuidedSACState(struct.PyTreeNode):
+    control: Any
+    control_opt: Any
+    guide: Any
+    guide_opt: Any
+    critic: Any
+    critic_target: Any
+    critic_opt: Any
+    log_alpha: jax.Array  # (2,): [control, guide]; equal entries when shared
+    alpha_opt: Any
+    key: jax.Array
+    step: jax.Array
+
+
+def mse_imitation(mean_f, log_std_f, mean_g, log_std_g) -> jax.Array:
+    """Mean squared error of the two deterministic actions ``tanh(mean)`` (at most 4)."""
+    return jnp.mean((jnp.tanh(mean_f) - jnp.tanh(mean_g)) ** 2)
+
+
+def kl_imitation(mean_f, log_std_f, mean_g, log_std_g) -> jax.Array:
+    """Closed-form ``KL(N_f || N_g)`` of the pre-squash diagonal Gaussians, batch mean."""
+    var_f, var_g = jnp.exp(2 * log_std_f), jnp.exp(2 * log_std_g)
+    kl = log_std_g - log_std_f + (var_f + (mean_f - mean_g) ** 2) / (2 * var_g) - 0.5
+    return jnp.mean(jnp.sum(kl, axis=-1))
+
+
+IMITATION = {"mse": mse_imitation, "kl": kl_imitation}
+
+
+class GuidedSAC:
+    name = "guided-sac"
+    policy_kind = "gaussian"
+    actor_names = ("control", "guide")
+    actor_inputs = (CONTROL_INPUT, GUIDE_INPUT)
+    metric_names = (
+        "critic_loss",
+        "actor_loss",
+        "guide_actor_loss",
+        "imitation_loss",
+        "alpha",
+        "guide_alpha",
+        "entropy",
+        "guide_entropy",
+        "q_mean",
+    )
+
+    def __init__(self, cfg: TrainConfig, act_dim: int):
+        self.cfg = cfg
+        self.g = cfg.guided
+        self.act_dim = act_dim
+        self.sac = SAC(
+            cfg,
+            act_dim,
+            actor_input=CONTROL_INPUT,
+            critic_input=CRITIC_SOURCES[self.g.critic_input],
+        )
+        self.update = jax.jit(self._update, donate_argnums=0)
+
+    def init(self, key: jax.Array, obs_dim: int, state_dim: int) -> GuidedSACState:
+        k_f, k_g, k_c, key = jax.random.split(key, 4)
+        sac = self.sac
+        dims = {
+            "observation": obs_dim,
+            "state": state_dim,
+            "observation+state": obs_dim + state_dim,
+        }
+        a = jnp.zeros((1, self.act_dim))
+        control = sac.actor_net.init(k_f, jnp.zeros((1, obs_dim)))
+        guide = sac.actor_net.init(k_g, jnp.zeros((1, obs_dim + state_dim)))
+        critic = sac.critic_net.init(k_c, jnp.zeros((1, dims[sac.critic_input])), a)
+        log_alpha = jnp.full((2,), jnp.log(self.cfg.sac.alpha), jnp.float32)
+        return GuidedSACState(
+            control=control,
+            control_opt=sac.actor_tx.init(control),
+            guide=guide,
+            guide_opt=sac.actor_tx.init(guide),
+            critic=critic,
+            critic_target=copy_tree(critic),
+            critic_opt=sac.critic_tx.init(critic),
+            log_alpha=log_alpha,
+            alpha_opt=sac.alpha_tx.init(log_alpha),
+            key=key,
+            step=jnp.zeros((), jnp.int32),
+        )
+
+    def actor_params(self, state: GuidedSACState) -> list[Any]:
+        return [state.control, state.guide]
+
+    # --- pieces --------------------------------------------------------------------------
+
+    def critic_target(self, state: GuidedSACState, batch: Batch, key: jax.Array) -> jax.Array:
+        alpha = jnp.exp(state.log_alpha)
+        if self.g.target_actor == "control":
+            actor, source, a = state.control, CONTROL_INPUT, alpha[0]
+        else:
+            actor, source, a = state.guide, GUIDE_INPUT, alpha[1]
+        return self.sac.soft_target(actor, source, a, state.critic_target, batch, key)
+
+    def control_objective(self, params, critic, alpha, h, cx, guide_mean, guide_log_std, key):
+        """SAC actor loss of the control actor plus ``beta * D(pi_f, pi_g)`` (guide detached)."""
+        sac_loss, (logp, q, mean, log_std) = self.sac.actor_objective(
+            params, critic, alpha, h, cx, key
+        )
+        if self.g.imitation == "none":
+            return sac_loss, (logp, sac_loss, jnp.zeros(()))
+        imitation = IMITATION[self.g.imitation](
+            mean, log_std, jax.lax.stop_gradient(guide_mean), jax.lax.stop_gradient(guide_log_std)
+        )
+        beta = self.g.imitation_weight
+        if self.g.imitation_normalize:
+            # TD3+BC's scale: keep beta comparable to the Q term whatever the return scale.
+            beta = beta / jax.lax.stop_gradient(jnp.mean(jnp.abs(q)) + 1e-6)
+        return sac_loss + beta * imitation, (logp, sac_loss, imitation)
+
+    def temperature_loss(self, log_alpha, logp_f, logp_g):
+        te = self.sac.target_entropy
+        if self.g.alpha_mode == "shared":
+            return 0.5 * (
+                _temperature_loss(log_alpha[0], logp_f, te)
+                + _temperature_loss(log_alpha[0], logp_g, te)
+            )
+        return _temperature_loss(log_alpha[0], logp_f, te) + _temperature_loss(
+            log_alpha[1], logp_g, te
+        )
+
+    # --- the update ----------------------------------------------------------------------
+
+    def _gradient_step(self, state: GuidedSACState, batch: Batch):
+        sac = self.sac
+        key, k_target, k_f, k_g = jax.random.split(state.key, 4)
+        y = self.critic_target(state, batch, k_target)
+        critic, critic_opt, critic_loss, q_mean = sac.critic_step(
+            state.critic, state.critic_opt, batch, y
+        )
+        alpha = jnp.exp(state.log_alpha)
+        h = select_input(batch, CONTROL_INPUT)
+        hs = select_input(batch, GUIDE_INPUT)
+        cx = select_input(batch, sac.critic_input)
+
+        # The imitation target: the guide's distribution before this step's guide update.
+        guide_mean, guide_log_std = sac.actor_net.apply(state.guide, hs)
+        grad_fn = jax.value_and_grad(self.control_objective, has_aux=True)
+        (_, (logp_f, control_loss, imitation)), grads = grad_fn(
+            state.control, critic, alpha[0], h, cx, guide_mean, guide_log_std, k_f
+        )
+        control, control_opt = adam_step(sac.actor_tx, state.control, state.control_opt, grads)
+        guide, guide_opt, guide_loss, logp_g = sac.actor_step(
+            state.guide, state.guide_opt, critic, alpha[1], hs, cx, k_g
+        )
+
+        g_alpha = jax.grad(self.temperature_loss)(state.log_alpha, logp_f, logp_g)
+        log_alpha, alpha_opt = adam_step(sac.alpha_tx, state.log_alpha, state.alpha_opt, g_alpha)
+        if self.g.alpha_mode == "shared":
+            log_alpha = log_alpha.at[1].set(log_alpha[0])
+
+        state = state.replace(
+            control=control,
+            control_opt=control_opt,
+            guide=guide,
+            guide_opt=guide_opt,
+            critic=critic,
+            critic_opt=critic_opt,
+            critic_target=polyak(state.critic_target, critic, self.cfg.tau),
+            log_alpha=log_alpha,
+            alpha_opt=alpha_opt,
+            key=key,
+            step=state.step + 1,
+        )
+        metrics = {
+            "critic_loss": critic_loss,
+            "actor_loss": control_loss,
+            "guide_actor_loss": guide_loss,
+            "imitation_loss": imitation,
+            "alpha": alpha[0],
+            "guide_alpha": alpha[1],
+            "entropy": -jnp.mean(logp_f),
+            "guide_entropy": -jnp.mean(logp_g),
+            "q_mean": q_mean,
+        }
+        return state, metrics
+
+    def _update(self, state: GuidedSACState, batches: Batch):
+        state, metrics = jax.lax.scan(self._gradient_step, state, batches)
+        return state, jax.tree.map(partial(jnp.mean, axis=0), metrics)

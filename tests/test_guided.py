@@ -1,0 +1,230 @@
+"""Guided SAC: schedule, privileged-state isolation, imitation, temperatures, test phase."""
+
+import csv
+import dataclasses
+
+import gymnasium as gym
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from guidedrl.algos import Batch, make_algorithm
+from guidedrl.algos.base import select_input
+from guidedrl.config import GuidedSACConfig, SACConfig, TrainConfig
+from guidedrl.schedule import CONTROL, GUIDE, Schedule
+
+OBS, STATE, ACT = 6, 4, 2
+
+
+def cfg_for(**guided):
+    return TrainConfig(
+        algo="guided-sac",
+        env="guidedrl/POMDP-Hopper-v4",
+        hidden_sizes=(32, 32),
+        guided=GuidedSACConfig(**guided),
+    )
+
+
+def batch(rng, n=16, lead=(5,)):
+    f = lambda *s: rng.standard_normal(lead + (n,) + s).astype(np.float32)  # noqa: E731
+    return Batch(
+        obs=f(OBS),
+        action=np.tanh(f(ACT)),
+        reward=f(),
+        next_obs=f(OBS),
+        terminated=np.zeros(lead + (n,), np.float32),
+        state=f(STATE),
+        next_state=f(STATE),
+    )
+
+
+def sequence(schedule, lengths):
+    return [schedule.actor(ep, k) for ep, n in enumerate(lengths) for k in range(n)]
+
+
+def test_alternate_step_restarts_with_the_guide_every_episode():
+    s = Schedule("alternate-step", None, np.random.default_rng(0))
+    G, C = GUIDE, CONTROL
+    assert sequence(s, [3, 4, 2]) == [G, C, G, G, C, G, C, G, C]
+
+
+def test_alternate_episode_and_guide_prob():
+    s = Schedule("alternate-episode", None, np.random.default_rng(0))
+    assert sequence(s, [3, 4, 2]) == [GUIDE] * 3 + [CONTROL] * 4 + [GUIDE] * 2
+    assert set(sequence(Schedule("guide-prob", 0.0, np.random.default_rng(0)), [50])) == {CONTROL}
+    assert set(sequence(Schedule("guide-prob", 1.0, np.random.default_rng(0)), [50])) == {GUIDE}
+    a = sequence(Schedule("guide-prob", 0.3, np.random.default_rng(7)), [500, 500])
+    b = sequence(Schedule("guide-prob", 0.3, np.random.default_rng(7)), [500, 500])
+    assert a == b and 0.25 < np.mean(a) < 0.35
+
+
+def test_control_actor_never_reads_the_privileged_state():
+    algo = make_algorithm(cfg_for(), ACT)
+    st = algo.init(jax.random.key(0), OBS, STATE)
+    b = batch(np.random.default_rng(0), lead=())
+    perturbed = b._replace(state=b.state + 100.0)
+    net = algo.sac.actor_net
+    control = lambda bb: net.apply(st.control, select_input(bb, "observation"))  # noqa: E731
+    guide = lambda bb: net.apply(st.guide, select_input(bb, "observation+state"))  # noqa: E731
+    np.testing.assert_array_equal(control(b)[0], control(perturbed)[0])
+    assert not np.allclose(guide(b)[0], guide(perturbed)[0])
+    # The control action's gradient with respect to the state is exactly zero.
+    g = jax.grad(lambda s: control(b._replace(state=s))[0].sum())(jnp.asarray(b.state))
+    assert float(jnp.abs(g).max()) == 0.0
+
+
+def params_equal(a, b):
+    return all(jax.tree.leaves(jax.tree.map(np.array_equal, jax.device_get(a), jax.device_get(b))))
+
+
+@pytest.mark.parametrize("imitation", ["none", "mse"])
+def test_without_imitation_the_guide_does_not_move_the_control_actor(imitation):
+    algo = make_algorithm(cfg_for(imitation=imitation), ACT)
+    b = batch(np.random.default_rng(1), lead=(1,))
+
+    def control_after_update(guide_seed):
+        st = algo.init(jax.random.key(0), OBS, STATE)
+        other = algo.init(jax.random.key(guide_seed), OBS, STATE)
+        st = st.replace(guide=other.guide, guide_opt=other.guide_opt)
+        st, _ = algo.update(st, b)
+        return st.control
+
+    same = params_equal(control_after_update(1), control_after_update(2))
+    assert same == (imitation == "none")
+
+
+@pytest.mark.parametrize("imitation", ["mse", "kl"])
+def test_imitation_loss_decreases_on_a_fixed_batch(imitation):
+    cfg = dataclasses.replace(cfg_for(imitation=imitation, imitation_weight=10.0), critic_lr=1e-9)
+    algo = make_algorithm(cfg, ACT)
+    st = algo.init(jax.random.key(0), OBS, STATE)
+    b = batch(np.random.default_rng(2), lead=(10,))
+    losses = []
+    for _ in range(10):
+        st, m = algo.update(st, b)
+        losses.append(float(m["imitation_loss"]))
+    assert losses[-1] < 0.5 * losses[0], losses
+
+
+@pytest.mark.parametrize("mode", ["per-actor", "shared"])
+@pytest.mark.parametrize("target,direction", [(-50.0, -1), (50.0, 1)])
+def test_temperatures_move_toward_the_target_entropy(mode, target, direction):
+    cfg = dataclasses.replace(
+        cfg_for(alpha_mode=mode), sac=SACConfig(alpha_lr=0.01, target_entropy=target)
+    )
+    algo = make_algorithm(cfg, ACT)
+    st = algo.init(jax.random.key(0), OBS, STATE)
+    st, m = algo.update(st, batch(np.random.default_rng(3), lead=(20,)))
+    alpha = np.exp(np.asarray(st.log_alpha))
+    assert np.all(np.sign(alpha - 0.2) == direction), alpha
+    if mode == "shared":
+        assert alpha[0] == alpha[1]
+    else:
+        assert alpha[0] != alpha[1]
+
+
+def test_target_actor_flag_changes_the_backup():
+    b = batch(np.random.default_rng(4), lead=())
+    ys = []
+    for target in ("control", "guide"):
+        algo = make_algorithm(cfg_for(target_actor=target), ACT)
+        st = algo.init(jax.random.key(0), OBS, STATE)
+        ys.append(np.asarray(algo.critic_target(st, b, jax.random.key(1))))
+    assert not np.allclose(*ys)
+
+
+@pytest.mark.parametrize(
+    "critic_input,width", [("history+state", OBS + STATE), ("state", STATE), ("history", OBS)]
+)
+def test_critic_input_flag(critic_input, width):
+    algo = make_algorithm(cfg_for(critic_input=critic_input), ACT)
+    st = algo.init(jax.random.key(0), OBS, STATE)
+    assert st.critic["params"]["q"]["hidden_0"]["kernel"].shape == (2, width + ACT, 32)
+
+
+class NoPeekInfo(dict):
+    """An info dict that fails the test if anyone looks for the privileged state."""
+
+    def __getitem__(self, k):
+        if k == "state":
+            raise AssertionError("info['state'] was read at test time")
+        return super().__getitem__(k)
+
+    def __contains__(self, k):
+        if k == "state":
+            raise AssertionError("info['state'] was looked up at test time")
+        return super().__contains__(k)
+
+    get = None  # type: ignore[assignment]
+
+
+class NoPeek(gym.Wrapper):
+    def reset(self, **kw):
+        obs, info = self.env.reset(**kw)
+        return obs, NoPeekInfo(info)
+
+    def step(self, a):
+        obs, r, term, trunc, info = self.env.step(a)
+        return obs, r, term, trunc, NoPeekInfo(info)
+
+
+def test_guided_run_trains_and_deploys_the_control_actor_only(tmp_path):
+    from guidedrl.cli import main
+    from guidedrl.evaluation import evaluate
+    from guidedrl.policy import Policy
+    from guidedrl.train import train
+
+    cfg = TrainConfig(
+        algo="guided-sac",
+        env="guidedrl/POMDP-Hopper-v4",
+        steps=600,
+        start_steps=200,
+        update_after=200,
+        eval_every=300,
+        eval_episodes=2,
+        hidden_sizes=(32, 32),
+        out=str(tmp_path / "g"),
+        progress=False,
+        tensorboard=False,
+    )
+    run = train(cfg)
+    rows = list(csv.DictReader(open(run / "progress.csv")))
+    for col in (
+        "eval_return_mean",
+        "eval_guide_return_mean",
+        "actor_loss",
+        "guide_actor_loss",
+        "imitation_loss",
+        "alpha",
+        "guide_alpha",
+        "entropy",
+        "guide_entropy",
+    ):
+        assert rows[-1][col] != "", col
+    policy = Policy.load(run / "policy.safetensors")
+    assert policy.meta["actor"] == "control" and policy.input.source == "observation"
+    assert policy.input.history == 4 and policy.input.state_dim == 0
+    assert policy.params["hidden_0.kernel"].shape[0] == 4 * (11 + 3 + 1) + 11
+    env = NoPeek(gym.make("guidedrl/POMDP-Hopper-v4"))
+    assert np.isfinite(evaluate(policy, env, [1, 2]).mean)
+    gym.register(
+        "guidedrl-test/NoPeekHopper-v0",
+        entry_point=lambda: NoPeek(gym.make("guidedrl/POMDP-Hopper-v4")),
+        disable_env_checker=True,
+    )  # the checker itself iterates info
+    try:
+        assert (
+            main(["eval", str(run), "--episodes", "2", "--env", "guidedrl-test/NoPeekHopper-v0"])
+            == 0
+        )
+    finally:
+        del gym.registry["guidedrl-test/NoPeekHopper-v0"]
+
+
+def test_asym_sac_critic_sees_history_and_state(tmp_path):
+    algo = make_algorithm(TrainConfig(algo="asym-sac", hidden_sizes=(8,)), ACT)
+    st = algo.init(jax.random.key(0), OBS, STATE)
+    assert st.actor["params"]["hidden_0"]["kernel"].shape == (OBS, 8)
+    assert st.critic["params"]["q"]["hidden_0"]["kernel"].shape == (2, OBS + STATE + ACT, 8)
+    assert TrainConfig(algo="asym-sac").history == 4
