@@ -219,6 +219,11 @@ def train(cfg: TrainConfig) -> Path:
         logger.close()
         env.close()
         eval_env.close()
+    from guidedrl.checkpoint import save_agent
+
+    # The whole agent (every actor, critics, targets, optimisers) is a training artefact;
+    # only the control actor is deployed.
+    save_agent(run / "agent.safetensors", agent, {"algo": cfg.algo, "step": cfg.steps})
     policies[0].save(run / "policy.safetensors")
     return run
 

@@ -9,6 +9,6 @@ pip install -q --upgrade pip
 # otherwise pull a multi-GB CUDA build.
 pip install -q torch==2.13.0
 pip install -q -e ".[test]"
-ruff check guidedrl tests benchmarks
-ruff format --check guidedrl tests benchmarks
+ruff check guidedrl tests benchmarks scripts
+ruff format --check guidedrl tests benchmarks scripts
 python -m pytest -q -p no:cacheprovider

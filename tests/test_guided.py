@@ -228,3 +228,23 @@ def test_asym_sac_critic_sees_history_and_state(tmp_path):
     assert st.actor["params"]["hidden_0"]["kernel"].shape == (OBS, 8)
     assert st.critic["params"]["q"]["hidden_0"]["kernel"].shape == (2, OBS + STATE + ACT, 8)
     assert TrainConfig(algo="asym-sac").history == 4
+
+
+def test_agent_checkpoint_round_trip_holds_guide_and_critic(tmp_path):
+    from guidedrl.checkpoint import load_agent, save_agent
+    from guidedrl.errors import PolicyFileError
+
+    algo = make_algorithm(cfg_for(), ACT)
+    st = algo.init(jax.random.key(0), OBS, STATE)
+    st, _ = algo.update(st, batch(np.random.default_rng(0), lead=(2,)))
+    save_agent(tmp_path / "agent.safetensors", st, {"algo": "guided-sac"})
+    template = algo.init(jax.random.key(9), OBS, STATE)
+    back, meta = load_agent(tmp_path / "agent.safetensors", template)
+    assert meta == {"algo": "guided-sac"}
+    assert params_equal(back.guide, st.guide) and params_equal(back.critic_target, st.critic_target)
+    np.testing.assert_array_equal(jax.random.key_data(back.key), jax.random.key_data(st.key))
+    assert int(back.step) == 2
+    # A checkpoint of another shape (a smaller network) is refused by name and shape.
+    small = make_algorithm(dataclasses.replace(cfg_for(), hidden_sizes=(8,)), ACT)
+    with pytest.raises(PolicyFileError, match="expected"):
+        load_agent(tmp_path / "agent.safetensors", small.init(jax.random.key(0), OBS, STATE))
