@@ -5,7 +5,9 @@ batch 100, Adam 1e-3, [256, 256], gamma 0.99, tau 0.005, 1M buffer, 50 gradient 
 every 50 environment steps, learning from step 1,000) and is timed over the same window
 of environment steps after a warm-up that covers compilation and the first updates.
 Each contender runs in its own subprocess, one after the other, so none competes with
-another for the two cores. Prints env-steps/s and the ratios to SB3.
+another for the two cores. Prints env-steps/s and the ratios to SB3. Guided SAC (two
+actors, one critic on history + state, H = 4) runs on the POMDP version of the task and
+is compared with plain SB3 SAC.
 
     python benchmarks/throughput.py --env HalfCheetah-v4 --warmup 2000 --measure 5000
 """
@@ -85,6 +87,8 @@ def run_ours(algo: str, env_id: str, warmup: int, measure: int, threads: int) ->
     from guidedrl.config import TrainConfig
     from guidedrl.train import train
 
+    if algo == "guided-sac" and not env_id.startswith("guidedrl/"):
+        env_id = f"guidedrl/POMDP-{env_id}"  # same sizes, plus the privileged state
     with tempfile.TemporaryDirectory() as d:
         cfg = TrainConfig(
             algo=algo,
@@ -114,7 +118,7 @@ def main() -> None:
     p.add_argument("--env", default="HalfCheetah-v4")
     p.add_argument("--warmup", type=int, default=2000)
     p.add_argument("--measure", type=int, default=5000)
-    p.add_argument("--algos", nargs="+", default=["sac", "td3"])
+    p.add_argument("--algos", nargs="+", default=["sac", "td3", "guided-sac"])
     p.add_argument("--only", default=None, help=argparse.SUPPRESS)  # subprocess entry
     a = p.parse_args()
     if a.only:
@@ -130,6 +134,9 @@ def main() -> None:
 
     contenders = []
     for algo in a.algos:
+        if algo == "guided-sac":  # no SB3 twin: compared with plain SB3 SAC below
+            contenders.append(("guidedrl", algo, 1))
+            continue
         contenders += [("guidedrl", algo, 1), ("sb3", algo, 0)]
         if importlib.util.find_spec("sbx") is not None:
             contenders.append(("sbx", algo, 0))
@@ -159,9 +166,11 @@ def main() -> None:
     print(f"\n{a.env}, steps {a.warmup}..{a.warmup + a.measure}, same hyperparameters")
     for algo in a.algos:
         ours = results.get(("guidedrl", algo))
+        twin = "sac" if algo == "guided-sac" else algo
         for peer in ("sb3", "sbx"):
-            if ours and (peer, algo) in results:
-                print(f"{algo}: guidedrl / {peer} = {ours / results[(peer, algo)]:.2f}x")
+            if ours and (peer, twin) in results:
+                ratio = ours / results[(peer, twin)]
+                print(f"{algo}: guidedrl {algo} / {peer} {twin} = {ratio:.2f}x")
 
 
 if __name__ == "__main__":

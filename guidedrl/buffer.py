@@ -123,3 +123,39 @@ class ReplayBuffer:
             raise ValueError("cannot sample from an empty replay buffer")
         idx = rng.integers(0, self.size, size=(num_batches, batch_size))
         return self.gather(idx)
+
+    # --- checkpoints -------------------------------------------------------------------
+
+    FIELDS = (
+        "obs",
+        "next_obs",
+        "state",
+        "next_state",
+        "action",
+        "reward",
+        "terminated",
+        "episode_step",
+        "time",
+        "actor",
+    )
+
+    def state_dict(self) -> tuple[dict[str, np.ndarray], dict[str, int]]:
+        """The stored rows (only the filled part) and the ring counters."""
+        n = self.size
+        return (
+            {f: getattr(self, f)[:n] for f in self.FIELDS},
+            {"ptr": self.ptr, "size": self.size, "total": self.total},
+        )
+
+    def load_state_dict(self, arrays: dict[str, np.ndarray], counters: dict[str, int]) -> None:
+        n = int(counters["size"])
+        for f in self.FIELDS:
+            dst = getattr(self, f)
+            src = arrays[f]
+            if src.shape != (n, *dst.shape[1:]) or src.dtype != dst.dtype:
+                raise ValueError(
+                    f"buffer field {f}: {src.dtype}{list(src.shape)} does not fit "
+                    f"{dst.dtype}{[n, *dst.shape[1:]]}"
+                )
+            dst[:n] = src
+        self.ptr, self.size, self.total = int(counters["ptr"]), n, int(counters["total"])

@@ -139,6 +139,13 @@ def build_parser() -> argparse.ArgumentParser:
         description="Train one run; writes config.json, progress.csv, tb/ and "
         "policy.safetensors under --out.",
     )
+    p.add_argument(
+        "--resume",
+        metavar="RUN_DIR",
+        default=argparse.SUPPRESS,
+        help="continue RUN_DIR from its latest complete checkpoint (its "
+        "config.json gives every other setting)",
+    )
     add_config_flags(p, TrainConfig)
 
     p = sub.add_parser(
@@ -167,11 +174,22 @@ def _cmd_train(ns: argparse.Namespace) -> int:
     from guidedrl.config import TrainConfig
     from guidedrl.runtime import configure_threads
 
-    cfg = config_from_args(TrainConfig, ns)
-    configure_threads(cfg.threads)
-    from guidedrl.train import train
+    given = {k for k in vars(ns) if k not in ("command", "resume", "progress")}
+    if "resume" in ns:
+        if given:
+            flags = ", ".join(sorted(_flag(k.rpartition(".")[2]) for k in given))
+            raise GuidedRLError(
+                f"--resume takes its settings from the run's config.json; drop {flags}"
+            )
+        from guidedrl.train import resume
 
-    run = train(cfg)
+        run = resume(ns.resume)
+    else:
+        cfg = config_from_args(TrainConfig, ns)
+        configure_threads(cfg.threads)
+        from guidedrl.train import train
+
+        run = train(cfg)
     print(f"run written to {run}")
     return 0
 
@@ -226,8 +244,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     ns = parser.parse_args(argv)
     commands = {"train": _cmd_train, "eval": _cmd_eval, "plot": _cmd_plot}
+    from guidedrl.train import RunInterrupted
+
     try:
         return commands[ns.command](ns)
+    except RunInterrupted as e:
+        print(f"guidedrl {ns.command}: {e}", file=sys.stderr)
+        return e.exit_code
     except GuidedRLError as e:
         print(f"guidedrl {ns.command}: error: {e}", file=sys.stderr)
         return EXIT_USAGE

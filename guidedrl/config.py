@@ -212,6 +212,9 @@ class TrainConfig:
     eval_episodes: int = 10
     """Episodes per evaluation, on a separate, separately seeded environment."""
 
+    checkpoint_every: int = 50_000
+    """Write a resumable checkpoint (agent, buffer, RNG states) at the first episode end
+    after every this many steps, and at the end; 0 disables it."""
     threads: int = 1
     """XLA CPU threads; 1 makes runs bit-reproducible (set before JAX is imported)."""
     progress: bool = True
@@ -248,7 +251,7 @@ class TrainConfig:
                 raise ConfigError(
                     f"--{name.replace('_', '-')} must be a positive integer, got {value!r}"
                 )
-        for name in ("start_steps", "update_after"):
+        for name in ("start_steps", "update_after", "checkpoint_every"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 flag = "--" + name.replace("_", "-")
@@ -294,6 +297,16 @@ class TrainConfig:
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+    def fingerprint(self) -> str:
+        """Hash of everything that shapes the results (not where or how they are shown)."""
+        import hashlib
+        import json
+
+        d = self.to_dict()
+        for k in ("out", "overwrite", "progress", "tensorboard"):
+            d.pop(k)
+        return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import csv
 import math
+import os
+import shutil
 from pathlib import Path
 
 BASE_COLUMNS = (
@@ -24,20 +26,45 @@ TIMING_COLUMNS = ("steps_per_second", "time_elapsed")
 
 
 class ProgressLogger:
-    """Appends rows with a fixed header; every row is flushed when written."""
+    """Appends rows with a fixed header; every row is flushed and fsynced when written.
 
-    def __init__(self, run_dir: Path, metric_names: tuple[str, ...], tensorboard: bool):
+    ``resume_step``: continue an interrupted run. Rows after that step (written after the
+    checkpoint being resumed) are dropped, so the file continues without duplicated or
+    missing rows, and the TensorBoard events are rewritten from the kept rows.
+    """
+
+    def __init__(
+        self,
+        run_dir: Path,
+        metric_names: tuple[str, ...],
+        tensorboard: bool,
+        resume_step: int | None = None,
+    ):
         self.columns = BASE_COLUMNS + tuple(metric_names)
         self.path = run_dir / "progress.csv"
-        self._file = open(self.path, "w", newline="")  # noqa: SIM115
+        kept: list[dict[str, str]] = []
+        if resume_step is not None and self.path.is_file():
+            with open(self.path, newline="") as f:
+                kept = [r for r in csv.DictReader(f) if int(r["step"]) <= resume_step]
+        tmp = self.path.with_name(self.path.name + ".tmp")
+        with open(tmp, "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=self.columns)
+            writer.writeheader()
+            writer.writerows(kept)
+            f.flush()
+            os.fsync(f.fileno())
+        tmp.replace(self.path)
+        self.rows_written = len(kept)
+        self._file = open(self.path, "a", newline="")  # noqa: SIM115
         self._csv = csv.DictWriter(self._file, fieldnames=self.columns)
-        self._csv.writeheader()
-        self._file.flush()
         self._tb = None
         if tensorboard:
             from tensorboardX import SummaryWriter
 
+            shutil.rmtree(run_dir / "tb", ignore_errors=True)
             self._tb = SummaryWriter(str(run_dir / "tb"))
+            for r in kept:
+                self._log_tb({k: (float(v) if v != "" else None) for k, v in r.items()})
 
     def write(self, row: dict[str, float]) -> None:
         unknown = set(row) - set(self.columns)
@@ -45,12 +72,18 @@ class ProgressLogger:
             raise KeyError(f"unknown progress columns {sorted(unknown)}")
         self._csv.writerow({k: _fmt(row.get(k)) for k in self.columns})
         self._file.flush()
-        if self._tb is not None:
-            step = int(row["step"])
-            for k, v in row.items():
-                if k != "step" and v is not None and math.isfinite(float(v)):
-                    self._tb.add_scalar(k, float(v), step)
-            self._tb.flush()
+        os.fsync(self._file.fileno())
+        self.rows_written += 1
+        self._log_tb(row)
+
+    def _log_tb(self, row: dict) -> None:
+        if self._tb is None:
+            return
+        step = int(row["step"])
+        for k, v in row.items():
+            if k != "step" and v is not None and math.isfinite(float(v)):
+                self._tb.add_scalar(k, float(v), step)
+        self._tb.flush()
 
     def close(self) -> None:
         self._file.close()

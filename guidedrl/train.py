@@ -9,8 +9,11 @@ steps, log, and save the deployable policy at the end.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
+import signal
+import sys
 import time
 from pathlib import Path
 
@@ -68,17 +71,56 @@ def prepare_run_dir(cfg: TrainConfig) -> Path:
 
 
 def episode_seed(seed: int, episode: int) -> int:
-    """Reset seed of training episode ``episode``: a function of (seed, episode) only."""
+    """Reset seed of training episode ``episode``: a function of (seed, episode) only.
+
+    This is what makes checkpoints at episode boundaries exact without saving the
+    simulator: a resumed run resets its next episode exactly as the original did.
+    """
     return int(np.random.SeedSequence([seed, 0x7EA1, episode]).generate_state(1)[0])
 
 
-def train(cfg: TrainConfig) -> Path:
-    """Train one run described by ``cfg``; returns its run directory."""
+class RunInterrupted(GuidedRLError):
+    """SIGINT/SIGTERM: the run stopped at a safe point after writing a checkpoint."""
+
+    def __init__(self, signum: int, step: int, run_dir: Path):
+        self.signum, self.step, self.run_dir = signum, step, run_dir
+        name = signal.Signals(signum).name
+        super().__init__(
+            f"{name} at step {step}: checkpoint written; resume with "
+            f"guidedrl train --resume {run_dir}"
+        )
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + self.signum
+
+
+def _rng_state(rng: np.random.Generator) -> dict:
+    return rng.bit_generator.state
+
+
+def _set_rng_state(rng: np.random.Generator, state: dict) -> None:
+    rng.bit_generator.state = state
+
+
+def train(cfg: TrainConfig, *, resume: bool = False) -> Path:
+    """Train one run described by ``cfg``; returns its run directory.
+
+    ``resume=True`` continues the run in ``cfg.run_dir`` from its latest complete
+    checkpoint (see :func:`resume`); without one it starts over in the same directory.
+    """
     configure_threads(cfg.threads)
     import jax
 
     from guidedrl.algos import make_algorithm
     from guidedrl.buffer import ReplayBuffer
+    from guidedrl.checkpoint import (
+        latest_run_checkpoint,
+        load_agent,
+        read_buffer_arrays,
+        save_agent,
+        write_run_checkpoint,
+    )
     from guidedrl.evaluation import eval_seeds, evaluate, policy_input
     from guidedrl.history import HistorySpec, HistoryTracker
     from guidedrl.logger import ProgressLogger
@@ -86,7 +128,13 @@ def train(cfg: TrainConfig) -> Path:
     from guidedrl.schedule import Schedule
 
     env, eval_env = make_env(cfg), make_env(cfg)
-    run = prepare_run_dir(cfg)
+    run = Path(cfg.run_dir)
+    found = latest_run_checkpoint(run, log=_warn) if resume else None
+    if found is None:
+        if resume:
+            _warn(f"{run}: no complete checkpoint; starting the run over")
+            cfg = dataclasses.replace(cfg, overwrite=True)
+        run = prepare_run_dir(cfg)
 
     obs_dim = env.observation_space.shape[0]
     act_dim = env.action_space.shape[0]
@@ -97,6 +145,7 @@ def train(cfg: TrainConfig) -> Path:
     seeds = np.random.SeedSequence(cfg.seed).spawn(4)
     act_rng = np.random.default_rng(seeds[0])
     sample_rng = np.random.default_rng(seeds[1])
+    schedule_rng = np.random.default_rng(seeds[3])
     key = jax.random.key(int(seeds[2].generate_state(1)[0]))
 
     algo = make_algorithm(cfg, act_dim)
@@ -129,29 +178,89 @@ def train(cfg: TrainConfig) -> Path:
         )
     ]
     schedule = (
-        Schedule(cfg.guided.schedule, cfg.guided.guide_prob, np.random.default_rng(seeds[3]))
+        Schedule(cfg.guided.schedule, cfg.guided.guide_prob, schedule_rng)
         if len(policies) > 1
         else None
     )
     buffer = ReplayBuffer(min(cfg.buffer_size, cfg.steps), obs_dim, state_dim, act_dim, hist)
     tracker = HistoryTracker(hist)
-    # The first actor is the deployed control actor; the others are evaluated beside it.
-    extra_eval = tuple(f"eval_{name}_return_mean" for name in algo.actor_names[1:])
-    logger = ProgressLogger(run, extra_eval + algo.metric_names, cfg.tensorboard)
 
+    # Loop state: everything (beyond agent and buffer) a checkpoint must carry.
+    t0_step, episode = 0, 0
+    returns_since_eval: list[float] = []
+    phase_metrics: list[dict[str, float]] = []
+    elapsed_before = 0.0
+    if found is not None:
+        ckpt, manifest = found
+        if manifest["config_fingerprint"] != cfg.fingerprint():
+            raise GuidedRLError(
+                f"{ckpt} was written by a different configuration "
+                f"(fingerprint {manifest['config_fingerprint']} != "
+                f"{cfg.fingerprint()})"
+            )
+        agent, _ = load_agent(ckpt / "agent.safetensors", agent)
+        buffer.load_state_dict(read_buffer_arrays(ckpt), manifest["buffer"])
+        for rng, name in ((act_rng, "act"), (sample_rng, "sample"), (schedule_rng, "schedule")):
+            _set_rng_state(rng, manifest["rng"][name])
+        t0_step, episode = manifest["step"], manifest["episode"]
+        returns_since_eval = manifest["returns_since_eval"]
+        phase_metrics = manifest["phase_metrics"]
+        elapsed_before = manifest["time_elapsed"]
+        for policy, params in zip(policies, jax.device_get(algo.actor_params(agent)), strict=True):
+            policy.set_params(params)
+        obs, info = env.reset(seed=episode_seed(cfg.seed, episode))
+    extra_eval = tuple(f"eval_{name}_return_mean" for name in algo.actor_names[1:])
+    logger = ProgressLogger(
+        run,
+        extra_eval + algo.metric_names,
+        cfg.tensorboard,
+        resume_step=t0_step if found is not None else None,
+    )
+
+    def checkpoint(t: int) -> None:
+        arrays, counters = buffer.state_dict()
+        write_run_checkpoint(
+            run,
+            t,
+            agent,
+            arrays,
+            {
+                "config_fingerprint": cfg.fingerprint(),
+                "algo": cfg.algo,
+                "episode": episode,
+                "rng": {
+                    "act": _rng_state(act_rng),
+                    "sample": _rng_state(sample_rng),
+                    "schedule": _rng_state(schedule_rng),
+                },
+                "returns_since_eval": returns_since_eval,
+                "phase_metrics": phase_metrics,
+                "buffer": counters,
+                "progress_rows": logger.rows_written,
+                "time_elapsed": elapsed_before + time.perf_counter() - t_start,
+            },
+        )
+
+    stop: list[int] = []  # the signal that asked us to stop, if any
+    previous_handlers = _install_stop_handlers(stop)
     bar = None
     if cfg.progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=cfg.steps, unit="step", dynamic_ncols=True, mininterval=1.0)
+        bar = tqdm(
+            total=cfg.steps, initial=t0_step, unit="step", dynamic_ncols=True, mininterval=1.0
+        )
 
-    episode, ep_step, ep_return = 0, 0, 0.0
-    returns_since_eval: list[float] = []
-    phase_metrics: list = []
-    t0 = last_t = time.perf_counter()
-    last_step = 0
+    ep_step, ep_return = 0, 0.0
+    next_checkpoint = (
+        (t0_step // cfg.checkpoint_every + 1) * cfg.checkpoint_every
+        if (cfg.checkpoint_every)
+        else None
+    )
+    t_start = last_t = time.perf_counter()
+    last_step = t0_step
     try:
-        for t in range(1, cfg.steps + 1):
+        for t in range(t0_step + 1, cfg.steps + 1):
             who = schedule.actor(episode, ep_step) if schedule is not None else 0
             state = np.asarray(info["state"], np.float32)
             if t <= cfg.start_steps:
@@ -163,7 +272,8 @@ def train(cfg: TrainConfig) -> Path:
             buffer.add(obs, state, a, reward, terminated, next_obs, info["state"], ep_step, who)
             tracker.push(obs, a)
             obs, ep_step, ep_return = next_obs, ep_step + 1, ep_return + float(reward)
-            if terminated or truncated:
+            episode_ended = terminated or truncated
+            if episode_ended:
                 returns_since_eval.append(ep_return)
                 episode += 1
                 obs, info = env.reset(seed=episode_seed(cfg.seed, episode))
@@ -173,11 +283,12 @@ def train(cfg: TrainConfig) -> Path:
             if t >= cfg.update_after and t % cfg.update_every == 0:
                 batches = buffer.sample(sample_rng, cfg.batch_size, cfg.update_every)
                 agent, metrics = algo.update(agent, batches)
+                params = jax.device_get(algo.actor_params(agent))
+                metrics = {k: float(v) for k, v in jax.device_get(metrics).items()}
+                _check_update(metrics, params, algo, t)
                 phase_metrics.append(metrics)
-                for policy, params in zip(
-                    policies, jax.device_get(algo.actor_params(agent)), strict=True
-                ):
-                    policy.set_params(params)
+                for policy, p in zip(policies, params, strict=True):
+                    policy.set_params(p)
 
             if t % cfg.eval_every == 0 or t == cfg.steps:
                 seeds_t = eval_seeds(cfg.seed, t, cfg.eval_episodes)
@@ -193,14 +304,12 @@ def train(cfg: TrainConfig) -> Path:
                         ),
                         "train_episodes": len(returns_since_eval),
                         "steps_per_second": (t - last_step) / (now - last_t),
-                        "time_elapsed": now - t0,
+                        "time_elapsed": elapsed_before + now - t_start,
                     }
                 )
-                if phase_metrics:
-                    stacked = jax.device_get(phase_metrics)
-                    for name in algo.metric_names:
-                        vals = np.array([m[name] for m in stacked], np.float64)
-                        row[name] = float(np.nanmean(vals)) if np.isfinite(vals).any() else None
+                for name in algo.metric_names:
+                    vals = np.array([m[name] for m in phase_metrics], np.float64)
+                    row[name] = float(np.nanmean(vals)) if np.isfinite(vals).any() else None
                 _check_finite(row, t)
                 logger.write(row)
                 returns_since_eval, phase_metrics = [], []
@@ -211,21 +320,93 @@ def train(cfg: TrainConfig) -> Path:
                         sps=f"{row['steps_per_second']:.0f}",
                         refresh=False,
                     )
+            # Checkpoints (and stops on a signal) happen only at episode boundaries, where
+            # the next reset is a function of (seed, episode): resuming is then exact.
+            if episode_ended and t < cfg.steps:
+                if stop:
+                    checkpoint(t)
+                    raise RunInterrupted(stop[0], t, run)
+                if next_checkpoint is not None and t >= next_checkpoint:
+                    checkpoint(t)
+                    next_checkpoint = (t // cfg.checkpoint_every + 1) * cfg.checkpoint_every
             if bar is not None and t % 100 == 0:
                 bar.update(100)
+        if cfg.checkpoint_every:
+            checkpoint(cfg.steps)
+        # The whole agent (every actor, critics, targets, optimisers) is a training
+        # artefact; only the control actor is deployed.
+        save_agent(run / "agent.safetensors", agent, {"algo": cfg.algo, "step": cfg.steps})
+        policies[0].save(run / "policy.safetensors")
     finally:
+        _restore_handlers(previous_handlers)
         if bar is not None:
             bar.close()
         logger.close()
         env.close()
         eval_env.close()
-    from guidedrl.checkpoint import save_agent
-
-    # The whole agent (every actor, critics, targets, optimisers) is a training artefact;
-    # only the control actor is deployed.
-    save_agent(run / "agent.safetensors", agent, {"algo": cfg.algo, "step": cfg.steps})
-    policies[0].save(run / "policy.safetensors")
     return run
+
+
+def resume(run_dir: str | Path) -> Path:
+    """Continue the run in ``run_dir`` from its latest complete checkpoint."""
+    run = Path(run_dir)
+    cfg_path = run / "config.json"
+    if not cfg_path.is_file():
+        raise GuidedRLError(f"{run} is not a run directory (no config.json)")
+    try:
+        data = json.loads(cfg_path.read_text())
+    except json.JSONDecodeError as e:
+        raise GuidedRLError(f"{cfg_path} is not valid JSON ({e})") from None
+    data.pop("guidedrl_version", None)
+    cfg = TrainConfig.from_dict({**data, "out": str(run)})
+    if (run / "policy.safetensors").is_file():
+        raise GuidedRLError(f"{run} has already finished ({cfg.steps} steps); nothing to resume")
+    return train(cfg, resume=True)
+
+
+def _warn(message: str) -> None:
+    print(f"guidedrl: {message}", file=sys.stderr)
+
+
+def _install_stop_handlers(stop: list[int]):
+    """SIGINT/SIGTERM ask the loop to stop at the next safe point; a second one aborts."""
+
+    def handler(signum, frame):
+        if stop:
+            raise KeyboardInterrupt
+        stop.append(signum)
+        _warn(f"{signal.Signals(signum).name} received: stopping at the next episode end")
+
+    previous = {}
+    try:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, handler)
+    except ValueError:  # not the main thread: leave signals to the caller
+        pass
+    return previous
+
+
+def _restore_handlers(previous) -> None:
+    for sig, h in previous.items():
+        signal.signal(sig, h)
+
+
+def _check_update(metrics: dict[str, float], params, algo, step: int) -> None:
+    """Stop on a NaN/inf loss or actor parameter, naming it; the last checkpoint stays."""
+    for name, v in metrics.items():
+        if np.isinf(v) or (np.isnan(v) and name not in getattr(algo, "sparse_metrics", ())):
+            raise GuidedRLError(
+                f"{name} became {v} at step {step}; stopping the run "
+                "(the last good checkpoint is kept)"
+            )
+    import jax
+
+    for actor, p in zip(algo.actor_names, params, strict=True):
+        if not all(np.isfinite(x).all() for x in jax.tree.leaves(p)):
+            raise GuidedRLError(
+                f"the {actor} actor's parameters became non-finite at step {step}; "
+                "stopping the run (the last good checkpoint is kept)"
+            )
 
 
 def _check_finite(row: dict, step: int) -> None:

@@ -42,6 +42,7 @@ class TD3:
     name = "td3"
     policy_kind = "deterministic"
     actor_names = ("control",)
+    sparse_metrics = ("actor_loss",)  # NaN in a phase without a delayed actor step
     metric_names = ("critic_loss", "actor_loss", "q_mean")
 
     def __init__(self, cfg: TrainConfig, act_dim: int):

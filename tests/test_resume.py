@@ -1,0 +1,167 @@
+"""Never lose a run: SIGKILL at any moment + --resume == the uninterrupted run."""
+
+import csv
+import os
+import pickle
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from guidedrl.logger import TIMING_COLUMNS
+
+ARGS = [
+    "train",
+    "--env",
+    "Pendulum-v1",
+    "--steps",
+    "2000",
+    "--checkpoint-every",
+    "400",
+    "--eval-every",
+    "500",
+    "--eval-episodes",
+    "2",
+    "--start-steps",
+    "300",
+    "--update-after",
+    "300",
+    "--hidden-sizes",
+    "32",
+    "32",
+    "--no-progress",
+    "--seed",
+    "4",
+]
+
+
+def cli(*args, **kw):
+    return subprocess.run(
+        [sys.executable, "-m", "guidedrl", *args], capture_output=True, text=True, timeout=600, **kw
+    )
+
+
+def start(out: Path) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "guidedrl", *ARGS, "--out", str(out)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+
+
+def checkpoints(out: Path) -> list[Path]:
+    root = out / "checkpoints"
+    if not root.is_dir():
+        return []
+    return sorted(p for p in root.iterdir() if (p / "manifest.json").is_file())
+
+
+def wait_for(pred, proc, timeout=300):
+    t0 = time.time()
+    while not pred():
+        assert proc.poll() is None, "run finished before the kill point"
+        assert time.time() - t0 < timeout
+        time.sleep(0.05)
+
+
+def rows(out: Path):
+    with open(out / "progress.csv", newline="") as f:
+        return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in csv.DictReader(f)]
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ref") / "run"
+    r = cli(*ARGS, "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    return rows(out)
+
+
+@pytest.mark.parametrize("kill_point", ["first-checkpoint", "second-checkpoint", "random"])
+def test_sigkill_then_resume_reproduces_progress(tmp_path, reference, kill_point):
+    out = tmp_path / "run"
+    proc = start(out)
+    if kill_point == "first-checkpoint":
+        wait_for(lambda: len(checkpoints(out)) >= 1, proc)
+    elif kill_point == "second-checkpoint":
+        wait_for(lambda: len(checkpoints(out)) >= 2, proc)
+    else:
+        wait_for(lambda: len(checkpoints(out)) >= 1, proc)
+        time.sleep(random.Random(0).uniform(0.2, 1.5))
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert not (out / "policy.safetensors").exists()
+    r = cli("train", "--resume", str(out), "--no-progress")
+    assert r.returncode == 0, r.stderr
+    assert rows(out) == reference
+
+
+def test_checkpoint_killed_mid_write_or_truncated_falls_back(tmp_path, reference):
+    out = tmp_path / "run"
+    proc = start(out)
+    wait_for(lambda: len(checkpoints(out)) >= 2, proc)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    older, newest = checkpoints(out)[-2:]
+    # The newest is truncated at a random byte: it must be refused, the older one used.
+    buf = newest / "buffer.safetensors"
+    data = buf.read_bytes()
+    buf.write_bytes(data[: random.Random(1).randrange(1, len(data))])
+    # A checkpoint whose write was interrupted before its manifest: ignored too.
+    (out / "checkpoints" / "step-9999999999").mkdir()
+    (out / "checkpoints" / "step-9999999999" / "agent.safetensors").write_bytes(b"\0" * 10)
+    r = cli("train", "--resume", str(out), "--no-progress")
+    assert r.returncode == 0, r.stderr
+    assert "truncated or modified" in r.stderr
+    assert rows(out) == reference
+
+
+@pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_sigint_sigterm_checkpoint_and_exit(tmp_path, reference, sig, code):
+    out = tmp_path / "run"
+    proc = start(out)
+    wait_for(lambda: len(checkpoints(out)) >= 1, proc)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == code, err
+    last = err.decode().strip().splitlines()[-1]
+    assert "checkpoint written" in last and f"guidedrl train --resume {out}" in last
+    r = cli("train", "--resume", str(out), "--no-progress")
+    assert r.returncode == 0, r.stderr
+    assert rows(out) == reference
+
+
+def test_resume_refuses_finished_and_foreign_runs(tmp_path):
+    r = cli("train", "--resume", str(tmp_path))
+    assert r.returncode == 2 and "no config.json" in r.stderr
+    r = cli("train", "--resume", str(tmp_path), "--steps", "10")
+    assert r.returncode == 2 and "drop --steps" in r.stderr
+
+
+def test_pickle_disguised_as_checkpoint_is_not_executed(tmp_path):
+    import jax
+
+    from guidedrl.algos import make_algorithm
+    from guidedrl.checkpoint import check_run_checkpoint, load_agent
+    from guidedrl.config import TrainConfig
+    from guidedrl.errors import PolicyFileError
+
+    marker = tmp_path / "side-effect"
+
+    class Payload:
+        def __reduce__(self):
+            return (os.system, (f"touch {marker}",))
+
+    evil = tmp_path / "agent.safetensors"
+    evil.write_bytes(pickle.dumps(Payload()))
+    algo = make_algorithm(TrainConfig(env="Pendulum-v1", hidden_sizes=(8,)), 1)
+    with pytest.raises(PolicyFileError, match="not a valid safetensors"):
+        load_agent(evil, algo.init(jax.random.key(0), 3, 3))
+    (tmp_path / "manifest.json").write_text('{"format": "guidedrl-run-checkpoint"}')
+    with pytest.raises(PolicyFileError):
+        check_run_checkpoint(tmp_path)
+    assert not marker.exists()
