@@ -139,23 +139,30 @@ class ReplayBuffer:
         "actor",
     )
 
-    def state_dict(self) -> tuple[dict[str, np.ndarray], dict[str, int]]:
-        """The stored rows (only the filled part) and the ring counters."""
-        n = self.size
-        return (
-            {f: getattr(self, f)[:n] for f in self.FIELDS},
-            {"ptr": self.ptr, "size": self.size, "total": self.total},
-        )
+    def rows(self, start: int, stop: int) -> dict[str, np.ndarray]:
+        """Copies of the rows with global step indices ``[start, stop)`` (still stored)."""
+        if not (max(0, self.total - self.capacity) <= start <= stop <= self.total):
+            raise ValueError(
+                f"rows [{start}, {stop}) are not in the buffer "
+                f"(it holds [{max(0, self.total - self.capacity)}, {self.total}))"
+            )
+        slots = np.arange(start, stop) % self.capacity
+        return {f: getattr(self, f)[slots] for f in self.FIELDS}
 
-    def load_state_dict(self, arrays: dict[str, np.ndarray], counters: dict[str, int]) -> None:
-        n = int(counters["size"])
+    def restore_rows(self, start: int, arrays: dict[str, np.ndarray]) -> None:
+        """Write rows saved by :meth:`rows` back to their slots (checkpoint restore)."""
+        n = len(arrays["time"])
+        slots = np.arange(start, start + n) % self.capacity
         for f in self.FIELDS:
-            dst = getattr(self, f)
-            src = arrays[f]
-            if src.shape != (n, *dst.shape[1:]) or src.dtype != dst.dtype:
+            dst, src = getattr(self, f), arrays[f]
+            if src.shape[1:] != dst.shape[1:] or src.dtype != dst.dtype or len(src) != n:
                 raise ValueError(
                     f"buffer field {f}: {src.dtype}{list(src.shape)} does not fit "
-                    f"{dst.dtype}{[n, *dst.shape[1:]]}"
+                    f"{dst.dtype}{list(dst.shape[1:])}"
                 )
-            dst[:n] = src
-        self.ptr, self.size, self.total = int(counters["ptr"]), n, int(counters["total"])
+            dst[slots] = src
+
+    def set_counters(self, total: int) -> None:
+        self.total = int(total)
+        self.size = min(self.total, self.capacity)
+        self.ptr = self.total % self.capacity

@@ -125,43 +125,73 @@ def _fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
+def _write_safetensors(path: Path, tensors: dict[str, np.ndarray], metadata: dict) -> dict:
+    """Atomic write (tmp + fsync + rename); returns the file's size and SHA-256."""
+    from safetensors.numpy import save_file
+
+    tmp = path.with_name(path.name + ".tmp")
+    save_file({k: np.array(v, order="C") for k, v in tensors.items()}, str(tmp), metadata=metadata)
+    with open(tmp, "rb") as f:
+        os.fsync(f.fileno())
+    tmp.replace(path)
+    return {"bytes": path.stat().st_size, "sha256": _sha256(path)}
+
+
 def write_run_checkpoint(
-    run_dir: Path, step: int, agent: Any, buffer_arrays: dict, manifest: dict[str, Any]
+    run_dir: Path, step: int, agent: Any, buffer: Any, manifest: dict[str, Any]
 ) -> Path:
     """Write ``checkpoints/step-<step>/``: data files first (fsynced), the manifest last.
 
-    A checkpoint counts only once its ``manifest.json`` exists and every file matches the
-    size and SHA-256 it records, so a kill at any moment leaves the previous one in force.
+    The replay buffer is stored incrementally: each checkpoint writes only the rows added
+    since the previous one, as an immutable chunk under ``checkpoints/buffer/``, and its
+    manifest lists the chunks that cover what the ring still holds. A checkpoint counts
+    only once its ``manifest.json`` exists and every file it names matches the size and
+    SHA-256 recorded there, so a kill at any moment leaves the previous one in force.
     """
-    from safetensors.numpy import save_file
+    import shutil
 
     root = run_dir / "checkpoints"
+    chunk_dir = root / "buffer"
+    chunk_dir.mkdir(parents=True, exist_ok=True)
     ckpt = root / f"step-{step:010d}"
     if ckpt.exists():
-        import shutil
-
         shutil.rmtree(ckpt)
-    ckpt.mkdir(parents=True)
-    save_agent(ckpt / "agent.safetensors", agent, {"step": step})
-    tmp = ckpt / "buffer.safetensors.tmp"
-    save_file(
-        {k: np.ascontiguousarray(v) for k, v in buffer_arrays.items()},
-        str(tmp),
-        metadata={"format": "guidedrl-buffer"},
-    )
-    with open(tmp, "rb") as f:
-        os.fsync(f.fileno())
-    tmp.replace(ckpt / "buffer.safetensors")
-    files = {}
-    for name in ("agent.safetensors", "buffer.safetensors"):
-        p = ckpt / name
-        files[name] = {"bytes": p.stat().st_size, "sha256": _sha256(p)}
+    ckpt.mkdir()
+    files = {
+        "agent.safetensors": _write_safetensors(
+            ckpt / "agent.safetensors",
+            _agent_tensors(agent),
+            {
+                "format": CHECKPOINT_FORMAT,
+                "format_version": str(CHECKPOINT_VERSION),
+                "jax_version": jax.__version__,
+                "meta": json.dumps({"step": step}),
+            },
+        )
+    }
+
+    oldest = max(0, buffer.total - buffer.capacity)
+    previous = _newest_manifest(root)
+    chunks = []
+    if previous is not None:
+        chunks = [c for c in previous["buffer_chunks"] if c["stop"] > oldest]
+    start = chunks[-1]["stop"] if chunks else oldest
+    if chunks and chunks[0]["start"] < oldest:  # its head was overwritten: keep the tail only
+        chunks[0] = {**chunks[0], "skip": oldest - chunks[0]["start"]}
+    if buffer.total > start:
+        name = f"rows-{start:012d}-{buffer.total:012d}.safetensors"
+        info = _write_safetensors(
+            chunk_dir / name, buffer.rows(start, buffer.total), {"format": "guidedrl-buffer-chunk"}
+        )
+        chunks.append({"file": name, "start": start, "stop": buffer.total, **info})
     full = {
         "format": RUN_CHECKPOINT_FORMAT,
         "format_version": RUN_CHECKPOINT_VERSION,
         "jax_version": jax.__version__,
         "step": step,
         "files": files,
+        "buffer_total": buffer.total,
+        "buffer_chunks": chunks,
         **manifest,
     }
     tmp = ckpt / "manifest.json.tmp"
@@ -172,12 +202,47 @@ def write_run_checkpoint(
     tmp.replace(ckpt / "manifest.json")
     _fsync_dir(ckpt)
     _fsync_dir(root)
-    complete = sorted(p for p in root.iterdir() if (p / "manifest.json").is_file())
-    for old in complete[:-KEEP]:
-        import shutil
-
-        shutil.rmtree(old, ignore_errors=True)
+    _prune(root)
     return ckpt
+
+
+def _newest_manifest(root: Path) -> dict[str, Any] | None:
+    """The newest manifest, unverified: this process wrote it (or resumed from it)."""
+    for p in sorted(root.glob("step-*"), reverse=True):
+        if (p / "manifest.json").is_file():
+            return json.loads((p / "manifest.json").read_text())
+    return None
+
+
+def discard_checkpoints_after(run_dir: Path, step: int) -> None:
+    """Remove checkpoints newer than the one a run resumed from (they failed to verify)."""
+    import shutil
+
+    for p in (run_dir / "checkpoints").glob("step-*"):
+        if int(p.name.removeprefix("step-")) > step:
+            shutil.rmtree(p, ignore_errors=True)
+
+
+def _prune(root: Path) -> None:
+    """Keep the newest :data:`KEEP` complete checkpoints and the chunks they use."""
+    import shutil
+
+    steps = sorted(p for p in root.iterdir() if p.name.startswith("step-"))
+    complete = [p for p in steps if (p / "manifest.json").is_file()]
+    keep = complete[-KEEP:]
+    for p in steps:
+        if p not in keep and (p in complete or p < keep[0]):
+            shutil.rmtree(p, ignore_errors=True)
+    used = set()
+    for p in keep:
+        used |= {c["file"] for c in json.loads((p / "manifest.json").read_text())["buffer_chunks"]}
+    for f in (root / "buffer").iterdir():
+        if f.name not in used and not f.name.endswith(".tmp"):
+            f.unlink()
+
+
+def _agent_tensors(agent: Any) -> dict[str, np.ndarray]:
+    return flatten_agent(agent)
 
 
 def check_run_checkpoint(ckpt: Path) -> dict[str, Any]:
@@ -193,8 +258,9 @@ def check_run_checkpoint(ckpt: Path) -> dict[str, Any]:
             f"{ckpt}: checkpoint format version "
             f"{manifest.get('format_version')!r}, expected {RUN_CHECKPOINT_VERSION}"
         )
-    for name, info in manifest.get("files", {}).items():
-        p = ckpt / name
+    named = [(ckpt / n, i) for n, i in manifest.get("files", {}).items()]
+    named += [(ckpt.parent / "buffer" / c["file"], c) for c in manifest.get("buffer_chunks", [])]
+    for p, info in named:
         if not p.is_file() or p.stat().st_size != info["bytes"] or _sha256(p) != info["sha256"]:
             raise PolicyFileError(f"{p} is truncated or modified (size/SHA-256 mismatch)")
     return manifest
@@ -216,7 +282,12 @@ def latest_run_checkpoint(run_dir: Path, log=None) -> tuple[Path, dict[str, Any]
     return None
 
 
-def read_buffer_arrays(ckpt: Path) -> dict[str, np.ndarray]:
+def restore_buffer(ckpt: Path, manifest: dict[str, Any], buffer: Any) -> None:
+    """Refill ``buffer`` from the chunks a (checked) checkpoint names."""
     from safetensors.numpy import load_file
 
-    return load_file(str(ckpt / "buffer.safetensors"))
+    for c in manifest["buffer_chunks"]:
+        arrays = load_file(str(ckpt.parent / "buffer" / c["file"]))
+        skip = c.get("skip", 0)
+        buffer.restore_rows(c["start"] + skip, {k: v[skip:] for k, v in arrays.items()})
+    buffer.set_counters(manifest["buffer_total"])

@@ -167,6 +167,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("run_dirs", metavar="RUN_DIR", nargs="+")
     p.add_argument("--out", default="curves.png", help="output PNG (default: curves.png)")
+
+    from guidedrl import driving_cli
+
+    driving_cli.add_parsers(sub)
     return parser
 
 
@@ -244,6 +248,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     ns = parser.parse_args(argv)
     commands = {"train": _cmd_train, "eval": _cmd_eval, "plot": _cmd_plot}
+    if hasattr(ns, "func"):
+        commands[ns.command] = ns.func
     from guidedrl.train import RunInterrupted
 
     try:

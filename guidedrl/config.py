@@ -21,6 +21,8 @@ from guidedrl.errors import ConfigError
 ALGOS = ("sac", "td3", "guided-sac", "asym-sac")
 # Algorithms whose training reads the privileged state info["state"].
 PRIVILEGED_ALGOS = ("guided-sac", "asym-sac")
+# Discounts fixed by a task's spec (pedestrian-crossing.md: gamma = 0.98).
+TASK_GAMMA = {"guidedrl/PedestrianCrossing-v0": 0.98, "guidedrl/PedestrianCrossing-PO-v0": 0.98}
 # Nested config sections that each algorithm reads (the CLI rejects flags of others).
 SECTIONS = {
     "sac": ("sac",),
@@ -184,8 +186,8 @@ class TrainConfig:
     policy_input: Literal["observation", "state"] = "observation"
     """What the actor and critic see: the (history of) observations, or the full state."""
 
-    gamma: float = 0.99
-    """Discount factor."""
+    gamma: float | None = None
+    """Discount factor; default 0.99, and 0.98 for the pedestrian-crossing task (its spec)."""
     tau: float = 0.005
     """Polyak rate of the target networks: targ <- (1 - tau) targ + tau net."""
     actor_lr: float = 1e-3
@@ -265,6 +267,8 @@ class TrainConfig:
                 f"--history {self.history} needs --policy-input observation "
                 "(the full state is Markov; it needs no history)"
             )
+        if self.gamma is None:
+            object.__setattr__(self, "gamma", TASK_GAMMA.get(self.env, 0.99))
         _unit_interval("gamma", self.gamma)
         _unit_interval("tau", self.tau, open_low=True)
         _positive("actor_lr", self.actor_lr)

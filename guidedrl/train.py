@@ -115,9 +115,10 @@ def train(cfg: TrainConfig, *, resume: bool = False) -> Path:
     from guidedrl.algos import make_algorithm
     from guidedrl.buffer import ReplayBuffer
     from guidedrl.checkpoint import (
+        discard_checkpoints_after,
         latest_run_checkpoint,
         load_agent,
-        read_buffer_arrays,
+        restore_buffer,
         save_agent,
         write_run_checkpoint,
     )
@@ -199,7 +200,8 @@ def train(cfg: TrainConfig, *, resume: bool = False) -> Path:
                 f"{cfg.fingerprint()})"
             )
         agent, _ = load_agent(ckpt / "agent.safetensors", agent)
-        buffer.load_state_dict(read_buffer_arrays(ckpt), manifest["buffer"])
+        restore_buffer(ckpt, manifest, buffer)
+        discard_checkpoints_after(run, manifest["step"])  # bad ones newer than this
         for rng, name in ((act_rng, "act"), (sample_rng, "sample"), (schedule_rng, "schedule")):
             _set_rng_state(rng, manifest["rng"][name])
         t0_step, episode = manifest["step"], manifest["episode"]
@@ -218,12 +220,11 @@ def train(cfg: TrainConfig, *, resume: bool = False) -> Path:
     )
 
     def checkpoint(t: int) -> None:
-        arrays, counters = buffer.state_dict()
         write_run_checkpoint(
             run,
             t,
             agent,
-            arrays,
+            buffer,
             {
                 "config_fingerprint": cfg.fingerprint(),
                 "algo": cfg.algo,
@@ -235,7 +236,6 @@ def train(cfg: TrainConfig, *, resume: bool = False) -> Path:
                 },
                 "returns_since_eval": returns_since_eval,
                 "phase_metrics": phase_metrics,
-                "buffer": counters,
                 "progress_rows": logger.rows_written,
                 "time_elapsed": elapsed_before + time.perf_counter() - t_start,
             },

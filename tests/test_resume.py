@@ -20,6 +20,8 @@ ARGS = [
     "Pendulum-v1",
     "--steps",
     "2000",
+    "--buffer-size",  # smaller than the run: the ring wraps between checkpoints
+    "700",
     "--checkpoint-every",
     "400",
     "--eval-every",

@@ -1,8 +1,11 @@
-"""Environments: the POMDP MuJoCo tasks and the wrappers they are built from.
+"""Environments: the POMDP MuJoCo tasks, the wrappers they are built from, and the
+occluded pedestrian-crossing driving task (:mod:`guidedrl.envs.driving`).
 
-Importing :mod:`guidedrl` registers every id in :data:`POMDP_IDS`.
+Importing :mod:`guidedrl` registers every id in :data:`POMDP_IDS` and
+:data:`~guidedrl.envs.driving.DRIVING_IDS`.
 """
 
+from guidedrl.envs.driving.register import DRIVING_IDS, register_driving_tasks
 from guidedrl.envs.pomdp import LAYOUTS, POMDP_IDS, make_pomdp, mask_dims, register_pomdp_tasks
 from guidedrl.envs.wrappers import (
     HistoryObservation,
@@ -13,8 +16,10 @@ from guidedrl.envs.wrappers import (
 )
 
 register_pomdp_tasks()
+register_driving_tasks()
 
 __all__ = [
+    "DRIVING_IDS",
     "LAYOUTS",
     "POMDP_IDS",
     "HistoryObservation",

@@ -31,6 +31,12 @@ def _check_finite_action(action: Any) -> None:
         raise ValueError(f"action contains NaN or infinity: {a.tolist()}")
 
 
+def _check_finite_observation(obs: Any) -> None:
+    o = np.asarray(obs)
+    if o.dtype.kind in "fc" and not np.all(np.isfinite(o)):
+        raise ValueError(f"observation contains NaN or infinity: {o.tolist()}")
+
+
 class PrivilegedState(gym.Wrapper):
     """Report the full observation as ``info["state"]`` on every ``reset`` and ``step``.
 
@@ -43,6 +49,7 @@ class PrivilegedState(gym.Wrapper):
 
     def reset(self, **kwargs: Any):
         obs, info = self.env.reset(**kwargs)
+        _check_finite_observation(obs)
         info = dict(info)
         info["state"] = np.array(obs, dtype=np.float32, copy=True)
         return obs, info
@@ -50,6 +57,8 @@ class PrivilegedState(gym.Wrapper):
     def step(self, action: Any):
         _check_finite_action(action)
         obs, reward, terminated, truncated, info = self.env.step(action)
+        # A simulator that blew up must not feed NaN into the buffer as data.
+        _check_finite_observation(obs)
         info = dict(info)
         info["state"] = np.array(obs, dtype=np.float32, copy=True)
         return obs, reward, terminated, truncated, info

@@ -1,0 +1,152 @@
+"""``guidedrl eval-driving`` and ``guidedrl drive-video``: the driving task's test phase.
+
+``POLICY`` is a run directory (its deployed control actor, acting on observations and
+its own history only) or a built-in reference controller: ``constant-speed`` (never
+brakes) or ``ttc-brake`` (brakes at the limit when the visible pedestrian's
+time-to-collision falls under 2 s).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from guidedrl.errors import GuidedRLError
+
+BUILTIN = ("constant-speed", "ttc-brake")
+
+
+class HistoryActor:
+    """A saved guidedrl policy as an ``obs -> action`` callable with a ``reset()``."""
+
+    def __init__(self, policy):
+        from guidedrl.history import HistoryTracker
+
+        if policy.input.source != "observation":
+            raise GuidedRLError(
+                f"the policy reads {policy.input.source}; the driving test "
+                "phase gives observations only"
+            )
+        self.policy = policy
+        self.tracker = HistoryTracker(policy.input.history_spec)
+
+    def reset(self) -> None:
+        self.tracker.reset()
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        a = self.policy.act(self.tracker.input(obs))
+        self.tracker.push(obs, a)
+        return self.policy.to_env(a)
+
+
+def load_driving_policy(spec: str) -> tuple[str, Any]:
+    """``(name, callable)`` for a built-in name or a run directory."""
+    from guidedrl.envs.driving import constant_speed, ttc_brake
+
+    if spec == "constant-speed":
+        return spec, constant_speed
+    if spec == "ttc-brake":
+        return spec, ttc_brake()
+    run = Path(spec)
+    if not run.is_dir():
+        raise GuidedRLError(
+            f"--policy {spec!r} is neither a run directory nor one of {', '.join(BUILTIN)}"
+        )
+    from guidedrl.policy import Policy
+
+    policy = Policy.load(run / "policy.safetensors")
+    env = policy.meta.get("env", "")
+    if "PedestrianCrossing" not in env:
+        raise GuidedRLError(f"{run} was trained on {env!r}, not the pedestrian-crossing task")
+    if policy.input.obs_dim != 10:
+        raise GuidedRLError(f"{run}: policy observes {policy.input.obs_dim} values, the task 10")
+    return f"{policy.meta.get('algo', 'policy')} ({run.name})", HistoryActor(policy)
+
+
+def _positive(name: str, value: int) -> None:
+    if value <= 0:
+        raise GuidedRLError(f"{name} must be a positive integer, got {value}")
+
+
+def cmd_eval_driving(ns: argparse.Namespace) -> int:
+    from guidedrl.envs.driving import (
+        evaluate_driving,
+        fixed_scenarios,
+        summary_markdown,
+        write_summary_csv,
+        write_summary_markdown,
+    )
+    from guidedrl.envs.driving.evaluation import write_episodes_csv
+
+    _positive("--scenarios", ns.scenarios)
+    name, policy = load_driving_policy(ns.policy)
+    scenarios = fixed_scenarios(ns.scenarios, ns.seed)
+    episodes, summary = evaluate_driving(policy, scenarios, ns.observability, seed=ns.seed)
+    out = Path(ns.out) if ns.out else Path("driving-eval") / Path(ns.policy).name
+    out.mkdir(parents=True, exist_ok=True)
+    table = {f"{name}, {ns.observability}": summary}
+    write_summary_csv(table, out / "summary.csv")
+    write_summary_markdown(table, out / "summary.md")
+    write_episodes_csv(episodes, out / "episodes.csv")
+    print(summary_markdown(table))
+    print(f"{ns.scenarios} scenarios (seed {ns.seed}); written to {out}/summary.csv, summary.md")
+    return 0
+
+
+def cmd_drive_video(ns: argparse.Namespace) -> int:
+    import gymnasium as gym
+
+    from guidedrl.envs.driving import fixed_scenarios, record_gif
+
+    if not 0 <= ns.scenario < 1000:
+        raise GuidedRLError(f"--scenario must be in [0, 1000), got {ns.scenario}")
+    if not ns.out.endswith(".gif"):
+        raise GuidedRLError(f"--out must name a .gif file, got {ns.out!r}")
+    _, policy = load_driving_policy(ns.policy)
+    env_id = {
+        "full": "guidedrl/PedestrianCrossing-v0",
+        "partial": "guidedrl/PedestrianCrossing-PO-v0",
+    }[ns.observability]
+    env = gym.make(env_id, render_mode="rgb_array", disable_env_checker=True)
+    options = fixed_scenarios(1000, ns.seed)[ns.scenario]
+    n = record_gif(
+        env, ns.out, policy=policy, seed=ns.seed * 1000 + ns.scenario, options=dict(options)
+    )
+    print(f"{n} frames written to {ns.out}")
+    return 0
+
+
+def add_parsers(sub) -> None:
+    p = sub.add_parser(
+        "eval-driving",
+        help="evaluate a policy on the 1,000 fixed driving scenarios",
+        description=__doc__.splitlines()[0],
+    )
+    p.add_argument("--policy", required=True, help="run directory, constant-speed or ttc-brake")
+    p.add_argument("--scenarios", type=int, default=1000, help="scenarios (default: 1000)")
+    p.add_argument("--seed", type=int, default=0, help="scenario seed (default: 0)")
+    p.add_argument(
+        "--observability",
+        choices=("full", "partial"),
+        default="partial",
+        help="fully or partially observable task (default: partial)",
+    )
+    p.add_argument(
+        "--out", default=None, help="directory for summary.csv/.md (default: driving-eval/<policy>)"
+    )
+    p.set_defaults(func=cmd_eval_driving)
+
+    p = sub.add_parser(
+        "drive-video",
+        help="record one driving episode as a GIF",
+        description="Record one of the fixed scenarios as a top-down GIF.",
+    )
+    p.add_argument("--policy", required=True, help="run directory, constant-speed or ttc-brake")
+    p.add_argument("--out", required=True, help="output .gif file")
+    p.add_argument("--scenario", type=int, default=0, help="index of the fixed scenario")
+    p.add_argument("--seed", type=int, default=0, help="scenario seed (default: 0)")
+    p.add_argument("--observability", choices=("full", "partial"), default="partial")
+    p.set_defaults(func=cmd_drive_video)

@@ -1,0 +1,80 @@
+"""The driving test phase from the CLI: eval-driving and drive-video, built-ins and runs."""
+
+import csv
+import subprocess
+import sys
+
+import pytest
+
+from guidedrl.cli import main
+
+
+def test_eval_driving_builtin_writes_csv_and_markdown(tmp_path, capsys):
+    out = tmp_path / "ttc"
+    assert (
+        main(["eval-driving", "--policy", "ttc-brake", "--scenarios", "60", "--out", str(out)]) == 0
+    )
+    rows = list(csv.DictReader(open(out / "summary.csv")))
+    assert len(rows) == 1 and float(rows[0]["crash_pct"]) < 20
+    assert "crash %" in (out / "summary.md").read_text()
+    assert len(list(csv.DictReader(open(out / "episodes.csv")))) == 60
+    assert "ttc-brake" in capsys.readouterr().out
+
+
+def test_trained_run_evaluates_and_records_a_gif(tmp_path):
+    from guidedrl.config import TrainConfig
+    from guidedrl.train import train
+
+    run = train(
+        TrainConfig(
+            algo="guided-sac",
+            env="guidedrl/PedestrianCrossing-PO-v0",
+            steps=400,
+            start_steps=200,
+            update_after=200,
+            eval_every=400,
+            eval_episodes=1,
+            hidden_sizes=(16,),
+            out=str(tmp_path / "run"),
+            progress=False,
+            tensorboard=False,
+            checkpoint_every=0,
+        )
+    )
+    assert (
+        main(
+            [
+                "eval-driving",
+                "--policy",
+                str(run),
+                "--scenarios",
+                "20",
+                "--out",
+                str(tmp_path / "ev"),
+            ]
+        )
+        == 0
+    )
+    gif = tmp_path / "ep.gif"
+    assert main(["drive-video", "--policy", str(run), "--out", str(gif), "--scenario", "5"]) == 0
+    assert gif.read_bytes()[:6] in (b"GIF87a", b"GIF89a")
+
+
+@pytest.mark.parametrize(
+    "args,named",
+    [
+        (["eval-driving", "--policy", "brake-maybe"], "brake-maybe"),
+        (["eval-driving", "--policy", "ttc-brake", "--scenarios", "0"], "--scenarios"),
+        (["drive-video", "--policy", "ttc-brake", "--out", "x.mp4"], "x.mp4"),
+        (
+            ["drive-video", "--policy", "ttc-brake", "--out", "x.gif", "--scenario", "1000"],
+            "--scenario",
+        ),
+    ],
+)
+def test_bad_driving_cli_input(args, named):
+    r = subprocess.run(
+        [sys.executable, "-m", "guidedrl", *args], capture_output=True, text=True, timeout=120
+    )
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and named in r.stderr
