@@ -106,48 +106,6 @@ def test_train_eval_plot_smoke(tmp_path, algo):
     assert r.returncode == 0 and (tmp_path / "c.png").stat().st_size > 1000
 
 
-BAD = [
-    (["train", "--env", "Hoper-v4"], "Hoper-v4", "did you mean Hopper-v4"),
-    (["train", "--algo", "ppo"], "ppo", None),
-    (["train", "--actor-lr", "-0.001"], "-0.001", None),
-    (["train", "--critic-lr", "0"], "--critic-lr", None),
-    (["train", "--batch-size", "0"], "--batch-size", None),
-    (["train", "--batch-size", "-5"], "-5", None),
-    (["train", "--steps", "0"], "--steps", None),
-    (["train", "--steps", "-100"], "-100", None),
-    (["train", "--history", "-1"], "--history", None),
-    (["train", "--steps", "ten"], "ten", None),
-    (["train", "--gamma", "1.5"], "1.5", None),
-    (["train", "--tau", "nan"], "nan", None),
-    (["train", "--hidden-sizes", "0"], "--hidden-sizes", None),
-    (["train", "--policy-delay", "0"], "--policy-delay", None),
-    (["train", "--alpha", "-1"], "--alpha", None),
-    (["train", "--no-such-flag"], "--no-such-flag", None),
-    (["eval", "/nonexistent/run"], "/nonexistent/run", None),
-    (["train", "--algo", "guided-sac", "--env", "Hopper-v4"], "info['state']", None),
-    (["train", "--algo", "guided-sac", "--guide-prob", "0.3"], "--schedule guide-prob", None),
-    (["train", "--algo", "sac", "--imitation", "kl"], "--imitation", "guided-sac"),
-    (["train", "--algo", "td3", "--tune-alpha"], "--tune-alpha", None),
-    (["train", "--algo", "guided-sac", "--imitation-weight", "-1"], "-1", None),
-    (["train", "--algo", "guided-sac", "--schedule", "sometimes"], "sometimes", None),
-    (["train", "--algo", "guided-sac", "--schedule", "guide-prob", "--guide-prob", "2"], "2", None),
-    (["train", "--algo", "asym-sac", "--policy-input", "state"], "--policy-input", None),
-]
-
-
-@pytest.mark.parametrize("args,named,hint", BAD, ids=[" ".join(b[0]) for b in BAD])
-def test_bad_input_one_line_nonzero_no_traceback(args, named, hint, tmp_path):
-    r = cli(*args, "--out", str(tmp_path / "x")) if args[0] == "train" else cli(*args)
-    assert r.returncode != 0
-    err = r.stderr.strip()
-    assert "Traceback" not in err
-    assert len(err.splitlines()) == 1, err
-    assert named in err
-    if hint:
-        assert hint in err
-    assert not (tmp_path / "x").exists()  # no run directory left behind
-
-
 def test_existing_run_needs_overwrite(tmp_path, capsys):
     run = tmp_path / "run"
     args = [

@@ -1,0 +1,279 @@
+"""Bad input, everywhere: one line naming the bad value, a non-zero exit, no traceback,
+and nothing half-written. CLI cases run in-process through ``guidedrl.cli.main`` (what
+the console script calls); a few also run as real subprocesses."""
+
+import io
+import json
+import subprocess
+import sys
+from contextlib import redirect_stderr, redirect_stdout
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import guidedrl  # noqa: F401
+from guidedrl.cli import main
+
+
+def run_cli(args):
+    err, out = io.StringIO(), io.StringIO()
+    with redirect_stderr(err), redirect_stdout(out):
+        try:
+            code = main(args)
+        except SystemExit as e:  # argparse's own errors
+            code = e.code
+    return code, err.getvalue().strip()
+
+
+CLI = [
+    (["train", "--env", "Hoper-v4"], "did you mean Hopper-v4"),
+    (["train", "--env", "guidedrl/POMDP-Hoper-v4"], "guidedrl/POMDP-Hopper-v4"),
+    (["train", "--algo", "ppo"], "ppo"),
+    (["train", "--actor-lr", "-0.001"], "-0.001"),
+    (["train", "--critic-lr", "0"], "--critic-lr"),
+    (["train", "--alpha-lr", "-1"], "--alpha-lr"),
+    (["train", "--batch-size", "0"], "--batch-size"),
+    (["train", "--batch-size", "-5"], "-5"),
+    (["train", "--batch-size", "2000000"], "--buffer-size"),
+    (["train", "--steps", "0"], "--steps"),
+    (["train", "--steps", "-100"], "-100"),
+    (["train", "--steps", "ten"], "ten"),
+    (["train", "--history", "-1"], "--history"),
+    (["train", "--gamma", "1.5"], "1.5"),
+    (["train", "--tau", "nan"], "nan"),
+    (["train", "--tau", "0"], "--tau"),
+    (["train", "--hidden-sizes", "0"], "--hidden-sizes"),
+    (["train", "--policy-delay", "0"], "--policy-delay"),
+    (["train", "--alpha", "-1"], "--alpha"),
+    (["train", "--eval-every", "0"], "--eval-every"),
+    (["train", "--eval-episodes", "-2"], "-2"),
+    (["train", "--checkpoint-every", "-1"], "--checkpoint-every"),
+    (["train", "--seed", "-3"], "-3"),
+    (["train", "--no-such-flag"], "--no-such-flag"),
+    (["train", "--policy-input", "state", "--history", "4"], "--history 4"),
+    (["train", "--algo", "guided-sac", "--env", "Hopper-v4"], "info['state']"),
+    (["train", "--algo", "guided-sac", "--guide-prob", "0.3"], "--schedule guide-prob"),
+    (["train", "--algo", "sac", "--imitation", "kl"], "guided-sac"),
+    (["train", "--algo", "td3", "--tune-alpha"], "--tune-alpha"),
+    (["train", "--algo", "sac", "--policy-delay", "3"], "--policy-delay"),
+    (["train", "--algo", "guided-sac", "--imitation-weight", "-1"], "-1"),
+    (["train", "--algo", "guided-sac", "--schedule", "sometimes"], "sometimes"),
+    (["train", "--algo", "guided-sac", "--schedule", "guide-prob", "--guide-prob", "2"], "2"),
+    (["train", "--algo", "asym-sac", "--policy-input", "state"], "--policy-input"),
+    (["eval", "/nonexistent/run"], "/nonexistent/run"),
+    (["eval", ".", "--episodes", "0"], "--episodes"),
+    (["train", "--resume", "/nonexistent/run"], "/nonexistent/run"),
+    (["plot", "/nonexistent/run"], "/nonexistent/run"),
+    (["eval-driving", "--policy", "brake-maybe"], "brake-maybe"),
+]
+
+
+@pytest.mark.parametrize("args,named", CLI, ids=[" ".join(a) for a, _ in CLI])
+def test_cli_rejects_with_one_line(args, named, tmp_path):
+    out = tmp_path / "x"
+    if args[0] == "train" and "--resume" not in args:
+        args = [*args, "--out", str(out)]
+    code, err = run_cli(args)
+    assert code == 2, err
+    assert "Traceback" not in err
+    assert len(err.splitlines()) == 1, err
+    assert named in err
+    assert not out.exists()  # no run directory left behind
+
+
+@pytest.mark.parametrize("args,named", [CLI[0], CLI[25], CLI[34]])
+def test_console_entry_point_exits_non_zero(args, named, tmp_path):
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "guidedrl",
+            *args,
+            *(["--out", str(tmp_path / "x")] if args[0] == "train" else []),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and named in r.stderr
+
+
+ENV = [
+    ("guidedrl/PedestrianCrossing-v0", {"ego_speedkmh": 30.0}, "ego_speedkmh"),
+    ("guidedrl/PedestrianCrossing-v0", {"ego_speed_kmh": 500.0}, "ego_speed_kmh"),
+    ("guidedrl/PedestrianCrossing-v0", {"spawn_side": "middle"}, "spawn_side"),
+    ("guidedrl/PedestrianCrossing-v0", {"spawn_index": 7}, "spawn_index"),
+    (
+        "guidedrl/PedestrianCrossing-PO-v0",
+        {"pedestrian_behaviour": "dance"},
+        "pedestrian_behaviour",
+    ),
+    ("guidedrl/PedestrianCrossing-PO-v0", {"pedestrian_speed_mps": -1.0}, "pedestrian_speed_mps"),
+    ("guidedrl/PedestrianCrossing-PO-v0", {"distance_m": float("nan")}, "distance_m"),
+]
+
+
+@pytest.mark.parametrize("env_id,options,named", ENV)
+def test_env_options_rejected_naming_the_key(env_id, options, named):
+    env = gym.make(env_id)
+    with pytest.raises(ValueError, match=named):
+        env.reset(seed=0, options=options)
+
+
+@pytest.mark.parametrize(
+    "env_id,action",
+    [
+        ("guidedrl/POMDP-Hopper-v4", [np.nan, 0.0, 0.0]),
+        ("guidedrl/POMDP-Swimmer-v5", [np.inf, 0.0]),
+        ("guidedrl/PedestrianCrossing-v0", [0.0, np.nan]),
+    ],
+)
+def test_nan_actions_rejected(env_id, action):
+    env = gym.make(env_id, disable_env_checker=True)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="(?i)nan|inf"):
+        env.step(np.array(action, np.float32))
+
+
+def test_env_kwargs_rejected():
+    with pytest.raises(ValueError, match="vel"):
+        gym.make("guidedrl/POMDP-Hopper-v4", mask="vel")
+    with pytest.raises(ValueError, match="2.0"):
+        gym.make("guidedrl/POMDP-Hopper-v4", obs_dropout=2.0)
+    with pytest.raises(ValueError, match="r_crashh"):
+        gym.make("guidedrl/PedestrianCrossing-v0", r_crashh=-1.0)
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory):
+    from guidedrl.config import TrainConfig
+    from guidedrl.train import train
+
+    return train(
+        TrainConfig(
+            env="Pendulum-v1",
+            steps=300,
+            start_steps=100,
+            update_after=100,
+            eval_every=300,
+            eval_episodes=1,
+            hidden_sizes=(8,),
+            out=str(tmp_path_factory.mktemp("r") / "run"),
+            progress=False,
+            tensorboard=False,
+        )
+    )
+
+
+def corrupt_policy(run, how):
+    p = run / "policy.safetensors"
+    data = p.read_bytes()
+    if how == "truncated":
+        p.write_bytes(data[: len(data) // 3])
+    elif how == "pickle":
+        import pickle
+
+        p.write_bytes(pickle.dumps({"weights": [1, 2, 3]}))
+    elif how == "foreign":
+        from safetensors.numpy import save_file
+
+        save_file({"w": np.zeros(2, np.float32)}, str(p), metadata={"format": "other"})
+    elif how == "version":
+        from safetensors import safe_open
+        from safetensors.numpy import load_file, save_file
+
+        with safe_open(str(p), "numpy") as f:
+            meta = dict(f.metadata())
+        save_file(load_file(str(p)), str(p), metadata={**meta, "format_version": "99"})
+    elif how == "shapes":
+        from safetensors import safe_open
+        from safetensors.numpy import load_file, save_file
+
+        with safe_open(str(p), "numpy") as f:
+            meta = dict(f.metadata())
+        t = load_file(str(p))
+        t["hidden_0.kernel"] = np.zeros((5, 8), np.float32)
+        save_file(t, str(p), metadata=meta)
+
+
+@pytest.mark.parametrize(
+    "how,named",
+    [
+        ("truncated", "policy.safetensors"),
+        ("pickle", "not a valid safetensors"),
+        ("foreign", "not a guidedrl policy"),
+        ("version", "version '99'"),
+        ("shapes", "hidden_0"),
+    ],
+)
+def test_bad_policy_files_refused(finished_run, tmp_path, how, named):
+    import shutil
+
+    run = tmp_path / "copy"
+    shutil.copytree(finished_run, run)
+    corrupt_policy(run, how)
+    code, err = run_cli(["eval", str(run), "--episodes", "1"])
+    assert code == 2 and len(err.splitlines()) == 1 and named in err, err
+
+
+@pytest.mark.parametrize(
+    "content,named",
+    [
+        ("{not json", "not valid JSON"),
+        ('{"algo": "sac", "lr": 1}', "lr"),
+        ('{"algo": "sac", "steps": -5}', "--steps"),
+    ],
+)
+def test_bad_run_config_on_resume(tmp_path, content, named):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text(content)
+    code, err = run_cli(["train", "--resume", str(run)])
+    assert code == 2 and len(err.splitlines()) == 1 and named in err, err
+
+
+def test_nan_loss_stops_the_run_naming_it(tmp_path, monkeypatch):
+    """A NaN in a loss stops the run with its name and step; the last checkpoint stays."""
+    import guidedrl.algos as algos
+    from guidedrl.config import TrainConfig
+    from guidedrl.errors import GuidedRLError
+    from guidedrl.train import train
+
+    real = algos.make_algorithm
+
+    def poisoned(cfg, act_dim):
+        algo = real(cfg, act_dim)
+        update, calls = algo.update, []
+
+        def bad_update(state, batches):
+            calls.append(1)
+            state, m = update(state, batches)
+            if len(calls) >= 8:
+                m = {**m, "critic_loss": m["critic_loss"] * np.nan}
+            return state, m
+
+        algo.update = bad_update
+        return algo
+
+    monkeypatch.setattr(algos, "make_algorithm", poisoned)
+    cfg = TrainConfig(
+        env="Pendulum-v1",
+        steps=2000,
+        start_steps=100,
+        update_after=100,
+        update_every=50,
+        eval_every=1000,
+        eval_episodes=1,
+        hidden_sizes=(8,),
+        checkpoint_every=200,
+        out=str(tmp_path / "run"),
+        progress=False,
+        tensorboard=False,
+    )
+    with pytest.raises(GuidedRLError, match=r"critic_loss became nan at step 450"):
+        train(cfg)
+    manifests = sorted((tmp_path / "run" / "checkpoints").glob("step-*/manifest.json"))
+    assert manifests and json.loads(manifests[-1].read_text())["step"] == 400
+    assert not (tmp_path / "run" / "policy.safetensors").exists()
