@@ -115,6 +115,14 @@ def adam_step(tx: optax.GradientTransformation, params, opt_state, grads):
     return optax.apply_updates(params, updates), opt_state
 
 
+def scan_gradient_steps(gradient_step, state, batches: Batch):
+    """Run ``gradient_step`` over the leading ``G`` axis of ``batches`` in one ``lax.scan``;
+    the metrics are averaged over the G steps (NaN entries, such as TD3's actor loss on
+    critic-only steps, are skipped)."""
+    state, metrics = jax.lax.scan(gradient_step, state, batches)
+    return state, jax.tree.map(lambda m: jnp.nanmean(m, axis=0), metrics)
+
+
 def copy_tree(tree):
     """A real copy, so target parameters never alias (or get donated with) the online ones."""
     return jax.tree.map(jnp.array, tree)

@@ -15,14 +15,20 @@ pieces (backup, critic step, actor objective, temperature loss) are :class:`SAC`
 
 from __future__ import annotations
 
-from functools import partial
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 from flax import struct
 
-from guidedrl.algos.base import Batch, adam_step, copy_tree, polyak, select_input
+from guidedrl.algos.base import (
+    Batch,
+    adam_step,
+    copy_tree,
+    polyak,
+    scan_gradient_steps,
+    select_input,
+)
 from guidedrl.algos.base import temperature_loss as _temperature_loss
 from guidedrl.algos.sac import SAC
 from guidedrl.config import TrainConfig
@@ -213,5 +219,4 @@ class GuidedSAC:
         return state, metrics
 
     def _update(self, state: GuidedSACState, batches: Batch):
-        state, metrics = jax.lax.scan(self._gradient_step, state, batches)
-        return state, jax.tree.map(partial(jnp.mean, axis=0), metrics)
+        return scan_gradient_steps(self._gradient_step, state, batches)

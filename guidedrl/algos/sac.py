@@ -7,7 +7,6 @@ soft backup, actor on the freshly updated critic, temperature (if tuned), polyak
 
 from __future__ import annotations
 
-from functools import partial
 from typing import Any
 
 import jax
@@ -22,6 +21,7 @@ from guidedrl.algos.base import (
     critic_mse,
     polyak,
     sac_actor_loss,
+    scan_gradient_steps,
     select_input,
     soft_td_target,
     temperature_loss,
@@ -205,5 +205,4 @@ class SAC:
         return state, metrics
 
     def _update(self, state: SACState, batches: Batch):
-        state, metrics = jax.lax.scan(self._gradient_step, state, batches)
-        return state, jax.tree.map(partial(jnp.nanmean, axis=0), metrics)
+        return scan_gradient_steps(self._gradient_step, state, batches)

@@ -6,7 +6,6 @@ with Spinning Up's defaults (actor loss on Q1; targets updated on the delayed st
 
 from __future__ import annotations
 
-from functools import partial
 from typing import Any
 
 import jax
@@ -20,6 +19,7 @@ from guidedrl.algos.base import (
     copy_tree,
     critic_mse,
     polyak,
+    scan_gradient_steps,
     select_input,
     td_target,
 )
@@ -132,5 +132,4 @@ class TD3:
         return state, {"critic_loss": critic_loss, "actor_loss": actor_loss, "q_mean": jnp.mean(q)}
 
     def _update(self, state: TD3State, batches: Batch):
-        state, metrics = jax.lax.scan(self._gradient_step, state, batches)
-        return state, jax.tree.map(partial(jnp.nanmean, axis=0), metrics)
+        return scan_gradient_steps(self._gradient_step, state, batches)
