@@ -1,4 +1,5 @@
-"""``guidedrl`` command line: ``train``, ``eval``, ``plot``.
+"""``guidedrl`` command line: ``train``, ``eval``, ``plot``, ``study``, ``report``,
+``eval-driving``, ``drive-video``.
 
 Flags of ``train`` are generated from :class:`guidedrl.config.TrainConfig` (and the
 nested algorithm configs, whose fields are flattened without a prefix): a field
@@ -168,8 +169,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run_dirs", metavar="RUN_DIR", nargs="+")
     p.add_argument("--out", default="curves.png", help="output PNG (default: curves.png)")
 
-    from guidedrl import driving_cli
+    from guidedrl import driving_cli, study_cli
 
+    study_cli.add_parsers(sub)
     driving_cli.add_parsers(sub)
     return parser
 

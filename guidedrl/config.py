@@ -217,6 +217,9 @@ class TrainConfig:
     checkpoint_every: int = 50_000
     """Write a resumable checkpoint (agent, buffer, RNG states) at the first episode end
     after every this many steps, and at the end; 0 disables it."""
+    keep_checkpoints: bool = False
+    """Keep checkpoints/ (with the replay buffer) after the run finishes; the final agent
+    is always kept in agent.safetensors."""
     threads: int = 1
     """XLA CPU threads; 1 makes runs bit-reproducible (set before JAX is imported)."""
     progress: bool = True
@@ -308,7 +311,7 @@ class TrainConfig:
         import json
 
         d = self.to_dict()
-        for k in ("out", "overwrite", "progress", "tensorboard"):
+        for k in ("out", "overwrite", "progress", "tensorboard", "keep_checkpoints"):
             d.pop(k)
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 

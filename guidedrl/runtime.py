@@ -18,6 +18,6 @@ def configure_threads(threads: int) -> None:
         return  # the user chose
     if threads == 1:
         extra = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
-    else:
-        extra = f"intra_op_parallelism_threads={threads}"
+    else:  # every XLA flag needs its leading dashes, or XLA reads the string as a file
+        extra = f"--xla_cpu_multi_thread_eigen=true intra_op_parallelism_threads={threads}"
     os.environ["XLA_FLAGS"] = f"{flags} {extra}".strip()

@@ -337,6 +337,8 @@ def train(cfg: TrainConfig, *, resume: bool = False) -> Path:
         # artefact; only the control actor is deployed.
         save_agent(run / "agent.safetensors", agent, {"algo": cfg.algo, "step": cfg.steps})
         policies[0].save(run / "policy.safetensors")
+        if not cfg.keep_checkpoints:
+            shutil.rmtree(run / "checkpoints", ignore_errors=True)
     finally:
         _restore_handlers(previous_handlers)
         if bar is not None:

@@ -176,16 +176,19 @@ class GuidedSAC:
         hs = select_input(batch, GUIDE_INPUT)
         cx = select_input(batch, sac.critic_input)
 
-        # The imitation target: the guide's distribution before this step's guide update.
-        guide_mean, guide_log_std = sac.actor_net.apply(state.guide, hs)
+        # The guide's SAC step; its forward pass (pre-update parameters) also gives the
+        # imitation target, so the guide is not run twice.
+        guide_grad_fn = jax.value_and_grad(sac.actor_objective, has_aux=True)
+        (guide_loss, (logp_g, _, guide_mean, guide_log_std)), guide_grads = guide_grad_fn(
+            state.guide, critic, alpha[1], hs, cx, k_g
+        )
+        guide, guide_opt = adam_step(sac.actor_tx, state.guide, state.guide_opt, guide_grads)
+
         grad_fn = jax.value_and_grad(self.control_objective, has_aux=True)
         (_, (logp_f, control_loss, imitation)), grads = grad_fn(
             state.control, critic, alpha[0], h, cx, guide_mean, guide_log_std, k_f
         )
         control, control_opt = adam_step(sac.actor_tx, state.control, state.control_opt, grads)
-        guide, guide_opt, guide_loss, logp_g = sac.actor_step(
-            state.guide, state.guide_opt, critic, alpha[1], hs, cx, k_g
-        )
 
         g_alpha = jax.grad(self.temperature_loss)(state.log_alpha, logp_f, logp_g)
         log_alpha, alpha_opt = adam_step(sac.alpha_tx, state.log_alpha, state.alpha_opt, g_alpha)

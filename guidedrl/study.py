@@ -1,0 +1,615 @@
+"""Studies: a small TOML file names a grid of runs; :func:`run_study` trains all of them.
+
+A study file (``studies/*.toml`` are the presets) says which tasks, observabilities,
+algorithms and seeds to cross, at which budget::
+
+    tasks = ["Hopper", "Walker2d"]        # the POMDP task names of guidedrl.envs
+    observability = ["partial", "full"]   # default ["partial"]; partial = the id
+                                          # guidedrl/POMDP-<task>-<version>, full = <task>-<version>
+    version = "v4"                        # default v4 (the original's observation layout)
+    seeds = 10                            # seeds 0..9, or an explicit list [0, 3, 7]
+    budget = 1_000_000                    # environment steps of every run
+    out = "results/hopper"                # optional; default results/<file stem>
+
+    [eval]                                # optional: eval_every / eval_episodes
+    every = 10_000
+    episodes = 10
+
+    [defaults]                            # optional: flags given to every algorithm
+    hidden-sizes = [256, 256]
+
+    [algorithms.sac-h4]                   # one table per algorithm: a name and its flags
+    algo = "sac"
+    history = 4
+
+A flag is any field of :class:`~guidedrl.config.TrainConfig` or of its nested sections
+(``alpha``, ``policy-delay``, ``imitation``, ...), written with dashes or underscores,
+or a nested table ``[algorithms.x.guided]``. A section flag in ``[defaults]`` reaches
+only the algorithms that read that section (``alpha`` is not given to td3); in an
+algorithm's own table it must belong to that algorithm, as on the command line. The
+study owns ``env``, ``steps``, ``seed`` and ``out``; runs are single-threaded and quiet,
+so ``threads``, ``progress`` and ``overwrite`` are not flags here either.
+
+Every run's config is built and validated before anything runs; a bad file raises one
+:class:`~guidedrl.errors.ConfigError` naming the file, line, key and reason. An
+algorithm that needs the privileged state (guided-sac, asym-sac) on a fully observable
+task is *skipped with a note* (``Study.skipped``), not rejected, so one file can cross
+sac, td3 and guided-sac with both observabilities as the original work did.
+
+Runs live in ``OUT/<task>-<observability>/<algorithm>/seed<k>``. Finished runs (with
+``policy.safetensors``) are skipped, interrupted ones resumed from their last checkpoint
+or restarted, failures reported per run (:mod:`guidedrl.experiments`). A finished run
+whose saved config differs from the study's (another budget, changed flags) is an error,
+not a silent skip.
+
+Two single-threaded runs at a time or one two-threaded run after the other? Measured on
+this project's 2-core machine while it was heavily loaded by other training runs (load
+average 9-10), so the numbers are rough: two SAC runs of 3,000 steps on Pendulum-v1
+(default networks, updates from step 1,000) took 35.5 s and 39.9 s of wall time side by
+side with one XLA thread each, and 35.8 s and 32.9 s one after the other with two
+threads each (each two-threaded run's loop: 9-12 s; each side-by-side run's: 22 s). No
+measurable difference: the small updates barely use a second thread, and side by side
+the start-up (imports, JIT compilation) overlaps. Single-threaded runs are also
+bit-reproducible, so ``workers = cores`` with one thread each is the default.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import json
+import re
+import tomllib
+import types
+import typing
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+from typing import Any, Literal
+
+from guidedrl.config import (
+    ALGOS,
+    PRIVILEGED_ALGOS,
+    SECTIONS,
+    GuidedSACConfig,
+    SACConfig,
+    TD3Config,
+    TrainConfig,
+)
+from guidedrl.errors import ConfigError
+
+OBSERVABILITIES = ("partial", "full")
+STUDY_KEYS = (
+    "name",
+    "description",
+    "tasks",
+    "observability",
+    "version",
+    "seeds",
+    "budget",
+    "out",
+    "eval",
+    "defaults",
+    "algorithms",
+)
+EVAL_KEYS = {"every": "eval_every", "episodes": "eval_episodes"}
+# TrainConfig fields a study file may not set, and why.
+RESERVED = {
+    "env": "the study sets it from tasks, observability and version",
+    "steps": "the study's budget sets it",
+    "seed": "the study's seeds set it",
+    "out": "runs live in OUT/<task>-<observability>/<algorithm>/seed<k>",
+    "overwrite": "finished runs are skipped, interrupted ones resumed or restarted",
+    "threads": "study runs are single-threaded",
+    "progress": "study runs show one overall progress bar",
+    "eval_every": "set it in the [eval] table as every",
+    "eval_episodes": "set it in the [eval] table as episodes",
+}
+SECTION_CLASSES: dict[str, type] = {"sac": SACConfig, "td3": TD3Config, "guided": GuidedSACConfig}
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*")
+
+
+def _tasks() -> tuple[str, ...]:
+    from guidedrl.envs.pomdp import LAYOUTS
+
+    return tuple(LAYOUTS)
+
+
+def _versions() -> tuple[str, ...]:
+    from guidedrl.envs.pomdp import VERSIONS
+
+    return VERSIONS
+
+
+def env_id(task: str, observability: str, version: str = "v4") -> str:
+    """``guidedrl/POMDP-Hopper-v4`` for partial observability, ``Hopper-v4`` for full."""
+    if observability == "partial":
+        return f"guidedrl/POMDP-{task}-{version}"
+    return f"{task}-{version}"
+
+
+@dataclass(frozen=True)
+class StudyRun:
+    """One cell-and-seed of a study and the config that trains it."""
+
+    task: str
+    observability: str
+    algorithm: str
+    seed: int
+    config: TrainConfig
+
+
+@dataclass(frozen=True)
+class Study:
+    """A study file resolved into its runs (every config already validated)."""
+
+    path: Path
+    name: str
+    out: Path
+    budget: int
+    seeds: tuple[int, ...]
+    runs: tuple[StudyRun, ...]
+    skipped: tuple[str, ...]
+    """Notes on algorithm x observability combinations left out (privileged on full)."""
+
+
+@dataclass
+class StudySummary:
+    """What :func:`run_study` did: ``status[run_dir]`` is ``done``, ``skipped (finished)``
+    or ``failed: <reason>``."""
+
+    study: Study
+    status: dict[str, str]
+
+    @property
+    def done(self) -> list[str]:
+        return [d for d, s in self.status.items() if s == "done"]
+
+    @property
+    def finished_before(self) -> list[str]:
+        return [d for d, s in self.status.items() if s.startswith("skipped")]
+
+    @property
+    def failed(self) -> dict[str, str]:
+        return {d: s for d, s in self.status.items() if s.startswith("failed")}
+
+    @property
+    def ok(self) -> bool:
+        return not self.failed
+
+    def __str__(self) -> str:
+        lines = [
+            f"study {self.study.name}: {len(self.status)} runs in {self.study.out}: "
+            f"{len(self.done)} done, {len(self.finished_before)} finished before, "
+            f"{len(self.failed)} failed"
+        ]
+        lines += [f"  note: {note}" for note in self.study.skipped]
+        lines += [f"  FAILED {d}: {s.splitlines()[0]}" for d, s in self.failed.items()]
+        return "\n".join(lines)
+
+
+# --- locating a key in the file -------------------------------------------------------
+
+_KEY_PART = re.compile(r"""\s*("(?:[^"\\]|\\.)*"|'[^']*'|[A-Za-z0-9_-]+)\s*""")
+
+
+def _split_key(text: str) -> list[str] | None:
+    """``a."b.c".d`` -> ``["a", "b.c", "d"]``; None when ``text`` is not a TOML key."""
+    parts, pos = [], 0
+    while True:
+        m = _KEY_PART.match(text, pos)
+        if not m:
+            return None
+        parts.append(m.group(1).strip("\"'"))
+        pos = m.end()
+        if pos == len(text):
+            return parts
+        if text[pos] != ".":
+            return None
+        pos += 1
+
+
+def find_line(text: str, keys: tuple[str, ...]) -> int | None:
+    """1-based line where the key path ``keys`` is defined (a table header or a
+    ``key = value`` line); for a path that is not written out, its closest written parent."""
+    table: list[str] = []
+    best, best_len = None, 0
+    for lineno, raw in enumerate(text.splitlines(), 1):
+        line = raw.strip()
+        if not line or line.startswith("#"):
+            continue
+        header = re.fullmatch(r"\[\[?(.+?)\]\]?\s*(#.*)?", line)
+        if header:
+            parts = _split_key(header.group(1))
+            if parts is not None:
+                table, path = parts, parts
+            else:
+                continue
+        else:
+            key, sep, _ = line.partition("=")
+            parts = _split_key(key) if sep else None
+            if parts is None:
+                continue
+            path = table + parts
+        n = len(path)
+        if tuple(path) == keys[:n] and n > best_len:
+            best, best_len = lineno, n
+            if n == len(keys):
+                return lineno
+    return best
+
+
+class _Where:
+    """Formats ``file:line: key.path: reason`` for errors about one study file."""
+
+    def __init__(self, path: Path, text: str):
+        self.path, self.text = path, text
+
+    def error(self, keys: tuple[str, ...], reason: str) -> ConfigError:
+        line = find_line(self.text, keys) if keys else None
+        loc = f"{self.path}:{line}" if line else str(self.path)
+        key = ".".join(keys)
+        return ConfigError(f"{loc}: {key}: {reason}" if key else f"{loc}: {reason}")
+
+
+# --- flags ----------------------------------------------------------------------------
+
+
+@cache
+def _flag_fields() -> dict[str, tuple[str | None, type, Any]]:
+    """Flag name -> (section or None, owning class, type hint)."""
+    out: dict[str, tuple[str | None, type, Any]] = {}
+    hints = typing.get_type_hints(TrainConfig)
+    for f in dataclasses.fields(TrainConfig):
+        if f.name in SECTION_CLASSES:
+            sub = SECTION_CLASSES[f.name]
+            for name, tp in typing.get_type_hints(sub).items():
+                out[name] = (f.name, sub, tp)
+        elif f.name not in ("algo",):
+            out[f.name] = (None, TrainConfig, hints[f.name])
+    return out
+
+
+def _coerce(value: Any, tp: Any) -> Any:
+    """Check a TOML value against a field's type hint; raise ValueError with the reason."""
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin in (typing.Union, types.UnionType) and type(None) in args:
+        tp = next(a for a in args if a is not type(None))
+        origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ValueError(f"expected true or false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"expected an integer, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ValueError(f"expected a number, got {value!r}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ValueError(f"expected a string, got {value!r}")
+        return value
+    if origin is Literal:
+        if value not in args:
+            raise ValueError(f"expected one of {', '.join(map(str, args))}, got {value!r}")
+        return value
+    if origin is tuple:
+        if not isinstance(value, list) or any(
+            isinstance(v, bool) or not isinstance(v, int) for v in value
+        ):
+            raise ValueError(f"expected a list of integers, got {value!r}")
+        return tuple(value)
+    raise TypeError(f"no study-file mapping for type {tp}")  # a programming error
+
+
+def _flags(
+    where: _Where, table: dict, keys: tuple[str, ...], algo: str | None
+) -> dict[str, tuple[tuple[str, ...], Any]]:
+    """Validate a table of flags; returns ``{field: (key path, value)}``.
+
+    ``algo`` None means the ``[defaults]`` table: section flags are kept for whichever
+    algorithm reads them. Otherwise a section flag of another algorithm is an error.
+    """
+    fields = _flag_fields()
+    out: dict[str, tuple[tuple[str, ...], Any]] = {}
+    for key, value in table.items():
+        path = (*keys, key)
+        name = key.replace("-", "_")
+        if name in SECTION_CLASSES and isinstance(value, dict):
+            for sub_key, sub_value in value.items():
+                sub_name = sub_key.replace("-", "_")
+                if fields.get(sub_name, (None,))[0] != name:
+                    known = ", ".join(f.name for f in dataclasses.fields(SECTION_CLASSES[name]))
+                    raise where.error(
+                        (*path, sub_key), f"unknown flag of section {name} (known: {known})"
+                    )
+                out.update(_flags(where, {sub_key: sub_value}, path, algo))
+            continue
+        if name in RESERVED:
+            raise where.error(path, f"not a study flag: {RESERVED[name]}")
+        if name not in fields:
+            close = difflib.get_close_matches(name, list(fields), n=3, cutoff=0.6)
+            hint = f"; did you mean {', '.join(c.replace('_', '-') for c in close)}?"
+            raise where.error(path, "unknown flag" + (hint if close else ""))
+        section, _, tp = fields[name]
+        if algo is not None and section is not None and section not in SECTIONS[algo]:
+            users = [a for a in ALGOS if section in SECTIONS[a]]
+            raise where.error(path, f"applies to algo {' or '.join(users)}, not {algo}")
+        try:
+            out[name] = (path, _coerce(value, tp))
+        except ValueError as e:
+            raise where.error(path, str(e)) from None
+    return out
+
+
+def _build_config(
+    where: _Where,
+    algo: str,
+    flags: dict[str, tuple[tuple[str, ...], Any]],
+    table_keys: tuple[str, ...],
+    fixed: dict[str, Any],
+) -> TrainConfig:
+    fields = _flag_fields()
+    top: dict[str, Any] = {}
+    sections: dict[str, dict[str, Any]] = {s: {} for s in SECTION_CLASSES}
+    for name, (_, value) in flags.items():
+        section = fields[name][0]
+        if section is None:
+            top[name] = value
+        elif section in SECTIONS[algo]:
+            sections[section][name] = value
+    try:
+        nested = {s: cls(**sections[s]) for s, cls in SECTION_CLASSES.items()}
+        return TrainConfig(algo=algo, **top, **fixed, **nested)  # type: ignore[arg-type]
+    except ConfigError as e:
+        # Point at the flag the message names, if the file set it; else at the table.
+        keys = table_keys
+        for name, (path, _) in flags.items():
+            if re.search(rf"--{re.escape(name.replace('_', '-'))}\b", str(e)):
+                keys = path
+                break
+        raise where.error(keys, str(e)) from None
+
+
+# --- the study file -------------------------------------------------------------------
+
+
+def _str_list(where: _Where, data: dict, key: str, default: list[str] | None) -> list[str]:
+    value = data.get(key, default)
+    if value is None:
+        raise where.error((), f"missing {key}")
+    if isinstance(value, str):
+        value = [value]
+    if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
+        raise where.error((key,), f"expected a non-empty list of strings, got {value!r}")
+    if len(set(value)) != len(value):
+        raise where.error((key,), f"duplicate entries in {value!r}")
+    return value
+
+
+def _positive_int(where: _Where, keys: tuple[str, ...], value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
+        raise where.error(keys, f"expected a positive integer, got {value!r}")
+    return value
+
+
+def _choose(where: _Where, keys: tuple[str, ...], value: str, known: tuple[str, ...], what: str):
+    if value in known:
+        return
+    close = difflib.get_close_matches(value, list(known), n=2, cutoff=0.5)
+    hint = f"; did you mean {' or '.join(close)}?" if close else ""
+    raise where.error(keys, f"unknown {what} {value!r}{hint} (known: {', '.join(known)})")
+
+
+def load_study(
+    path: str | Path,
+    out: str | Path | None = None,
+    budget: int | None = None,
+    seeds: int | None = None,
+) -> Study:
+    """Parse and validate a study file; builds (and so validates) every run's config.
+
+    ``out`` overrides the file's output directory, ``budget`` its steps, ``seeds`` keeps
+    the first N of its seeds. Nothing is written.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise ConfigError(f"cannot read study file {path}: {e.strerror or e}") from None
+    where = _Where(path, text)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        m = re.fullmatch(r"(.*) \(at line (\d+), column (\d+)\)", str(e))
+        loc = f"{path}:{m.group(2)}:{m.group(3)}" if m else str(path)
+        raise ConfigError(f"{loc}: invalid TOML: {m.group(1) if m else e}") from None
+
+    for key in data:
+        if key not in STUDY_KEYS:
+            close = difflib.get_close_matches(key, STUDY_KEYS, n=2, cutoff=0.6)
+            hint = f"; did you mean {' or '.join(close)}?" if close else ""
+            raise where.error((key,), f"unknown study key{hint} (known: {', '.join(STUDY_KEYS)})")
+
+    name = data.get("name", path.stem)
+    if not isinstance(name, str) or not name:
+        raise where.error(("name",), f"expected a non-empty string, got {name!r}")
+    tasks = _str_list(where, data, "tasks", None)
+    for i, task in enumerate(tasks):
+        _choose(where, ("tasks",), task, _tasks(), f"task (entry {i + 1})")
+    observabilities = _str_list(where, data, "observability", ["partial"])
+    for obs in observabilities:
+        _choose(where, ("observability",), obs, OBSERVABILITIES, "observability")
+    version = data.get("version", "v4")
+    if not isinstance(version, str):
+        raise where.error(("version",), f'expected a string such as "v4", got {version!r}')
+    _choose(where, ("version",), version, _versions(), "version")
+
+    seed_list = data.get("seeds", 1)
+    if isinstance(seed_list, int) and not isinstance(seed_list, bool):
+        seed_list = list(range(_positive_int(where, ("seeds",), seed_list)))
+    elif not (
+        isinstance(seed_list, list)
+        and seed_list
+        and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seed_list)
+        and len(set(seed_list)) == len(seed_list)
+    ):
+        raise where.error(
+            ("seeds",), f"expected a count or a list of distinct seeds >= 0, got {seed_list!r}"
+        )
+    if seeds is not None:
+        if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds <= 0:
+            raise ConfigError(f"--seeds must be a positive integer, got {seeds!r}")
+        if seeds > len(seed_list):
+            raise ConfigError(f"--seeds {seeds}: {path} has only {len(seed_list)} seeds")
+        seed_list = seed_list[:seeds]
+
+    if budget is not None:
+        if isinstance(budget, bool) or not isinstance(budget, int) or budget <= 0:
+            raise ConfigError(f"--budget must be a positive integer, got {budget!r}")
+    elif "budget" in data:
+        budget = _positive_int(where, ("budget",), data["budget"])
+    else:
+        raise where.error((), "missing budget (environment steps per run)")
+
+    if out is None:
+        out = data.get("out", f"results/{path.stem}")
+        if not isinstance(out, str) or not out:
+            raise where.error(("out",), f"expected a directory name, got {out!r}")
+    out_dir = Path(out).resolve()  # absolute: Ray workers need not share our cwd
+
+    fixed: dict[str, Any] = {"steps": budget, "progress": False, "threads": 1}
+    ev = data.get("eval", {})
+    if not isinstance(ev, dict):
+        raise where.error(("eval",), "expected a table [eval] with every and episodes")
+    for key, value in ev.items():
+        if key not in EVAL_KEYS:
+            raise where.error(
+                ("eval", key), f"unknown eval setting (known: {', '.join(EVAL_KEYS)})"
+            )
+        fixed[EVAL_KEYS[key]] = _positive_int(where, ("eval", key), value)
+
+    defaults = data.get("defaults", {})
+    if not isinstance(defaults, dict):
+        raise where.error(("defaults",), "expected a table of flags")
+    default_flags = _flags(where, defaults, ("defaults",), None)
+
+    algorithms = data.get("algorithms")
+    if not isinstance(algorithms, dict) or not algorithms:
+        raise where.error(
+            ("algorithms",), "expected one or more tables [algorithms.NAME] with algo = ..."
+        )
+    runs: list[StudyRun] = []
+    skipped: list[str] = []
+    for alg_name, table in algorithms.items():
+        keys = ("algorithms", alg_name)
+        if not isinstance(table, dict):
+            raise where.error(keys, "expected a table with algo = ... and flags")
+        if not _NAME.fullmatch(alg_name):
+            raise where.error(
+                keys, "algorithm names become directory names: use A-Z a-z 0-9 _ . + -"
+            )
+        algo = table.get("algo")
+        if algo is None:
+            raise where.error(keys, f"missing algo (one of {', '.join(ALGOS)})")
+        if not isinstance(algo, str):
+            raise where.error((*keys, "algo"), f"expected a string, got {algo!r}")
+        _choose(where, (*keys, "algo"), algo, ALGOS, "algorithm")
+        own = _flags(where, {k: v for k, v in table.items() if k != "algo"}, keys, algo)
+        flags = {**default_flags, **own}
+        for obs in observabilities:
+            if obs == "full" and algo in PRIVILEGED_ALGOS:
+                skipped.append(
+                    f"{alg_name} ({algo}) skipped on fully observable tasks: it trains on the "
+                    "privileged state that only the partially observable ids report"
+                )
+                continue
+            for task in tasks:
+                for seed in seed_list:
+                    run_dir = out_dir / f"{task}-{obs}" / alg_name / f"seed{seed}"
+                    cell = {
+                        **fixed,
+                        "env": env_id(task, obs, version),
+                        "seed": seed,
+                        "out": str(run_dir),
+                    }
+                    cfg = _build_config(where, algo, flags, keys, cell)
+                    runs.append(StudyRun(task, obs, alg_name, seed, cfg))
+    if not runs:
+        raise where.error((), "no runs: every algorithm was skipped")
+    return Study(path, name, out_dir, budget, tuple(seed_list), tuple(runs), tuple(skipped))
+
+
+def check_finished_runs(study: Study) -> None:
+    """Refuse to skip a finished run whose saved config is not the one the study asks for."""
+    from guidedrl.experiments import config_differences, is_finished
+
+    for run in study.runs:
+        differ = config_differences(run.config) if is_finished(run.config) else None
+        if differ:
+            raise ConfigError(
+                f"{run.config.run_dir} holds a finished run with another config "
+                f"({', '.join(differ[:3])}); choose another --out or remove that run"
+            )
+
+
+def run_study(
+    path: str | Path,
+    out: str | Path | None = None,
+    budget: int | None = None,
+    seeds: int | None = None,
+    backend: str = "local",
+    workers: int = 2,
+    address: str | None = None,
+    *,
+    progress: bool = True,
+    log=print,
+) -> StudySummary:
+    """Run every run of the study file at ``path`` that is not finished yet.
+
+    ``backend="local"`` trains ``workers`` single-threaded runs at a time on this
+    machine; ``backend="ray"`` makes each run a Ray task (``ray.init(address=address)``,
+    or a local Ray instance with ``workers`` CPUs when no address is given). Failed runs
+    are reported in the summary; they do not stop the others.
+    """
+    from guidedrl.experiments import BACKENDS, require_ray, run_all
+
+    if backend not in BACKENDS:
+        raise ConfigError(f"--backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers <= 0:
+        raise ConfigError(f"--workers must be a positive integer, got {workers!r}")
+    if address is not None and backend != "ray":
+        raise ConfigError("--address needs --backend ray")
+    if backend == "ray":
+        require_ray()
+    study = load_study(path, out, budget, seeds)
+    check_finished_runs(study)
+    for note in study.skipped:
+        log(f"note: {note}")
+    study.out.mkdir(parents=True, exist_ok=True)
+    (study.out / "study.toml").write_text(study.path.read_text())
+    status = run_all(
+        [r.config for r in study.runs],
+        workers,
+        log,
+        backend=backend,
+        address=address,
+        progress=progress,
+    )
+    summary = StudySummary(study, {r.config.run_dir: status[r.config.run_dir] for r in study.runs})
+    (study.out / "status.json").write_text(json.dumps(summary.status, indent=2) + "\n")
+    return summary
+
+
+__all__ = [
+    "Study",
+    "StudyRun",
+    "StudySummary",
+    "env_id",
+    "find_line",
+    "load_study",
+    "run_study",
+]

@@ -1,0 +1,127 @@
+"""``guidedrl study`` and ``guidedrl report``: the command-line side of studies.
+
+:func:`add_parsers` adds both subcommands to an existing ``add_subparsers()`` object
+(each sets ``func``, which takes the parsed namespace and returns the exit status).
+``python -m guidedrl.study_cli study FILE ...`` runs them on their own.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from guidedrl.errors import GuidedRLError
+
+EXIT_USAGE = 2
+
+
+def add_parsers(subparsers) -> None:
+    """Add ``study`` and ``report`` to ``subparsers`` (from ``add_subparsers``); their
+    parsers are of the class ``subparsers`` was made with, so errors stay one line."""
+    p = subparsers.add_parser(
+        "study",
+        help="run every run of a study file (skipping finished ones)",
+        description="Train every (task, observability, algorithm, seed) run of a TOML "
+        "study file into OUT/<task>-<observability>/<algorithm>/seed<k>. Finished runs "
+        "are skipped, interrupted ones resumed or restarted, failed ones reported. Presets: "
+        "studies/smoke.toml, studies/thesis.toml, studies/ablations.toml.",
+    )
+    p.add_argument("file", metavar="FILE", help="study file (TOML)")
+    p.add_argument(
+        "--out", default=None, help="output directory (default: the file's out, or results/<stem>)"
+    )
+    p.add_argument(
+        "--budget", type=int, default=None, metavar="STEPS", help="override every run's steps"
+    )
+    p.add_argument(
+        "--seeds", type=int, default=None, metavar="N", help="run only the first N seeds"
+    )
+    p.add_argument(
+        "--backend",
+        choices=["local", "ray"],
+        default="local",
+        help="local processes, or one Ray task per run (default: local)",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=2,
+        metavar="N",
+        help="runs at a time here, or CPUs of a local Ray instance (default: 2)",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        metavar="ADDR",
+        help="Ray cluster to join (e.g. auto, ray://head:10001); default: start a local one",
+    )
+    p.set_defaults(func=cmd_study)
+
+    p = subparsers.add_parser(
+        "report",
+        help="tables and learning curves of run directories",
+        description="Search DIRs for run directories (config.json + progress.csv) and "
+        "write table.md, table.csv and curves.png: maximum average and final return "
+        "(mean ± std over seeds), IQM with a 95%-bootstrap CI, guided SAC's gain over "
+        "the best baseline, and the original's numbers at a 1M-step budget.",
+    )
+    p.add_argument("dirs", metavar="DIR", nargs="+", help="study output or run directories")
+    p.add_argument(
+        "--out",
+        default=None,
+        metavar="REPORT_DIR",
+        help="where to write the report (default: DIR/report for one DIR, else ./report)",
+    )
+    p.set_defaults(func=cmd_report)
+
+
+def cmd_study(ns: argparse.Namespace) -> int:
+    from guidedrl.study import run_study
+
+    summary = run_study(
+        ns.file,
+        out=ns.out,
+        budget=ns.budget,
+        seeds=ns.seeds,
+        backend=ns.backend,
+        workers=ns.workers,
+        address=ns.address,
+    )
+    print(summary)
+    print(f"report: guidedrl report {summary.study.out}")
+    return 0 if summary.ok else 1
+
+
+def cmd_report(ns: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from guidedrl.report import make_report
+
+    out = ns.out or (str(Path(ns.dirs[0]) / "report") if len(ns.dirs) == 1 else "report")
+    for path in make_report(ns.dirs, out):
+        print(f"wrote {path}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    import warnings
+
+    from guidedrl.cli import _Parser
+
+    warnings.filterwarnings("ignore", message=r".*is out of date", category=DeprecationWarning)
+    parser = _Parser(prog="guidedrl", description="guidedrl studies and reports")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    add_parsers(sub)
+    ns = parser.parse_args(argv)
+    try:
+        return ns.func(ns)
+    except GuidedRLError as e:
+        print(f"guidedrl: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print(f"guidedrl {ns.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

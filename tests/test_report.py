@@ -1,0 +1,154 @@
+"""The report: exact statistics of hand-written runs, grouping, Δ, reference numbers."""
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from guidedrl.errors import GuidedRLError
+from guidedrl.report import iqm_ci, make_report, parse_env
+
+
+def write_run(run_dir: Path, env, algo, seed, returns, steps=None, budget=None, history=None):
+    """A run directory as train() leaves it, with the given evaluation means."""
+    steps = steps or [100 * (i + 1) for i in range(len(returns))]
+    run_dir.mkdir(parents=True)
+    if history is None:
+        history = 4 if algo == "guided-sac" else 0
+    cfg = {"algo": algo, "env": env, "steps": budget or steps[-1], "seed": seed}
+    (run_dir / "config.json").write_text(json.dumps({**cfg, "history": history}))
+    with open(run_dir / "progress.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["step", "episodes", "eval_return_mean", "steps_per_second"])
+        for i, (t, r) in enumerate(zip(steps, returns, strict=True)):
+            w.writerow([t, i, repr(float(r)), 123.0])
+
+
+# eval means of four sac seeds: max-average returns 5, 4, 6, 7; final returns 3, 4, 2, 7
+SAC = {0: [1, 5, 3], 1: [2, 4, 4], 2: [0, 6, 2], 3: [7, 1, 7]}
+GUIDED = {0: [8, 8, 8], 1: [2, 9, 7], 2: [3, 7, 7], 3: [8, 1, 8]}  # max-avg 8, 9, 7, 8
+TD3 = {0: [1, 2, 2], 1: [4, 3, 3]}  # max-avg 2, 4
+
+
+@pytest.fixture
+def study_dir(tmp_path):
+    out = tmp_path / "study"
+    pomdp = "guidedrl/POMDP-Hopper-v4"
+    for algo, runs in (("sac", SAC), ("guided-sac", GUIDED), ("td3", TD3)):
+        for seed, returns in runs.items():
+            write_run(out / "Hopper-partial" / algo / f"seed{seed}", pomdp, algo, seed, returns)
+    write_run(out / "Hopper-full" / "sac" / "seed0", "Hopper-v4", "sac", 0, [10, 30, 20])
+    # interrupted: 200 of 300 steps; left out and listed
+    write_run(out / "Hopper-partial" / "sac" / "seed9", pomdp, "sac", 9, [50, 60], budget=300)
+    return out
+
+
+def read_table(path: Path) -> dict[tuple[str, str], dict]:
+    with open(path, newline="") as f:
+        return {(r["observability"], r["algorithm"]): r for r in csv.DictReader(f)}
+
+
+def test_report_numbers_are_exact(study_dir, tmp_path):
+    paths = make_report([study_dir], tmp_path / "report")
+    assert [p.name for p in paths] == ["table.md", "table.csv", "curves.png"]
+    rows = read_table(tmp_path / "report" / "table.csv")
+    assert set(rows) == {("partial", "sac"), ("partial", "td3"), ("partial", "guided-sac")} | {
+        ("full", "sac")
+    }
+
+    sac = rows[("partial", "sac")]
+    assert (sac["task"], sac["version"], sac["budget"], sac["seeds"]) == (
+        "Hopper",
+        "v4",
+        "300",
+        "4",
+    )
+    assert sac["seed_list"] == "0 1 2 3"  # seed9 is incomplete
+    assert float(sac["max_avg_mean"]) == pytest.approx(5.5)
+    assert float(sac["max_avg_std"]) == pytest.approx(np.sqrt(5 / 4))  # ddof = 0
+    assert float(sac["final_mean"]) == pytest.approx(4.0)
+    assert float(sac["final_std"]) == pytest.approx(np.sqrt(14 / 4))
+    # finals 2, 3, 4, 7: the middle half is 3, 4 (the mean, 4.0, is pulled up by the 7)
+    assert float(sac["iqm_final"]) == pytest.approx(3.5)
+    lo, hi = float(sac["iqm_final_ci_low"]), float(sac["iqm_final_ci_high"])
+    assert 2 <= lo < 3.5 < hi <= 7
+
+    guided = rows[("partial", "guided-sac")]
+    assert float(guided["max_avg_mean"]) == pytest.approx(8.0)
+    assert guided["best_baseline"] == "sac"  # sac's 5.5 beats td3's 3.0
+    assert float(guided["gain_pct"]) == pytest.approx((8.0 - 5.5) / 5.5 * 100)
+    assert float(guided["iqm_final"]) == pytest.approx(7.5)  # finals 7, 7, 8, 8
+    assert rows[("partial", "td3")]["gain_pct"] == ""
+
+    full = rows[("full", "sac")]
+    assert float(full["max_avg_mean"]) == 30.0 and float(full["final_mean"]) == 20.0
+    assert full["iqm_final_ci_low"] == "" and full["seeds"] == "1"  # no CI from one seed
+    assert all(r["reference_mean"] == "" for r in rows.values())  # 300 steps, not 1M
+
+    md = (tmp_path / "report" / "table.md").read_text()
+    assert "| Hopper (v4) | partial | sac | 300 | 4 | 5.50 ± 1.12 | 4.00 ± 1.87 | 3.50 [" in md
+    assert "+45.5% vs sac" in md
+    assert "not shown" in md and "original (" not in md
+    assert "seed9`: 200 of 300 steps" in md
+    assert (tmp_path / "report" / "curves.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_reference_numbers_only_at_the_original_budget(tmp_path):
+    pomdp, steps = "guidedrl/POMDP-Hopper-v4", [500_000, 1_000_000]
+    for seed in (0, 1):
+        write_run(tmp_path / "r" / "Hopper-partial" / "sac" / f"seed{seed}", pomdp, "sac", seed,
+                  [1000, 1400 + seed], steps)  # fmt: skip
+        write_run(tmp_path / "r" / "Hopper-partial" / "sac-h4" / f"seed{seed}", pomdp, "sac",
+                  seed, [1000, 1500], steps, history=4)  # fmt: skip
+    write_run(tmp_path / "r" / "Swimmer-partial" / "sac" / "seed0", "guidedrl/POMDP-Swimmer-v5",
+              "sac", 0, [20, 30], steps)  # fmt: skip
+    make_report([tmp_path / "r"], tmp_path / "rep")
+    rows = {
+        (r["task"], r["algorithm"]): r for r in csv.DictReader(open(tmp_path / "rep/table.csv"))
+    }
+    assert float(rows[("Hopper", "sac")]["reference_mean"]) == 1444.73
+    assert float(rows[("Hopper", "sac")]["reference_std"]) == 21.0
+    # the original's sac had no history; and -v5 returns are not comparable
+    assert rows[("Hopper", "sac-h4")]["reference_mean"] == ""
+    assert rows[("Swimmer", "sac")]["reference_mean"] == ""
+    md = (tmp_path / "rep" / "table.md").read_text()
+    assert "original (−v2, 1M steps)" in md and "| 1444.73 ± 21.00 |" in md
+    assert "-v5` tasks change dynamics" in md
+
+
+def test_runs_outside_a_study_layout_are_labelled_by_algo_and_history(tmp_path):
+    write_run(tmp_path / "loose" / "a", "Pendulum-v1", "td3", 0, [-900, -300])
+    write_run(tmp_path / "loose" / "b", "Pendulum-v1", "td3", 1, [-700, -500])
+    # files of a run (checkpoints, tb) that look like a run are not a second run
+    write_run(tmp_path / "loose" / "b" / "checkpoints", "Pendulum-v1", "td3", 1, [0, 0])
+    make_report([tmp_path / "loose" / "a", tmp_path / "loose"], tmp_path / "rep")  # overlap
+    (row,) = csv.DictReader(open(tmp_path / "rep" / "table.csv"))
+    assert (row["task"], row["observability"], row["algorithm"]) == ("Pendulum", "full", "td3 H=0")
+    assert row["seeds"] == "2" and float(row["max_avg_mean"]) == -400.0
+
+
+def test_iqm_ci_is_a_bootstrap_of_the_interquartile_mean():
+    assert iqm_ci([np.array([5.0, 5.0, 5.0, 5.0])]) == (5.0, 5.0, 5.0)
+    point, lo, hi = iqm_ci([np.arange(10.0)])
+    assert point == pytest.approx(4.5) and lo < 4.5 < hi
+    assert iqm_ci([np.arange(10.0)]) == (point, lo, hi)  # fixed resampling seed
+
+
+def test_parse_env():
+    assert parse_env("guidedrl/POMDP-Walker2d-v5") == ("Walker2d", "partial", "v5")
+    assert parse_env("Walker2d-v4") == ("Walker2d", "full", "v4")
+    assert parse_env("Pendulum-v1") == ("Pendulum", "full", "v1")
+
+
+def test_report_errors_and_cli(tmp_path, capsys, study_dir):
+    from guidedrl.study_cli import main
+
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(GuidedRLError, match="no run directories"):
+        make_report([tmp_path / "empty"], tmp_path / "x")
+    assert main(["report", str(tmp_path / "missing")]) == 2
+    assert capsys.readouterr().err.startswith("guidedrl: error: not a directory")
+    assert main(["report", str(study_dir), "--out", str(tmp_path / "rep")]) == 0
+    assert "table.md" in capsys.readouterr().out

@@ -1,0 +1,263 @@
+"""Studies: a TOML file becomes validated runs; the local and Ray backends give the same
+runs; an interrupted study completes only what is missing; a failing run is reported
+without stopping the others; bad files are rejected before any run directory exists."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import psutil
+import pytest
+
+from guidedrl.errors import ConfigError, GuidedRLError
+from guidedrl.logger import TIMING_COLUMNS
+from guidedrl.study import find_line, load_study, run_study
+
+STUDIES = Path(__file__).resolve().parent.parent / "studies"
+CELL = "InvertedDoublePendulum-partial"
+
+SMOKE = """\
+tasks = ["InvertedDoublePendulum"]
+observability = ["partial"]
+seeds = 2
+budget = 600
+
+[eval]
+every = 300
+episodes = 2
+
+[defaults]
+start-steps = 200
+update-after = 200
+hidden-sizes = [32, 32]
+tensorboard = false
+
+[algorithms.sac-h2]
+algo = "sac"
+history = 2
+
+[algorithms.td3]
+algo = "td3"
+"""
+# An algorithm whose runs fail at run time: a file stands where its run directories go.
+BLOCKED = """
+[algorithms.blocked]
+algo = "sac"
+"""
+GOOD_RUNS = [f"{alg}/seed{s}" for alg in ("sac-h2", "td3") for s in (0, 1)]
+
+
+def write_study(tmp_path: Path, text: str, name: str = "study.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def block(out: Path) -> None:
+    (out / CELL).mkdir(parents=True)
+    (out / CELL / "blocked").write_text("not a directory\n")
+
+
+def progress_rows(run_dir: Path) -> list[dict]:
+    with open(run_dir / "progress.csv", newline="") as f:
+        return [
+            {k: v for k, v in row.items() if k not in TIMING_COLUMNS} for row in csv.DictReader(f)
+        ]
+
+
+@pytest.fixture(scope="module")
+def local_study(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("local")
+    path = write_study(tmp, SMOKE + BLOCKED)
+    out = tmp / "out"
+    block(out)
+    summary = run_study(path, out=out, backend="local", workers=2, progress=False)
+    return path, out, summary
+
+
+def test_local_study_trains_every_run_and_reports_the_failing_ones(local_study):
+    path, out, summary = local_study
+    assert sorted(Path(d).relative_to(out / CELL).as_posix() for d in summary.done) == GOOD_RUNS
+    assert sorted(summary.failed) == [str(out / CELL / "blocked" / f"seed{s}") for s in (0, 1)]
+    for status in summary.failed.values():
+        assert status.startswith("failed: ") and "Error" in status.splitlines()[0]
+    assert not summary.ok
+    for run in GOOD_RUNS:
+        run_dir = out / CELL / run
+        assert (run_dir / "policy.safetensors").is_file()
+        cfg = json.loads((run_dir / "config.json").read_text())
+        assert cfg["env"] == "guidedrl/POMDP-InvertedDoublePendulum-v4"
+        assert (cfg["steps"], cfg["eval_every"], cfg["eval_episodes"]) == (600, 300, 2)
+        assert (cfg["start_steps"], cfg["hidden_sizes"], cfg["threads"]) == (200, [32, 32], 1)
+        assert cfg["seed"] == int(run[-1])
+        assert cfg["history"] == (2 if run.startswith("sac-h2") else 0)
+        assert [r["step"] for r in progress_rows(run_dir)] == ["300", "600"]
+    status = json.loads((out / "status.json").read_text())
+    assert status == summary.status
+    assert (out / "study.toml").read_text() == path.read_text()
+
+
+@pytest.mark.skipif(
+    __import__("importlib").util.find_spec("ray") is None, reason="ray is not installed"
+)
+def test_ray_backend_gives_the_same_runs_as_local(local_study, tmp_path):
+    path, local_out, local_summary = local_study
+    out = tmp_path / "ray"
+    block(out)
+    summary = run_study(path, out=out, backend="ray", workers=2, progress=False)
+    assert len(summary.done) == 4 and len(summary.failed) == 2
+    for run in GOOD_RUNS:
+        assert progress_rows(out / CELL / run) == progress_rows(local_out / CELL / run), run
+
+
+def test_ray_backend_without_ray_says_how_to_install_it(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
+    path = write_study(tmp_path, SMOKE)
+    with pytest.raises(GuidedRLError, match=r"pip install 'guidedrl\[ray\]'"):
+        run_study(path, out=tmp_path / "out", backend="ray")
+    assert not (tmp_path / "out").exists()
+
+
+def test_killed_study_reruns_only_the_missing_runs(tmp_path):
+    path = write_study(tmp_path, SMOKE.replace('\n[algorithms.td3]\nalgo = "td3"\n', ""))
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "guidedrl.study_cli", "study", str(path), "--out", str(out)]
+    proc = subprocess.Popen(
+        [*cmd, "--workers", "1"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    first = out / CELL / "sac-h2" / "seed0"
+    try:
+        deadline = time.monotonic() + 120
+        for line in proc.stdout:  # the driver reports each finished run on its own line
+            if f"{first}: done" in line or time.monotonic() > deadline:
+                break
+        assert (first / "policy.safetensors").is_file(), "the first run did not finish"
+        children = psutil.Process(proc.pid).children(recursive=True)
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.kill()
+        proc.wait()
+    # The second run's process dies with the study; nothing goes on writing into it.
+    gone, alive = psutil.wait_procs(children, timeout=15)
+    assert not alive
+    assert not (out / CELL / "sac-h2" / "seed1" / "policy.safetensors").exists()
+    mtimes = {f.name: f.stat().st_mtime_ns for f in first.iterdir() if f.is_file()}
+
+    summary = run_study(path, out=out, workers=1, progress=False)
+    assert summary.status == {
+        str(first): "skipped (finished)",
+        str(out / CELL / "sac-h2" / "seed1"): "done",
+    }
+    assert {f.name: f.stat().st_mtime_ns for f in first.iterdir() if f.is_file()} == mtimes
+    assert (out / CELL / "sac-h2" / "seed1" / "policy.safetensors").is_file()
+
+
+def test_finished_run_with_another_config_is_not_skipped_silently(tmp_path):
+    path = write_study(tmp_path, SMOKE)
+    study = load_study(path, out=tmp_path / "out")
+    run = Path(study.runs[0].config.run_dir)
+    run.mkdir(parents=True)
+    saved = {**study.runs[0].config.to_dict(), "steps": 999}
+    (run / "config.json").write_text(json.dumps(saved))
+    (run / "policy.safetensors").write_bytes(b"")
+    with pytest.raises(ConfigError, match=r"holds a finished run with another config \(steps"):
+        run_study(path, out=tmp_path / "out")
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "key", "reason"),
+    [
+        ('["InvertedDoublePendulum"]', '["InvertedPendulm"]', "tasks", "unknown task"),
+        ('algo = "td3"', 'algo = "td4"', "algorithms.td3.algo", "unknown algorithm 'td4'"),
+        ("history = 2", "histroy = 2", "algorithms.sac-h2.histroy", "unknown flag"),
+        ("history = 2", 'history = "two"', "algorithms.sac-h2.history", "expected an integer"),
+        ("history = 2", "actor-lr = -1", "algorithms.sac-h2.actor-lr", "--actor-lr must be"),
+        ("history = 2", "policy-delay = 3", "algorithms.sac-h2.policy-delay", "applies to algo"),
+        ("history = 2", "seed = 3", "algorithms.sac-h2.seed", "not a study flag"),
+        ("hidden-sizes = [32, 32]", "hidden-sizes = 32", "defaults.hidden-sizes", "a list"),
+        ("every = 300", "every = 0", "eval.every", "expected a positive integer"),
+        ("budget = 600", "budgte = 600", "budgte", "unknown study key"),
+        ("budget = 600", "budget = 600 600", "", "invalid TOML"),
+    ],
+)
+def test_bad_study_file_is_rejected_before_any_run(tmp_path, old, new, key, reason):
+    assert old in SMOKE
+    path = write_study(tmp_path, SMOKE.replace(old, new, 1))
+    out = tmp_path / "out"
+    with pytest.raises(ConfigError) as e:
+        run_study(path, out=out)
+    message = str(e.value)
+    assert "\n" not in message and reason in message
+    line = next(i for i, t in enumerate(path.read_text().splitlines(), 1) if new in t)
+    assert message.startswith(f"{path}:{line}:"), message
+    if key:
+        assert f": {key}: " in message
+    assert not out.exists()
+
+
+def test_cli_reports_a_bad_file_on_one_line(tmp_path, capsys):
+    from guidedrl.study_cli import main
+
+    path = write_study(tmp_path, SMOKE.replace('algo = "td3"', 'algo = "td4"'))
+    assert main(["study", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"guidedrl: error: {path}:") and "td4" in err and "\n" not in err
+    assert main(["study", str(path), "--seeds", "0"]) == 2
+
+
+def test_presets_derive_every_run():
+    thesis = load_study(STUDIES / "thesis.toml")
+    cells = {(r.task, r.observability, r.algorithm) for r in thesis.runs}
+    assert len(thesis.runs) == 250 and len(cells) == 25 and thesis.seeds == tuple(range(10))
+    assert not [c for c in cells if c[1] == "full" and c[2] == "guided-sac"]
+    assert "guided-sac" in thesis.skipped[0] and "fully observable" in thesis.skipped[0]
+    hopper = {
+        (r.observability, r.algorithm): r.config
+        for r in thesis.runs
+        if r.task == "Hopper" and r.seed == 3
+    }
+    assert hopper[("partial", "sac")].env == "guidedrl/POMDP-Hopper-v4"
+    assert hopper[("full", "td3")].env == "Hopper-v4"
+    cfg = hopper[("partial", "guided-sac")]
+    assert (cfg.steps, cfg.eval_every, cfg.eval_episodes, cfg.history) == (1_000_000, 10_000, 10, 4)
+    assert cfg.run_dir.endswith("results/thesis/Hopper-partial/guided-sac/seed3")
+
+    ablations = {r.algorithm: r.config for r in load_study(STUDIES / "ablations.toml").runs}
+    assert ablations["sac-h4"].history == ablations["td3-h4"].history == 4
+    assert ablations["guided-no-imitation"].guided.imitation == "none"
+    assert ablations["guided-critic-state"].guided.critic_input == "state"
+    assert ablations["guided-imitation-normalize"].guided.imitation_normalize is True
+    assert ablations["asym-sac"].algo == "asym-sac"
+
+    smoke = load_study(STUDIES / "smoke.toml")
+    assert len(smoke.runs) == 4 and smoke.budget <= 5_000
+
+
+def test_overrides_and_defaults(tmp_path):
+    text = SMOKE.replace("tensorboard = false", "tensorboard = false\nalpha = 0.1")
+    study = load_study(write_study(tmp_path, text), out=tmp_path / "o", budget=900, seeds=1)
+    assert study.seeds == (0,) and len(study.runs) == 2
+    by_alg = {r.algorithm: r.config for r in study.runs}
+    assert by_alg["sac-h2"].steps == by_alg["td3"].steps == 900
+    assert by_alg["sac-h2"].sac.alpha == 0.1  # a [defaults] section flag reaches sac...
+    assert by_alg["td3"].sac.alpha == 0.2  # ...and not td3, which does not read it
+    with pytest.raises(ConfigError, match="has only 2 seeds"):
+        load_study(tmp_path / "study.toml", seeds=3)
+
+
+def test_find_line():
+    text = 'a = 1\n\n[algorithms.x]\nalgo = "sac"\n"history" = 2\n[algorithms."y.z"]\n'
+    assert find_line(text, ("a",)) == 1
+    assert find_line(text, ("algorithms", "x")) == 3
+    assert find_line(text, ("algorithms", "x", "history")) == 5
+    assert find_line(text, ("algorithms", "x", "nothing")) == 3  # the closest parent
+    assert find_line(text, ("algorithms", "y.z")) == 6
