@@ -83,17 +83,25 @@ def reference(tmp_path_factory):
     return rows(out)
 
 
+def newest_step(out: Path) -> int:
+    found = checkpoints(out)
+    return int(found[-1].name.removeprefix("step-")) if found else 0
+
+
 @pytest.mark.parametrize("kill_point", ["first-checkpoint", "second-checkpoint", "random"])
 def test_sigkill_then_resume_reproduces_progress(tmp_path, reference, kill_point):
     out = tmp_path / "run"
     proc = start(out)
     if kill_point == "first-checkpoint":
-        wait_for(lambda: len(checkpoints(out)) >= 1, proc)
+        wait_for(lambda: newest_step(out) >= 400, proc)
     elif kill_point == "second-checkpoint":
-        wait_for(lambda: len(checkpoints(out)) >= 2, proc)
-    else:
-        wait_for(lambda: len(checkpoints(out)) >= 1, proc)
-        time.sleep(random.Random(0).uniform(0.2, 1.5))
+        wait_for(lambda: newest_step(out) >= 800, proc)
+    else:  # somewhere between checkpoints, mid-episode, mid-update
+        rng = random.Random()
+        threshold = rng.choice([400, 800, 1200])
+        wait_for(lambda: newest_step(out) >= threshold, proc)
+        time.sleep(rng.uniform(0.0, 0.4))
+        assert proc.poll() is None, "run finished before the kill point"
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert not (out / "policy.safetensors").exists()
@@ -109,8 +117,12 @@ def test_checkpoint_killed_mid_write_or_truncated_falls_back(tmp_path, reference
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     older, newest = checkpoints(out)[-2:]
-    # The newest is truncated at a random byte: it must be refused, the older one used.
-    buf = newest / "buffer.safetensors"
+    # The buffer chunk only the newest uses is truncated at a random byte: the newest
+    # checkpoint must be refused and the older one used.
+    import json
+
+    chunk = json.loads((newest / "manifest.json").read_text())["buffer_chunks"][-1]["file"]
+    buf = out / "checkpoints" / "buffer" / chunk
     data = buf.read_bytes()
     buf.write_bytes(data[: random.Random(1).randrange(1, len(data))])
     # A checkpoint whose write was interrupted before its manifest: ignored too.
