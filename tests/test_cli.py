@@ -57,7 +57,7 @@ def test_help_is_generated_from_docstrings():
     ):
         assert flag in out
     assert "Minibatch size of each gradient step" in out
-    assert "{sac,td3}" in out
+    assert "{sac,td3,guided-sac,asym-sac}" in out
 
 
 @pytest.mark.parametrize("algo", ["sac", "td3"])
