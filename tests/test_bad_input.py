@@ -277,3 +277,33 @@ def test_nan_loss_stops_the_run_naming_it(tmp_path, monkeypatch):
     manifests = sorted((tmp_path / "run" / "checkpoints").glob("step-*/manifest.json"))
     assert manifests and json.loads(manifests[-1].read_text())["step"] == 400
     assert not (tmp_path / "run" / "policy.safetensors").exists()
+
+
+@pytest.mark.parametrize(
+    "text,named",
+    [
+        (
+            'tasks = ["Hopperr"]\nseeds = 1\nbudget = 100\n[algorithms.sac]\nalgo = "sac"\n',
+            "Hopperr",
+        ),
+        ('tasks = ["Hopper"]\nseeds = 1\nbudget = -5\n[algorithms.sac]\nalgo = "sac"\n', "budget"),
+        (
+            'tasks = ["Hopper"]\nseeds = 1\nbudget = 100\n[algorithms.x]\nalgo = "sac"\nlr = 1\n',
+            "algorithms.x.lr",
+        ),
+        ("tasks = [\n", "invalid TOML"),
+    ],
+)
+def test_study_files_rejected_through_the_cli(tmp_path, text, named):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    code, err = run_cli(["study", str(path), "--out", str(tmp_path / "out")])
+    assert code == 2 and len(err.splitlines()) == 1 and named in err and str(path) in err, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_missing_study_file_and_report_dir(tmp_path):
+    code, err = run_cli(["study", str(tmp_path / "none.toml")])
+    assert code == 2 and "none.toml" in err and len(err.splitlines()) == 1
+    code, err = run_cli(["report", str(tmp_path / "nowhere")])
+    assert code == 2 and "nowhere" in err and len(err.splitlines()) == 1
