@@ -23,6 +23,7 @@ ALGOS = ("sac", "td3", "guided-sac", "asym-sac")
 PRIVILEGED_ALGOS = ("guided-sac", "asym-sac")
 # Discounts fixed by a task's spec (pedestrian-crossing.md: gamma = 0.98).
 TASK_GAMMA = {"guidedrl/PedestrianCrossing-v0": 0.98, "guidedrl/PedestrianCrossing-PO-v0": 0.98}
+DRIVING_EPISODES = 10_000  # the original's training budget for the driving task
 # Nested config sections that each algorithm reads (the CLI rejects flags of others).
 SECTIONS = {
     "sac": ("sac",),
@@ -171,6 +172,9 @@ class TrainConfig:
     """Gymnasium environment id (guidedrl/POMDP-*-v4|v5, or a plain id such as Hopper-v4)."""
     steps: int = 1_000_000
     """Total environment steps."""
+    episodes: int | None = None
+    """Stop at the end of this many training episodes if that comes before --steps;
+    default none, and 10,000 (the original's budget) for the pedestrian-crossing task."""
     seed: int = 0
     """Seed of everything random in the run (networks, exploration, environments)."""
     out: str | None = None
@@ -270,6 +274,14 @@ class TrainConfig:
                 f"--history {self.history} needs --policy-input observation "
                 "(the full state is Markov; it needs no history)"
             )
+        if self.episodes is None and self.env in TASK_GAMMA:  # the driving task's preset
+            object.__setattr__(self, "episodes", DRIVING_EPISODES)
+        if self.episodes is not None and (
+            isinstance(self.episodes, bool)
+            or not isinstance(self.episodes, int)
+            or self.episodes <= 0
+        ):
+            raise ConfigError(f"--episodes must be a positive integer, got {self.episodes!r}")
         if self.gamma is None:
             object.__setattr__(self, "gamma", TASK_GAMMA.get(self.env, 0.99))
         _unit_interval("gamma", self.gamma)

@@ -260,6 +260,7 @@ def train(cfg: TrainConfig, *, resume: bool = False) -> Path:
     t_start = last_t = time.perf_counter()
     last_step = t0_step
     try:
+        t = t0_step
         for t in range(t0_step + 1, cfg.steps + 1):
             who = schedule.actor(episode, ep_step) if schedule is not None else 0
             state = np.asarray(info["state"], np.float32)
@@ -290,7 +291,11 @@ def train(cfg: TrainConfig, *, resume: bool = False) -> Path:
                 for policy, p in zip(policies, params, strict=True):
                     policy.set_params(p)
 
-            if t % cfg.eval_every == 0 or t == cfg.steps:
+            # The run ends at --steps, or at the end of episode --episodes if that is sooner.
+            last = t == cfg.steps or (
+                cfg.episodes is not None and episode_ended and episode >= cfg.episodes
+            )
+            if t % cfg.eval_every == 0 or last:
                 seeds_t = eval_seeds(cfg.seed, t, cfg.eval_episodes)
                 result = evaluate(policies[0], eval_env, seeds_t)
                 row = {"step": t, "episodes": episode, **result.row()}
@@ -322,7 +327,9 @@ def train(cfg: TrainConfig, *, resume: bool = False) -> Path:
                     )
             # Checkpoints (and stops on a signal) happen only at episode boundaries, where
             # the next reset is a function of (seed, episode): resuming is then exact.
-            if episode_ended and t < cfg.steps:
+            if last:
+                break
+            if episode_ended:
                 if stop:
                     checkpoint(t)
                     raise RunInterrupted(stop[0], t, run)
@@ -332,10 +339,10 @@ def train(cfg: TrainConfig, *, resume: bool = False) -> Path:
             if bar is not None and t % 100 == 0:
                 bar.update(100)
         if cfg.checkpoint_every:
-            checkpoint(cfg.steps)
+            checkpoint(t)
         # The whole agent (every actor, critics, targets, optimisers) is a training
         # artefact; only the control actor is deployed.
-        save_agent(run / "agent.safetensors", agent, {"algo": cfg.algo, "step": cfg.steps})
+        save_agent(run / "agent.safetensors", agent, {"algo": cfg.algo, "step": t})
         policies[0].save(run / "policy.safetensors")
         if not cfg.keep_checkpoints:
             shutil.rmtree(run / "checkpoints", ignore_errors=True)

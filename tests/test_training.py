@@ -162,3 +162,25 @@ def test_saved_policy_round_trip_and_refusals(tmp_path):
     save_file({"w": np.zeros(3, np.float32)}, str(tmp_path / "other.safetensors"))
     with pytest.raises(PolicyFileError, match="not a guidedrl policy"):
         Policy.load(tmp_path / "other.safetensors")
+
+
+def test_episode_budget_ends_the_run_at_an_episode_end(tmp_path):
+    cfg = TrainConfig(
+        env="Pendulum-v1",
+        steps=5000,
+        episodes=3,
+        start_steps=100,
+        update_after=100,
+        eval_every=250,
+        eval_episodes=1,
+        hidden_sizes=(8,),
+        out=str(tmp_path / "r"),
+        progress=False,
+        tensorboard=False,
+    )
+    rs = rows(train(cfg))
+    assert [int(r["step"]) for r in rs] == [250, 500, 600]  # Pendulum: 200-step episodes
+    assert int(rs[-1]["episodes"]) == 3
+    assert (tmp_path / "r" / "policy.safetensors").is_file()
+    assert TrainConfig(env="guidedrl/PedestrianCrossing-PO-v0").episodes == 10_000
+    assert TrainConfig(env="guidedrl/POMDP-Hopper-v4").episodes is None
