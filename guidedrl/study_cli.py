@@ -1,18 +1,13 @@
 """``guidedrl study`` and ``guidedrl report``: the command-line side of studies.
 
 :func:`add_parsers` adds both subcommands to an existing ``add_subparsers()`` object
-(each sets ``func``, which takes the parsed namespace and returns the exit status).
-``python -m guidedrl.study_cli study FILE ...`` runs them on their own.
+(each sets ``func``, which takes the parsed namespace and returns the exit status);
+:mod:`guidedrl.cli` wires them in and turns errors into one line.
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
-
-from guidedrl.errors import GuidedRLError
-
-EXIT_USAGE = 2
 
 
 def add_parsers(subparsers) -> None:
@@ -101,27 +96,3 @@ def cmd_report(ns: argparse.Namespace) -> int:
     for path in make_report(ns.dirs, out):
         print(f"wrote {path}")
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    import warnings
-
-    from guidedrl.cli import _Parser
-
-    warnings.filterwarnings("ignore", message=r".*is out of date", category=DeprecationWarning)
-    parser = _Parser(prog="guidedrl", description="guidedrl studies and reports")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    add_parsers(sub)
-    ns = parser.parse_args(argv)
-    try:
-        return ns.func(ns)
-    except GuidedRLError as e:
-        print(f"guidedrl: error: {e}", file=sys.stderr)
-        return EXIT_USAGE
-    except KeyboardInterrupt:
-        print(f"guidedrl {ns.command}: interrupted", file=sys.stderr)
-        return 130
-
-
-if __name__ == "__main__":
-    sys.exit(main())

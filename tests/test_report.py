@@ -143,12 +143,12 @@ def test_parse_env():
 
 
 def test_report_errors_and_cli(tmp_path, capsys, study_dir):
-    from guidedrl.study_cli import main
+    from guidedrl.cli import main
 
     (tmp_path / "empty").mkdir()
     with pytest.raises(GuidedRLError, match="no run directories"):
         make_report([tmp_path / "empty"], tmp_path / "x")
     assert main(["report", str(tmp_path / "missing")]) == 2
-    assert capsys.readouterr().err.startswith("guidedrl: error: not a directory")
+    assert capsys.readouterr().err.startswith("guidedrl report: error: not a directory")
     assert main(["report", str(study_dir), "--out", str(tmp_path / "rep")]) == 0
     assert "table.md" in capsys.readouterr().out

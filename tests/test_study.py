@@ -126,7 +126,7 @@ def test_ray_backend_without_ray_says_how_to_install_it(tmp_path, monkeypatch):
 def test_killed_study_reruns_only_the_missing_runs(tmp_path):
     path = write_study(tmp_path, SMOKE.replace('\n[algorithms.td3]\nalgo = "td3"\n', ""))
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "guidedrl.study_cli", "study", str(path), "--out", str(out)]
+    cmd = [sys.executable, "-m", "guidedrl", "study", str(path), "--out", str(out)]
     proc = subprocess.Popen(
         [*cmd, "--workers", "1"],
         stdout=subprocess.PIPE,
@@ -205,12 +205,12 @@ def test_bad_study_file_is_rejected_before_any_run(tmp_path, old, new, key, reas
 
 
 def test_cli_reports_a_bad_file_on_one_line(tmp_path, capsys):
-    from guidedrl.study_cli import main
+    from guidedrl.cli import main
 
     path = write_study(tmp_path, SMOKE.replace('algo = "td3"', 'algo = "td4"'))
     assert main(["study", str(path), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.startswith(f"guidedrl: error: {path}:") and "td4" in err and "\n" not in err
+    assert err.startswith(f"guidedrl study: error: {path}:") and "td4" in err and "\n" not in err
     assert main(["study", str(path), "--seeds", "0"]) == 2
 
 
