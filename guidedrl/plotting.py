@@ -23,14 +23,17 @@ def read_progress(run_dir: str | Path) -> dict[str, np.ndarray]:
     return {k: np.array([float(r[k]) if r[k] != "" else np.nan for r in rows]) for k in rows[0]}
 
 
+def run_label(cfg: dict) -> str:
+    """A condition's name: the algorithm and its history length."""
+    return f"{cfg['algo']} H={cfg.get('history') or 0}"
+
+
 def plot_runs(run_dirs: list[str], out: str | Path) -> Path:
     """One panel per environment; per algorithm the mean over seeds and a ±1 std band."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from guidedrl.analysis import run_label
 
     groups: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
     for d in run_dirs:

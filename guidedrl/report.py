@@ -17,7 +17,7 @@ Per cell (spec guided-sac.md, "Evaluation protocol"):
 - *Δ*: guided SAC's gain over the best baseline (sac or td3, any flags) of the same task,
   observability and budget: (guided − best) / |best| of the maximum average return, in %.
 
-Standard deviations are over seeds with ``ddof=0``, as in :mod:`guidedrl.analysis`.
+Standard deviations are over seeds with ``ddof=0`` (population std).
 The original work's reference numbers (:data:`REFERENCE`, ``-v2`` tasks, 1M steps) are
 printed beside ours only for cells of our ``-v4`` tasks at a budget of exactly
 1,000,000 steps; ``-v5`` returns are not comparable with them.
@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from guidedrl.errors import GuidedRLError
+from guidedrl.plotting import run_label
 
 REFERENCE_BUDGET = 1_000_000
 REFERENCE_VERSION = "v4"  # ours that keeps the original -v2 observation layout
@@ -219,7 +220,7 @@ def iqm_ci(strata: list[np.ndarray]) -> tuple[float, float, float]:
 def _label(path: Path, cfg: dict, task: str, obs: str) -> str:
     if re.fullmatch(r"seed\d+", path.name) and path.parent.parent.name == f"{task}-{obs}":
         return path.parent.name
-    return f"{cfg['algo']} H={cfg.get('history') or 0}"
+    return run_label(cfg)
 
 
 def _read_run(path: Path) -> Run:

@@ -13,10 +13,9 @@ import platform
 import sys
 from pathlib import Path
 
-from guidedrl.analysis import markdown_table, summarize
 from guidedrl.config import TrainConfig
 from guidedrl.experiments import run_all
-from guidedrl.plotting import plot_runs
+from guidedrl.report import make_report
 
 CONDITIONS = {
     "guided-sac": dict(algo="guided-sac"),
@@ -45,15 +44,16 @@ def main() -> None:
     if failed:
         print(f"{len(failed)} runs failed: {failed}", file=sys.stderr)
     done = [c.run_dir for c in configs if (Path(c.run_dir) / "policy.safetensors").is_file()]
-    table = markdown_table(summarize(done))
-    plot_runs(done, out / "curves.png")
+    make_report(done, out / "report")  # table.md/.csv with IQM and CIs, curves.png
+    table = (out / "report" / "table.md").read_text()
     cmd = "python " + " ".join(sys.argv)
     machine = platform.processor() or platform.machine()
     (out / "table.md").write_text(
         f"# {a.env}: guided SAC vs baselines\n\nCommand: `{cmd}`  \nBudget: {a.steps:,} env "
         f"steps per run, seeds {a.seeds}, default flags of each algorithm, deterministic "
         f"evaluation every 10,000 steps for 10 episodes.  \nMachine: {machine}, "
-        f"2 cores, {a.workers} single-threaded runs at a time.\n\n{table}\n"
+        f"2 cores, {a.workers} single-threaded runs at a time. Curves: report/curves.png.\n\n"
+        f"{table}\n"
     )
     print(table)
 
