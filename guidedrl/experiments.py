@@ -55,6 +55,7 @@ NOT_RESULTS = frozenset(
         "tensorboard",
         "threads",
         "checkpoint_every",
+        "keep_checkpoints",
     }
 )
 

@@ -404,17 +404,36 @@ def _choose(where: _Where, keys: tuple[str, ...], value: str, known: tuple[str, 
     raise where.error(keys, f"unknown {what} {value!r}{hint} (known: {', '.join(known)})")
 
 
+def _slice(path: Path, flag: str, only: list[str] | None, known: list[str]) -> list[str]:
+    """The entries of ``known`` named in ``only`` (all of them when ``only`` is None)."""
+    if only is None:
+        return known
+    if not only:
+        raise ConfigError(f"{flag} needs at least one name")
+    for name in only:
+        if name not in known:
+            raise ConfigError(f"{flag} {name}: not in {path} (it has: {', '.join(known)})")
+    return [k for k in known if k in only]
+
+
 def load_study(
     path: str | Path,
     out: str | Path | None = None,
     budget: int | None = None,
     seeds: int | None = None,
+    *,
+    tasks: list[str] | None = None,
+    algorithms: list[str] | None = None,
+    observability: list[str] | None = None,
 ) -> Study:
     """Parse and validate a study file; builds (and so validates) every run's config.
 
     ``out`` overrides the file's output directory, ``budget`` its steps, ``seeds`` keeps
-    the first N of its seeds. Nothing is written.
+    the first N of its seeds; ``tasks``, ``algorithms`` and ``observability`` keep only
+    those entries of the file (a slice: the same run directories as the whole study).
+    Nothing is written.
     """
+    only_tasks, only_algorithms, only_observability = tasks, algorithms, observability
     path = Path(path)
     try:
         text = path.read_text()
@@ -443,6 +462,8 @@ def load_study(
     observabilities = _str_list(where, data, "observability", ["partial"])
     for obs in observabilities:
         _choose(where, ("observability",), obs, OBSERVABILITIES, "observability")
+    tasks = _slice(path, "--tasks", only_tasks, tasks)
+    observabilities = _slice(path, "--observability", only_observability, observabilities)
     version = data.get("version", "v4")
     if not isinstance(version, str):
         raise where.error(("version",), f'expected a string such as "v4", got {version!r}')
@@ -504,6 +525,7 @@ def load_study(
         )
     runs: list[StudyRun] = []
     skipped: list[str] = []
+    keep = set(_slice(path, "--algorithms", only_algorithms, list(algorithms)))
     for alg_name, table in algorithms.items():
         keys = ("algorithms", alg_name)
         if not isinstance(table, dict):
@@ -520,6 +542,8 @@ def load_study(
         _choose(where, (*keys, "algo"), algo, ALGOS, "algorithm")
         own = _flags(where, {k: v for k, v in table.items() if k != "algo"}, keys, algo)
         flags = {**default_flags, **own}
+        if alg_name not in keep:
+            continue  # validated above all the same: a slice of a bad file is refused too
         for obs in observabilities:
             if obs == "full" and algo in PRIVILEGED_ALGOS:
                 skipped.append(
@@ -565,6 +589,10 @@ def run_study(
     workers: int = 2,
     address: str | None = None,
     *,
+    tasks: list[str] | None = None,
+    algorithms: list[str] | None = None,
+    observability: list[str] | None = None,
+    command: str | None = None,
     progress: bool = True,
     log=print,
 ) -> StudySummary:
@@ -573,7 +601,12 @@ def run_study(
     ``backend="local"`` trains ``workers`` single-threaded runs at a time on this
     machine; ``backend="ray"`` makes each run a Ray task (``ray.init(address=address)``,
     or a local Ray instance with ``workers`` CPUs when no address is given). Failed runs
-    are reported in the summary; they do not stop the others.
+    are reported in the summary; they do not stop the others. ``tasks``, ``algorithms``
+    and ``observability`` run a slice of the file (:func:`load_study`).
+
+    OUT keeps a copy of the study file (under its own name), ``status.json`` (every run
+    this or an earlier call of a study into OUT ran, with its status) and, when
+    ``command`` is given, the command line appended to ``commands.txt``.
     """
     from guidedrl.experiments import BACKENDS, require_ray, run_all
 
@@ -585,12 +618,17 @@ def run_study(
         raise ConfigError("--address needs --backend ray")
     if backend == "ray":
         require_ray()
-    study = load_study(path, out, budget, seeds)
+    study = load_study(
+        path, out, budget, seeds, tasks=tasks, algorithms=algorithms, observability=observability
+    )
     check_finished_runs(study)
     for note in study.skipped:
         log(f"note: {note}")
     study.out.mkdir(parents=True, exist_ok=True)
-    (study.out / "study.toml").write_text(study.path.read_text())
+    (study.out / study.path.name).write_text(study.path.read_text())
+    if command is not None:
+        with open(study.out / "commands.txt", "a") as f:
+            f.write(command + "\n")
     status = run_all(
         [r.config for r in study.runs],
         workers,
@@ -600,7 +638,13 @@ def run_study(
         progress=progress,
     )
     summary = StudySummary(study, {r.config.run_dir: status[r.config.run_dir] for r in study.runs})
-    (study.out / "status.json").write_text(json.dumps(summary.status, indent=2) + "\n")
+    status_file = study.out / "status.json"
+    try:
+        earlier = json.loads(status_file.read_text())
+    except (OSError, ValueError):
+        earlier = {}
+    merged = {**(earlier if isinstance(earlier, dict) else {}), **summary.status}
+    status_file.write_text(json.dumps(merged, indent=2, sort_keys=True) + "\n")
     return summary
 
 

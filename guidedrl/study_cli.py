@@ -8,6 +8,12 @@
 from __future__ import annotations
 
 import argparse
+import shlex
+import sys
+
+
+def _names(text: str) -> list[str]:
+    return [t.strip() for t in text.split(",") if t.strip()]
 
 
 def add_parsers(subparsers) -> None:
@@ -31,6 +37,18 @@ def add_parsers(subparsers) -> None:
     p.add_argument(
         "--seeds", type=int, default=None, metavar="N", help="run only the first N seeds"
     )
+    for flag, what in (
+        ("--tasks", "tasks"),
+        ("--algorithms", "algorithms (the file's names, e.g. sac-h4)"),
+        ("--observability", "observabilities (partial, full)"),
+    ):
+        p.add_argument(
+            flag,
+            type=_names,
+            default=None,
+            metavar="A,B",
+            help=f"run only these {what} of the file (comma-separated)",
+        )
     p.add_argument(
         "--backend",
         choices=["local", "ray"],
@@ -81,6 +99,10 @@ def cmd_study(ns: argparse.Namespace) -> int:
         backend=ns.backend,
         workers=ns.workers,
         address=ns.address,
+        tasks=ns.tasks,
+        algorithms=ns.algorithms,
+        observability=ns.observability,
+        command=" ".join(["guidedrl", *map(shlex.quote, sys.argv[1:])]),
     )
     print(summary)
     print(f"report: guidedrl report {summary.study.out}")

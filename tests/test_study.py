@@ -261,3 +261,43 @@ def test_find_line():
     assert find_line(text, ("algorithms", "x", "history")) == 5
     assert find_line(text, ("algorithms", "x", "nothing")) == 3  # the closest parent
     assert find_line(text, ("algorithms", "y.z")) == 6
+
+
+def test_slices_of_a_study(tmp_path):
+    thesis = STUDIES / "thesis.toml"
+    part = load_study(
+        thesis, seeds=3, tasks=["Walker2d", "Hopper"], algorithms=["td3"], observability=["partial"]
+    )
+    cells = {(r.task, r.observability, r.algorithm, r.seed) for r in part.runs}
+    assert cells == {(t, "partial", "td3", s) for t in ("Hopper", "Walker2d") for s in range(3)}
+    whole = {r.config.run_dir: r.config for r in load_study(thesis).runs}
+    assert all(whole[r.config.run_dir] == r.config for r in part.runs)  # same dirs, configs
+    for kwargs, message in (
+        ({"tasks": ["Ant"]}, "--tasks Ant: not in"),
+        ({"algorithms": ["sac-h4"]}, "--algorithms sac-h4: not in"),
+        ({"observability": ["none"]}, "--observability none: not in"),
+        ({"tasks": []}, "--tasks needs at least one"),
+    ):
+        with pytest.raises(ConfigError, match=message):
+            load_study(thesis, **kwargs)
+    # a slice of a bad file is refused all the same
+    path = write_study(tmp_path, SMOKE.replace('algo = "td3"', 'algo = "td4"'))
+    with pytest.raises(ConfigError, match="td4"):
+        load_study(path, algorithms=["sac-h2"])
+
+
+def test_finished_run_from_an_older_version_is_recognised(tmp_path):
+    """A finished run whose config.json predates a field that does not shape results
+    (here keep_checkpoints) is still the same run: skipped, not refused."""
+    from guidedrl.experiments import config_differences
+
+    cfg = load_study(write_study(tmp_path, SMOKE), out=tmp_path / "o").runs[0].config
+    run_dir = Path(cfg.run_dir)
+    run_dir.mkdir(parents=True)
+    saved = json.loads(json.dumps(cfg.to_dict()))
+    del saved["keep_checkpoints"]
+    (run_dir / "config.json").write_text(json.dumps(saved))
+    assert config_differences(cfg) == []
+    saved["history"] = 3
+    (run_dir / "config.json").write_text(json.dumps(saved))
+    assert config_differences(cfg) == ["history 3 -> 2"]
