@@ -93,7 +93,9 @@ def load_agent(path: str | Path, template: Any) -> tuple[Any, dict[str, Any]]:
                 f"expected {expect.dtype}{list(expect.shape)}"
             )
         restored.append(
-            jax.random.wrap_key_data(value) if _is_key(leaf) else jax.numpy.asarray(value)
+            jax.random.wrap_key_data(value, impl=jax.random.key_impl(leaf))
+            if _is_key(leaf)
+            else jax.numpy.asarray(value)
         )
     if tensors:
         raise PolicyFileError(f"{path} has unexpected entries: {sorted(tensors)[:3]}")

@@ -78,6 +78,15 @@ class TwinCritic(nn.Module):
         return q[..., 0]
 
 
+def first_q(critic: TwinCritic, params, x: jax.Array, action: jax.Array) -> jax.Array:
+    """``Q_1(x, action)`` alone, shape ``(batch,)``: the same numbers as
+    ``critic.apply(params, x, action)[0]`` at half the cost (TD3's actor loss reads only
+    Q_1; slicing the twin output afterwards still computes, and differentiates, both)."""
+    first = jax.tree.map(lambda p: p[0], params["params"]["q"])
+    q = MLP(critic.hidden_sizes, 1).apply({"params": first}, jnp.concatenate([x, action], -1))
+    return q[..., 0]
+
+
 def squashed_gaussian_sample(
     key: jax.Array, mean: jax.Array, log_std: jax.Array
 ) -> tuple[jax.Array, jax.Array]:

@@ -5,6 +5,13 @@ from __future__ import annotations
 import os
 import sys
 
+# PRNG of the training keys (jax.random.key(seed, impl=PRNG_IMPL)). XLA's RngBitGenerator
+# ("rbg") draws the update's Gaussian noise for a fraction of what the default threefry
+# costs on CPU, where threefry is computed element by element: the whole SAC gradient
+# step runs ~11 % faster (benchmarks/README.md). Splitting stays threefry-quality;
+# streams are deterministic per seed on one backend and JAX version.
+PRNG_IMPL = "rbg"
+
 
 def configure_threads(threads: int) -> None:
     """Limit XLA's CPU threads; with 1 thread identical runs are bit-identical.

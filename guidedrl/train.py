@@ -23,7 +23,7 @@ import numpy as np
 import guidedrl
 from guidedrl.config import PRIVILEGED_ALGOS, TrainConfig
 from guidedrl.errors import GuidedRLError
-from guidedrl.runtime import configure_threads
+from guidedrl.runtime import PRNG_IMPL, configure_threads
 
 
 def make_env(cfg: TrainConfig) -> gym.Env:
@@ -147,7 +147,7 @@ def train(cfg: TrainConfig, *, resume: bool = False) -> Path:
     act_rng = np.random.default_rng(seeds[0])
     sample_rng = np.random.default_rng(seeds[1])
     schedule_rng = np.random.default_rng(seeds[3])
-    key = jax.random.key(int(seeds[2].generate_state(1)[0]))
+    key = jax.random.key(int(seeds[2].generate_state(1)[0]), impl=PRNG_IMPL)
 
     algo = make_algorithm(cfg, act_dim)
     # x_dim: the width of the (history) observation input the algorithm builds on.

@@ -10,6 +10,7 @@ from guidedrl.networks import (
     DeterministicActor,
     GaussianActor,
     TwinCritic,
+    first_q,
     squashed_gaussian_log_prob,
     squashed_gaussian_sample,
 )
@@ -59,6 +60,20 @@ def test_twin_critic_has_two_independent_heads():
     assert not np.allclose(k[0], k[1])
     q = net.apply(p, jnp.ones((4, 3)), jnp.ones((4, 2)))
     assert q.shape == (2, 4) and not np.allclose(q[0], q[1])
+
+
+def test_first_critic_alone_matches_the_twin_output():
+    net = TwinCritic((8, 8))
+    p = net.init(jax.random.key(0), jnp.zeros((1, 3)), jnp.zeros((1, 2)))
+    x, a = (
+        jax.random.normal(jax.random.key(1), (6, 3)),
+        jax.random.normal(jax.random.key(2), (6, 2)),
+    )
+    np.testing.assert_allclose(first_q(net, p, x, a), net.apply(p, x, a)[0], rtol=1e-6)
+    # and the gradient with respect to the action (TD3's actor loss) is Q_1's alone
+    g1 = jax.grad(lambda a: first_q(net, p, x, a).sum())(a)
+    g = jax.grad(lambda a: net.apply(p, x, a)[0].sum())(a)
+    np.testing.assert_allclose(g1, g, rtol=1e-5, atol=1e-7)
 
 
 def test_numpy_policy_matches_flax_gaussian():

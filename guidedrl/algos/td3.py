@@ -24,7 +24,7 @@ from guidedrl.algos.base import (
     td_target,
 )
 from guidedrl.config import TrainConfig
-from guidedrl.networks import DeterministicActor, TwinCritic
+from guidedrl.networks import DeterministicActor, TwinCritic, first_q
 
 
 class TD3State(struct.PyTreeNode):
@@ -108,7 +108,7 @@ class TD3:
 
         def delayed(s: TD3State):
             def actor_loss_fn(params):
-                q1 = self.critic_net.apply(s.critic, x, self.actor_net.apply(params, x))[0]
+                q1 = first_q(self.critic_net, s.critic, x, self.actor_net.apply(params, x))
                 return -jnp.mean(q1)
 
             loss, g = jax.value_and_grad(actor_loss_fn)(s.actor)
