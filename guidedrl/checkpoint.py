@@ -1,7 +1,9 @@
 """Agent checkpoints without pickle: every leaf of the agent pytree in safetensors.
 
 Each leaf is named by its path in the tree (``critic/params/q/hidden_0/kernel``,
-``actor_opt/0/mu/...``); PRNG keys are stored as their raw ``key_data``. Loading builds
+``actor_opt/0/mu/...``); PRNG keys are stored as their raw ``key_data`` with the name of
+their implementation in the metadata, and come back in that implementation (a run keeps
+the PRNG it started with, whatever the default has become since). Loading builds
 a fresh template agent from the config, checks every name, shape and dtype against the
 file, and unflattens onto the template's structure: nothing in the file is executed.
 """
@@ -38,6 +40,17 @@ def _is_key(leaf) -> bool:
     return isinstance(leaf, jax.Array) and jax.dtypes.issubdtype(leaf.dtype, jax.dtypes.prng_key)
 
 
+def key_impls(agent: Any) -> dict[str, str]:
+    """``{leaf name: PRNG implementation}`` for every key in ``agent``."""
+    leaves, _ = jax.tree_util.tree_flatten_with_path(agent)
+    return {_name(p): str(jax.random.key_impl(leaf)) for p, leaf in leaves if _is_key(leaf)}
+
+
+# Files written before the implementation was recorded held threefry or rbg keys, which
+# their key_data shapes tell apart.
+_IMPL_BY_SHAPE = {(2,): "threefry2x32", (4,): "rbg"}
+
+
 def flatten_agent(agent: Any) -> dict[str, np.ndarray]:
     leaves, _ = jax.tree_util.tree_flatten_with_path(agent)
     out: dict[str, np.ndarray] = {}
@@ -59,6 +72,7 @@ def save_agent(path: str | Path, agent: Any, meta: dict[str, Any]) -> None:
         "format_version": str(CHECKPOINT_VERSION),
         "jax_version": jax.__version__,
         "meta": json.dumps(meta),
+        "key_impls": json.dumps(key_impls(agent)),
     }
     save_file(flatten_agent(agent), str(tmp), metadata=metadata)
     with open(tmp, "rb") as f:
@@ -79,21 +93,35 @@ def load_agent(path: str | Path, template: Any) -> tuple[Any, dict[str, Any]]:
         raise PolicyFileError(f"{path} is not a valid safetensors file ({e})") from None
     if metadata.get("format") != CHECKPOINT_FORMAT:
         raise PolicyFileError(f"{path} is not a guidedrl agent checkpoint")
+    try:
+        impls = json.loads(metadata.get("key_impls", "{}"))
+        assert isinstance(impls, dict)
+    except (ValueError, AssertionError):
+        raise PolicyFileError(f"{path}: unreadable key_impls metadata") from None
     leaves, treedef = jax.tree_util.tree_flatten_with_path(template)
     restored = []
     for p, leaf in leaves:
         name = _name(p)
         if name not in tensors:
             raise PolicyFileError(f"{path} lacks {name}")
-        expect = jax.random.key_data(leaf) if _is_key(leaf) else leaf
         value = tensors.pop(name)
+        if _is_key(leaf):
+            impl = impls.get(name) or _IMPL_BY_SHAPE.get(
+                value.shape, str(jax.random.key_impl(leaf))
+            )
+            try:
+                expect = jax.random.key_data(jax.random.key(0, impl=impl))
+            except (ValueError, TypeError, KeyError):
+                raise PolicyFileError(f"{path}: {name} has unknown PRNG {impl!r}") from None
+        else:
+            expect = leaf
         if value.shape != expect.shape or value.dtype != expect.dtype:
             raise PolicyFileError(
                 f"{path}: {name} is {value.dtype}{list(value.shape)}, "
                 f"expected {expect.dtype}{list(expect.shape)}"
             )
         restored.append(
-            jax.random.wrap_key_data(value, impl=jax.random.key_impl(leaf))
+            jax.random.wrap_key_data(value, impl=impl)
             if _is_key(leaf)
             else jax.numpy.asarray(value)
         )

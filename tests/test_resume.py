@@ -179,3 +179,40 @@ def test_pickle_disguised_as_checkpoint_is_not_executed(tmp_path):
     with pytest.raises(PolicyFileError):
         check_run_checkpoint(tmp_path)
     assert not marker.exists()
+
+
+def test_checkpoint_keeps_the_prng_a_run_started_with(tmp_path):
+    """A checkpoint's keys come back in their own PRNG implementation (recorded, or told
+    apart by shape in files that predate the record), not the template's."""
+    import jax
+    import numpy as np
+    from safetensors import safe_open
+    from safetensors.numpy import load_file, save_file
+
+    from guidedrl.checkpoint import load_agent, save_agent
+    from guidedrl.errors import PolicyFileError
+
+    saved = {"w": jax.numpy.ones(3), "key": jax.random.key(7, impl="threefry2x32")}
+    template = {"w": jax.numpy.zeros(3), "key": jax.random.key(0, impl="rbg")}
+    path = tmp_path / "agent.safetensors"
+    save_agent(path, saved, {"x": 1})
+    agent, meta = load_agent(path, template)
+    assert meta == {"x": 1} and str(jax.random.key_impl(agent["key"])) == "threefry2x32"
+    np.testing.assert_array_equal(
+        jax.random.key_data(agent["key"]), jax.random.key_data(saved["key"])
+    )
+
+    with safe_open(str(path), framework="numpy") as f:
+        metadata = dict(f.metadata())
+    old = tmp_path / "old.safetensors"  # as written before key_impls existed
+    save_file(
+        load_file(str(path)),
+        str(old),
+        metadata={k: v for k, v in metadata.items() if k != "key_impls"},
+    )
+    assert str(jax.random.key_impl(load_agent(old, template)[0]["key"])) == "threefry2x32"
+
+    bad = tmp_path / "bad.safetensors"
+    save_file(load_file(str(path)), str(bad), metadata={**metadata, "key_impls": '{"key": "nope"}'})
+    with pytest.raises(PolicyFileError, match="unknown PRNG 'nope'"):
+        load_agent(bad, template)
