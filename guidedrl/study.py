@@ -49,8 +49,11 @@ average 9-10), so the numbers are rough: two SAC runs of 3,000 steps on Pendulum
 side with one XLA thread each, and 35.8 s and 32.9 s one after the other with two
 threads each (each two-threaded run's loop: 9-12 s; each side-by-side run's: 22 s). No
 measurable difference: the small updates barely use a second thread, and side by side
-the start-up (imports, JIT compilation) overlaps. Single-threaded runs are also
-bit-reproducible, so ``workers = cores`` with one thread each is the default.
+the start-up (imports, JIT compilation) overlaps. Measured again on the idle machine
+(2026-12-14): HalfCheetah SAC ran at 206-222 env-steps/s per run with two runs side by
+side (about 430 in all) and at 411-427 alone on one thread; a second XLA thread gives a
+lone run nothing. Single-threaded runs are also bit-reproducible, so ``workers = cores``
+with one thread each is the default.
 """
 
 from __future__ import annotations
