@@ -26,6 +26,7 @@ from guidedrl.algos.base import (
     adam_step,
     copy_tree,
     polyak,
+    sac_actor_loss,
     scan_gradient_steps,
     select_input,
 )
@@ -135,21 +136,37 @@ class GuidedSAC:
             actor, source, a = state.guide, GUIDE_INPUT, alpha[1]
         return self.sac.soft_target(actor, source, a, state.critic_target, batch, key)
 
-    def control_objective(self, params, critic, alpha, h, cx, guide_mean, guide_log_std, key):
-        """SAC actor loss of the control actor plus ``beta * D(pi_f, pi_g)`` (guide detached)."""
-        sac_loss, (logp, q, mean, log_std) = self.sac.actor_objective(
-            params, critic, alpha, h, cx, key
-        )
+    def actors_objective(self, actors, critic, alpha, h, hs, cx, k_f, k_g):
+        """Both actors' losses, summed: the guide's SAC loss on ``(h, s)``, and the control
+        actor's SAC loss on ``h`` plus ``beta * D(pi_f, pi_g)`` with the guide detached.
+
+        The two losses share no parameters (the imitation target is stop-gradient), so
+        the gradient of the sum with respect to ``(control, guide)`` is each actor's own
+        gradient. Computing them together lets the critic score both actors' actions in
+        one call on a double batch, which this CPU's matmuls run ~1.4x faster per row
+        than two half-size calls (benchmarks/update_ceiling.py). Returns the sum and
+        ``(logp_f, logp_g, control SAC loss, imitation, guide loss)``.
+        """
+        sac = self.sac
+        control, guide = actors
+        a_f, logp_f, mean_f, log_std_f = sac.sample_with_stats(control, h, k_f)
+        a_g, logp_g, mean_g, log_std_g = sac.sample_with_stats(guide, hs, k_g)
+        q = sac.critic_net.apply(critic, jnp.concatenate([cx, cx]), jnp.concatenate([a_f, a_g]))
+        q_f, q_g = jnp.split(q, 2, axis=-1)
+        guide_loss = sac_actor_loss(alpha[1], logp_g, q_g)
+        control_loss = sac_actor_loss(alpha[0], logp_f, q_f)
         if self.g.imitation == "none":
-            return sac_loss, (logp, sac_loss, jnp.zeros(()))
-        imitation = IMITATION[self.g.imitation](
-            mean, log_std, jax.lax.stop_gradient(guide_mean), jax.lax.stop_gradient(guide_log_std)
-        )
-        beta = self.g.imitation_weight
-        if self.g.imitation_normalize:
-            # TD3+BC's scale: keep beta comparable to the Q term whatever the return scale.
-            beta = beta / jax.lax.stop_gradient(jnp.mean(jnp.abs(q)) + 1e-6)
-        return sac_loss + beta * imitation, (logp, sac_loss, imitation)
+            imitation, beta = jnp.zeros(()), 0.0
+        else:
+            imitation = IMITATION[self.g.imitation](
+                mean_f, log_std_f, jax.lax.stop_gradient(mean_g), jax.lax.stop_gradient(log_std_g)
+            )
+            beta = self.g.imitation_weight
+            if self.g.imitation_normalize:
+                # TD3+BC's scale: keep beta comparable to the Q term whatever the return scale.
+                beta = beta / jax.lax.stop_gradient(jnp.mean(jnp.abs(q_f)) + 1e-6)
+        total = guide_loss + control_loss + beta * imitation
+        return total, (logp_f, logp_g, control_loss, imitation, guide_loss)
 
     def temperature_loss(self, log_alpha, logp_f, logp_g):
         te = self.sac.target_entropy
@@ -176,19 +193,14 @@ class GuidedSAC:
         hs = select_input(batch, GUIDE_INPUT)
         cx = select_input(batch, sac.critic_input)
 
-        # The guide's SAC step; its forward pass (pre-update parameters) also gives the
-        # imitation target, so the guide is not run twice.
-        guide_grad_fn = jax.value_and_grad(sac.actor_objective, has_aux=True)
-        (guide_loss, (logp_g, _, guide_mean, guide_log_std)), guide_grads = guide_grad_fn(
-            state.guide, critic, alpha[1], hs, cx, k_g
+        # Both actors' SAC steps; the guide's forward pass (pre-update parameters) also
+        # gives the imitation target, so the guide is not run twice.
+        grad_fn = jax.value_and_grad(self.actors_objective, has_aux=True)
+        (_, (logp_f, logp_g, control_loss, imitation, guide_loss)), (g_f, g_g) = grad_fn(
+            (state.control, state.guide), critic, alpha, h, hs, cx, k_f, k_g
         )
-        guide, guide_opt = adam_step(sac.actor_tx, state.guide, state.guide_opt, guide_grads)
-
-        grad_fn = jax.value_and_grad(self.control_objective, has_aux=True)
-        (_, (logp_f, control_loss, imitation)), grads = grad_fn(
-            state.control, critic, alpha[0], h, cx, guide_mean, guide_log_std, k_f
-        )
-        control, control_opt = adam_step(sac.actor_tx, state.control, state.control_opt, grads)
+        guide, guide_opt = adam_step(sac.actor_tx, state.guide, state.guide_opt, g_g)
+        control, control_opt = adam_step(sac.actor_tx, state.control, state.control_opt, g_f)
 
         g_alpha = jax.grad(self.temperature_loss)(state.log_alpha, logp_f, logp_g)
         log_alpha, alpha_opt = adam_step(sac.alpha_tx, state.log_alpha, state.alpha_opt, g_alpha)

@@ -111,6 +111,13 @@ class SAC:
         mean, log_std = self.actor_net.apply(actor_params, x)
         return squashed_gaussian_sample(key, mean, log_std)
 
+    def sample_with_stats(self, actor_params, x, key):
+        """``(a~, log pi(a~|x), mean, log_std)``: a reparameterised action and the
+        distribution it came from."""
+        mean, log_std = self.actor_net.apply(actor_params, x)
+        a, logp = squashed_gaussian_sample(key, mean, log_std)
+        return a, logp, mean, log_std
+
     def soft_target(self, actor, actor_input, alpha, critic_target, batch: Batch, key):
         """The soft backup ``y`` with ``a' ~ actor(. | x')`` (stop-gradient)."""
         next_a, next_logp = self.sample_action(
@@ -147,8 +154,7 @@ class SAC:
         Returns the loss and ``(logp, q, mean, log_std)`` so that a caller can add terms
         that read the same forward pass (guided SAC's imitation).
         """
-        mean, log_std = self.actor_net.apply(params, x)
-        a, logp = squashed_gaussian_sample(key, mean, log_std)
+        a, logp, mean, log_std = self.sample_with_stats(params, x, key)
         q = self.critic_net.apply(critic, cx, a)
         return sac_actor_loss(alpha, logp, q), (logp, q, mean, log_std)
 
