@@ -256,6 +256,15 @@ def find_runs(dirs: list[str | Path]) -> list[Path]:
     return sorted(p for p in found if not any(a in found for a in p.parents))
 
 
+def _shown(path: Path) -> str:
+    """``path`` relative to the working directory when under it (no machine paths in
+    committed reports), else absolute."""
+    try:
+        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
 def _task_key(task: str) -> tuple:
     return (TASK_ORDER.index(task), "") if task in TASK_ORDER else (len(TASK_ORDER), task)
 
@@ -436,7 +445,7 @@ def write_markdown(cells: list[Cell], runs: list[Run], skipped: list[Run], path:
         lines += ["", f"## Incomplete runs (left out: {len(skipped)})", ""]
         for r in skipped:
             last = int(r.steps[-1]) if len(r.steps) else 0
-            lines.append(f"- `{r.path}`: {last:,} of {r.budget:,} steps")
+            lines.append(f"- `{_shown(r.path)}`: {last:,} of {r.budget:,} steps")
     path.write_text("\n".join(lines) + "\n")
     return path
 
