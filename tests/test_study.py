@@ -212,6 +212,12 @@ def test_cli_reports_a_bad_file_on_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert err.startswith(f"guidedrl study: error: {path}:") and "td4" in err and "\n" not in err
     assert main(["study", str(path), "--seeds", "0"]) == 2
+    capsys.readouterr()
+    good = write_study(tmp_path, SMOKE, name="good.toml")
+    out = tmp_path / "sliced"
+    assert main(["study", str(good), "--out", str(out), "--tasks", "Ant,Hopper"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--tasks Ant: not in" in err and "\n" not in err and not out.exists()
 
 
 def test_presets_derive_every_run():
