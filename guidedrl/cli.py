@@ -249,6 +249,7 @@ def main(argv: list[str] | None = None) -> int:
     warnings.filterwarnings("ignore", message=r".*is out of date", category=DeprecationWarning)
     parser = build_parser()
     ns = parser.parse_args(argv)
+    ns.argv = list(sys.argv[1:] if argv is None else argv)  # for records such as commands.txt
     commands = {"train": _cmd_train, "eval": _cmd_eval, "plot": _cmd_plot}
     if hasattr(ns, "func"):
         commands[ns.command] = ns.func

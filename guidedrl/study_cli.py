@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import shlex
-import sys
 
 
 def _names(text: str) -> list[str]:
@@ -102,7 +101,7 @@ def cmd_study(ns: argparse.Namespace) -> int:
         tasks=ns.tasks,
         algorithms=ns.algorithms,
         observability=ns.observability,
-        command=" ".join(["guidedrl", *map(shlex.quote, sys.argv[1:])]),
+        command=" ".join(["guidedrl", *map(shlex.quote, ns.argv)]),
     )
     print(summary)
     print(f"report: guidedrl report {summary.study.out}")

@@ -5,6 +5,7 @@ without stopping the others; bad files are rejected before any run directory exi
 import csv
 import json
 import os
+import shlex
 import signal
 import subprocess
 import sys
@@ -159,6 +160,10 @@ def test_killed_study_reruns_only_the_missing_runs(tmp_path):
     }
     assert {f.name: f.stat().st_mtime_ns for f in first.iterdir() if f.is_file()} == mtimes
     assert (out / CELL / "sac-h2" / "seed1" / "policy.safetensors").is_file()
+    # The CLI call left its command line; the status file covers both runs.
+    cli = shlex.join(["guidedrl", "study", str(path), "--out", str(out), "--workers", "1"])
+    assert (out / "commands.txt").read_text() == cli + "\n"
+    assert json.loads((out / "status.json").read_text()) == summary.status
 
 
 def test_finished_run_with_another_config_is_not_skipped_silently(tmp_path):
