@@ -4,8 +4,9 @@ For SAC, TD3 and guided SAC at HalfCheetah's sizes (batch 100, [256, 256]) it pr
 the FLOPs of one gradient step (XLA's own cost analysis of the compiled update), the
 gradient steps/s of the jitted 50-step update alone, and the GFLOP/s that makes. The peer,
 measured in the same run on one thread: a chain of float32 matmuls of the networks' hidden
-shape, 100 x 256 @ 256 x 256 (what the update is made of) and 1000 x 256 @ 256 x 256
-(a large batch). Their ratio is how far the update is from the ceiling of its own matmuls.
+shape, 100 x 256 @ 256 x 256 (what the update is made of), 200 rows (one network on two
+batches at once, as guided SAC's critic scores both actors) and 1000 rows (a large
+batch). Their ratio is how far the update is from the ceiling of its own matmuls.
 Last, SAC's update with the default threefry PRNG against rbg (guidedrl.runtime.PRNG_IMPL).
 
     python benchmarks/update_ceiling.py [--repeats 5]
@@ -85,8 +86,11 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--repeats", type=int, default=5)
     a = p.parse_args()
-    small, large = matmul_rate(BATCH, a.repeats), matmul_rate(1000, a.repeats)
-    print(f"matmul 100x256 @ 256x256: {small:6.1f} GFLOP/s   1000x256 @ 256x256: {large:6.1f}")
+    small, double, large = (matmul_rate(rows, a.repeats) for rows in (BATCH, 2 * BATCH, 1000))
+    print(
+        f"matmul N x 256 @ 256 x 256, GFLOP/s: N=100 {small:6.1f}, N=200 {double:6.1f}, "
+        f"N=1000 {large:6.1f}"
+    )
     for name in ("sac", "td3", "guided-sac"):
         rate, flops = update_rate(name, "rbg", a.repeats)
         gf = rate * flops / 1e9

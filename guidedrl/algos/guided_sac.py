@@ -143,8 +143,9 @@ class GuidedSAC:
         The two losses share no parameters (the imitation target is stop-gradient), so
         the gradient of the sum with respect to ``(control, guide)`` is each actor's own
         gradient. Computing them together lets the critic score both actors' actions in
-        one call on a double batch, which this CPU's matmuls run ~1.4x faster per row
-        than two half-size calls (benchmarks/update_ceiling.py). Returns the sum and
+        one call on a double batch: this CPU's matmuls run faster per row at 200 rows
+        than at 100 (benchmarks/update_ceiling.py), and the guided update gained 1.05x
+        (benchmarks/README.md). Returns the sum and
         ``(logp_f, logp_g, control SAC loss, imitation, guide loss)``.
         """
         sac = self.sac

@@ -107,16 +107,16 @@ class SAC:
 
     # --- pieces (pure; reused by guided SAC) -----------------------------------------
 
-    def sample_action(self, actor_params, x, key):
-        mean, log_std = self.actor_net.apply(actor_params, x)
-        return squashed_gaussian_sample(key, mean, log_std)
-
     def sample_with_stats(self, actor_params, x, key):
         """``(a~, log pi(a~|x), mean, log_std)``: a reparameterised action and the
         distribution it came from."""
         mean, log_std = self.actor_net.apply(actor_params, x)
         a, logp = squashed_gaussian_sample(key, mean, log_std)
         return a, logp, mean, log_std
+
+    def sample_action(self, actor_params, x, key):
+        """``(a~, log pi(a~|x))``."""
+        return self.sample_with_stats(actor_params, x, key)[:2]
 
     def soft_target(self, actor, actor_input, alpha, critic_target, batch: Batch, key):
         """The soft backup ``y`` with ``a' ~ actor(. | x')`` (stop-gradient)."""
