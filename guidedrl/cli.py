@@ -249,9 +249,11 @@ def main(argv: list[str] | None = None) -> int:
     warnings.filterwarnings("ignore", message=r".*is out of date", category=DeprecationWarning)
     parser = build_parser()
     ns = parser.parse_args(argv)
-    ns.argv = list(sys.argv[1:] if argv is None else argv)  # for records such as commands.txt
     commands = {"train": _cmd_train, "eval": _cmd_eval, "plot": _cmd_plot}
-    if hasattr(ns, "func"):
+    if hasattr(ns, "func"):  # study, report, eval-driving, drive-video
+        # Their command line, for records such as a study's commands.txt. (Not for train:
+        # its namespace holds only the flags given, which --resume checks.)
+        ns.argv = list(sys.argv[1:] if argv is None else argv)
         commands[ns.command] = ns.func
     from guidedrl.train import RunInterrupted
 
