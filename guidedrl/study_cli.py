@@ -101,7 +101,7 @@ def cmd_study(ns: argparse.Namespace) -> int:
         tasks=ns.tasks,
         algorithms=ns.algorithms,
         observability=ns.observability,
-        command=" ".join(["guidedrl", *map(shlex.quote, ns.argv)]),
+        command=shlex.join(["guidedrl", *ns.argv]),
     )
     print(summary)
     print(f"report: guidedrl report {summary.study.out}")

@@ -145,8 +145,8 @@ class GuidedSAC:
         gradient. Computing them together lets the critic score both actors' actions in
         one call on a double batch: this CPU's matmuls run faster per row at 200 rows
         than at 100 (benchmarks/update_ceiling.py), and the guided update gained 1.05x
-        (benchmarks/README.md). Returns the sum and
-        ``(logp_f, logp_g, control SAC loss, imitation, guide loss)``.
+        (benchmarks/README.md). Returns the sum and ``(logp_f, logp_g, control SAC loss,
+        imitation, guide loss)``.
         """
         sac = self.sac
         control, guide = actors
