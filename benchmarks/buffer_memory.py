@@ -13,8 +13,8 @@ from __future__ import annotations
 import numpy as np
 import psutil
 
-from guidedrl.buffer import ReplayBuffer
 from guidedrl.history import HistorySpec
+from guidedrl.training.buffer import ReplayBuffer
 
 N, OBS, STATE, ACT, H = 1_000_000, 17, 17, 6, 4
 

@@ -27,10 +27,10 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 from guidedrl.algos import make_algorithm  # noqa: E402
-from guidedrl.buffer import ReplayBuffer  # noqa: E402
-from guidedrl.checkpoint import check_run_checkpoint, write_run_checkpoint  # noqa: E402
 from guidedrl.config import TrainConfig  # noqa: E402
 from guidedrl.history import HistorySpec  # noqa: E402
+from guidedrl.training.buffer import ReplayBuffer  # noqa: E402
+from guidedrl.training.checkpoint import check_run_checkpoint, write_run_checkpoint  # noqa: E402
 
 N, OBS, ACT, H = 1_000_000, 17, 6, 4
 

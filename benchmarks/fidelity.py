@@ -78,7 +78,7 @@ def run_sb3(env_id: str, seed: int, steps: int, out: Path) -> None:
 
 def run_ours(env_id: str, seed: int, steps: int, out: Path) -> None:
     from guidedrl.config import TrainConfig
-    from guidedrl.train import train
+    from guidedrl.training import train
 
     run = out.parent / "runs" / f"guidedrl-seed{seed}"
     cfg = TrainConfig(

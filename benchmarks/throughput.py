@@ -85,7 +85,7 @@ def run_ours(algo: str, env_id: str, warmup: int, measure: int, threads: int) ->
     import csv
 
     from guidedrl.config import TrainConfig
-    from guidedrl.train import train
+    from guidedrl.training import train
 
     if algo == "guided-sac" and not env_id.startswith("guidedrl/"):
         env_id = f"guidedrl/POMDP-{env_id}"  # same sizes, plus the privileged state

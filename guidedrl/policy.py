@@ -3,10 +3,12 @@
 Acting in NumPy from a copy of the actor's parameters costs ~14 µs per step on this
 CPU against ~190 µs for a jitted call (see ``shared/jax-notes.md``), and it makes
 deployment independent of JAX. The forward pass mirrors :mod:`guidedrl.networks`
-layer by layer; ``tests/test_policy.py`` pins the two to float tolerance.
+layer by layer; ``tests/test_networks.py`` pins the two to float tolerance.
 
 ``policy.safetensors`` holds the actor's parameters by layer name plus JSON metadata
 (what the input is, the action bounds, the environment) — no pickle.
+:class:`HistoryActor` is a policy with the running history of its episode: what acts in
+training, in evaluation, in ``guidedrl eval`` and in ``guidedrl eval-driving``.
 """
 
 from __future__ import annotations
@@ -18,8 +20,9 @@ from typing import Any
 
 import numpy as np
 
-from guidedrl.errors import PolicyFileError
-from guidedrl.history import HistorySpec
+from guidedrl.errors import GuidedRLError, PolicyFileError
+from guidedrl.history import HistorySpec, HistoryTracker
+from guidedrl.inputs import Source
 from guidedrl.networks import LOG_STD_MAX, LOG_STD_MIN
 
 POLICY_FORMAT = "guidedrl-policy"
@@ -29,23 +32,32 @@ POLICY_KINDS = ("gaussian", "deterministic")
 
 @dataclass(frozen=True)
 class PolicyInput:
-    """What the policy reads: ``observation`` (the history ``h_t`` of ``history`` steps),
-    ``state`` (the full state, ``obs_dim`` wide), or ``observation+state`` (``h_t`` then
-    the ``state_dim``-wide full state: guided SAC's guide)."""
+    """What the policy reads (a :class:`~guidedrl.inputs.Source`): the history ``h_t`` of
+    ``history`` steps of ``obs_dim``-wide observations, the ``state_dim``-wide full state,
+    or both (guided SAC's guide)."""
 
-    source: str
+    source: Source
     obs_dim: int
     act_dim: int
     history: int = 0
     history_actions: bool = True
     state_dim: int = 0
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "source", Source.parse(self.source))
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> PolicyInput:
+        """Read the metadata of this or an earlier format: before 0.3 a ``state`` policy
+        kept the state's width in ``obs_dim`` and sources were spelt ``observation``."""
+        data = dict(data)
+        if data.get("source") == "state" and not data.get("state_dim"):
+            data["state_dim"] = data["obs_dim"]
+        return cls(**data)
+
     @property
     def dim(self) -> int:
-        if self.source == "state":
-            return self.obs_dim
-        extra = self.state_dim if self.source == "observation+state" else 0
-        return self.history_spec.dim + extra
+        return self.source.width(self.history_spec.dim, self.state_dim)
 
     @property
     def history_spec(self) -> HistorySpec:
@@ -79,8 +91,6 @@ class Policy:
     ):
         if kind not in POLICY_KINDS:
             raise ValueError(f"unknown policy kind {kind!r}")
-        if input.source not in ("observation", "state", "observation+state"):
-            raise ValueError(f"unknown policy input {input.source!r}")
         self.kind = kind
         self.input = input
         self.action_low = np.asarray(action_low, np.float32)
@@ -175,7 +185,7 @@ class Policy:
                 f"this guidedrl reads {POLICY_FORMAT_VERSION}"
             )
         try:
-            inp = PolicyInput(**json.loads(meta["input"]))
+            inp = PolicyInput.from_json(json.loads(meta["input"]))
             low = np.asarray(json.loads(meta["action_low"]), np.float32)
             high = np.asarray(json.loads(meta["action_high"]), np.float32)
             extra = json.loads(meta.get("extra", "{}"))
@@ -206,3 +216,44 @@ class Policy:
             raise PolicyFileError(
                 f"{path}: action bounds do not match act_dim {self.input.act_dim}"
             )
+
+
+class HistoryActor:
+    """A :class:`Policy` with the running history ``h_t`` of its episode.
+
+    ``tracker`` may be shared by several actors of one episode (guided SAC's two actors
+    act in turn on one history). Only a policy that reads the state touches
+    ``info["state"]``.
+    """
+
+    def __init__(self, policy: Policy, tracker: HistoryTracker | None = None):
+        self.policy = policy
+        self.tracker = tracker if tracker is not None else HistoryTracker(policy.input.history_spec)
+
+    def reset(self) -> None:
+        self.tracker.reset()
+
+    def input(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
+        source = self.policy.input.source
+        history = self.tracker.input(obs) if source.reads_history else None
+        return source.select_np(history, info)
+
+    def push(self, obs: np.ndarray, action: np.ndarray) -> None:
+        """Record that ``action`` (in [-1, 1]) was taken after ``obs``."""
+        self.tracker.push(obs, action)
+
+    def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
+        """The deterministic action in [-1, 1] (recorded in the history)."""
+        a = self.policy.act(self.input(obs, info or {}))
+        if not np.all(np.isfinite(a)):
+            raise GuidedRLError(f"policy produced a non-finite action {a.tolist()}")
+        self.push(obs, a)
+        return a
+
+    def explore(self, obs, info, rng: np.random.Generator) -> np.ndarray:
+        """An exploration action in [-1, 1] (not recorded: the caller pushes what it took)."""
+        return self.policy.explore(self.input(obs, info), rng)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """``obs -> environment action``: the callable that driving evaluation steps."""
+        return self.policy.to_env(self.act(obs))

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from guidedrl.cli.driving import load_driving_policy
 from guidedrl.config import TrainConfig
-from guidedrl.driving_cli import load_driving_policy
 from guidedrl.envs.driving import (
     PedestrianCrossingEnv,
     evaluate_driving,
@@ -27,7 +27,7 @@ from guidedrl.envs.driving import (
     summary_markdown,
     write_summary_csv,
 )
-from guidedrl.experiments import run_all
+from guidedrl.experiments.runner import run_all
 
 RUNS = {  # name: (algo, env id)
     "sac-full": ("sac", "guidedrl/PedestrianCrossing-v0"),

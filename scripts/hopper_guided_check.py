@@ -16,8 +16,8 @@ import sys
 from pathlib import Path
 
 from guidedrl.config import TrainConfig
-from guidedrl.experiments import run_all
-from guidedrl.report import make_report
+from guidedrl.experiments.report import make_report
+from guidedrl.experiments.runner import run_all
 
 # Directory names as in studies/thesis.toml (sac, guided-sac) and ablations.toml.
 CONDITIONS = {

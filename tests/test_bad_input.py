@@ -149,7 +149,7 @@ def test_env_kwargs_rejected():
 @pytest.fixture(scope="module")
 def finished_run(tmp_path_factory):
     from guidedrl.config import TrainConfig
-    from guidedrl.train import train
+    from guidedrl.training import train
 
     return train(
         TrainConfig(
@@ -239,7 +239,7 @@ def test_nan_loss_stops_the_run_naming_it(tmp_path, monkeypatch):
     import guidedrl.algos as algos
     from guidedrl.config import TrainConfig
     from guidedrl.errors import GuidedRLError
-    from guidedrl.train import train
+    from guidedrl.training import train
 
     real = algos.make_algorithm
 

@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from guidedrl.buffer import ReplayBuffer
 from guidedrl.history import HistorySpec, HistoryTracker
+from guidedrl.training.buffer import ReplayBuffer
 
 
 def fill(buf, episodes):

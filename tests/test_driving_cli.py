@@ -23,7 +23,7 @@ def test_eval_driving_builtin_writes_csv_and_markdown(tmp_path, capsys):
 
 def test_trained_run_evaluates_and_records_a_gif(tmp_path):
     from guidedrl.config import TrainConfig
-    from guidedrl.train import train
+    from guidedrl.training import train
 
     run = train(
         TrainConfig(

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from guidedrl.cli import main
-from guidedrl.logger import TIMING_COLUMNS
+from guidedrl.training.logger import TIMING_COLUMNS
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
 from record_goldens import GOLDEN, golden_argv, names  # noqa: E402

@@ -12,7 +12,7 @@ import pytest
 from guidedrl.algos import Batch, make_algorithm
 from guidedrl.algos.base import select_input
 from guidedrl.config import GuidedSACConfig, SACConfig, TrainConfig
-from guidedrl.schedule import CONTROL, GUIDE, Schedule
+from guidedrl.training.schedule import CONTROL, GUIDE, Schedule
 
 OBS, STATE, ACT = 6, 4, 2
 
@@ -171,9 +171,9 @@ class NoPeek(gym.Wrapper):
 
 def test_guided_run_trains_and_deploys_the_control_actor_only(tmp_path):
     from guidedrl.cli import main
-    from guidedrl.evaluation import evaluate
     from guidedrl.policy import Policy
-    from guidedrl.train import train
+    from guidedrl.training import train
+    from guidedrl.training.evaluation import evaluate
 
     cfg = TrainConfig(
         algo="guided-sac",
@@ -231,8 +231,8 @@ def test_asym_sac_critic_sees_history_and_state(tmp_path):
 
 
 def test_agent_checkpoint_round_trip_holds_guide_and_critic(tmp_path):
-    from guidedrl.checkpoint import load_agent, save_agent
     from guidedrl.errors import PolicyFileError
+    from guidedrl.training.checkpoint import load_agent, save_agent
 
     algo = make_algorithm(cfg_for(), ACT)
     st = algo.init(jax.random.key(0), OBS, STATE)

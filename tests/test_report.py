@@ -7,8 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from guidedrl.envs.ids import parse_id
 from guidedrl.errors import GuidedRLError
-from guidedrl.report import iqm_ci, make_report, parse_env
+from guidedrl.experiments.report import iqm_ci, make_report
 
 
 def write_run(run_dir: Path, env, algo, seed, returns, steps=None, budget=None, history=None):
@@ -136,10 +137,12 @@ def test_iqm_ci_is_a_bootstrap_of_the_interquartile_mean():
     assert iqm_ci([np.arange(10.0)]) == (point, lo, hi)  # fixed resampling seed
 
 
-def test_parse_env():
-    assert parse_env("guidedrl/POMDP-Walker2d-v5") == ("Walker2d", "partial", "v5")
-    assert parse_env("Walker2d-v4") == ("Walker2d", "full", "v4")
-    assert parse_env("Pendulum-v1") == ("Pendulum", "full", "v1")
+def test_parse_id():
+    assert parse_id("guidedrl/POMDP-Walker2d-v5") == ("Walker2d", "partial", "v5")
+    assert parse_id("Walker2d-v4") == ("Walker2d", "full", "v4")
+    assert parse_id("Pendulum-v1") == ("Pendulum", "full", "v1")
+    assert parse_id("guidedrl/PedestrianCrossing-PO-v0") == ("PedestrianCrossing", "partial", "v0")
+    assert parse_id("guidedrl/PedestrianCrossing-v0") == ("PedestrianCrossing", "full", "v0")
 
 
 def test_report_errors_and_cli(tmp_path, capsys, study_dir):

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from guidedrl.logger import TIMING_COLUMNS
+from guidedrl.training.logger import TIMING_COLUMNS
 
 ARGS = [
     "train",
@@ -160,9 +160,9 @@ def test_pickle_disguised_as_checkpoint_is_not_executed(tmp_path):
     import jax
 
     from guidedrl.algos import make_algorithm
-    from guidedrl.checkpoint import check_run_checkpoint, load_agent
     from guidedrl.config import TrainConfig
     from guidedrl.errors import PolicyFileError
+    from guidedrl.training.checkpoint import check_run_checkpoint, load_agent
 
     marker = tmp_path / "side-effect"
 
@@ -189,8 +189,8 @@ def test_checkpoint_keeps_the_prng_a_run_started_with(tmp_path):
     from safetensors import safe_open
     from safetensors.numpy import load_file, save_file
 
-    from guidedrl.checkpoint import load_agent, save_agent
     from guidedrl.errors import PolicyFileError
+    from guidedrl.training.checkpoint import load_agent, save_agent
 
     saved = {"w": jax.numpy.ones(3), "key": jax.random.key(7, impl="threefry2x32")}
     template = {"w": jax.numpy.zeros(3), "key": jax.random.key(0, impl="rbg")}

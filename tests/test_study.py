@@ -16,8 +16,8 @@ import psutil
 import pytest
 
 from guidedrl.errors import ConfigError, GuidedRLError
-from guidedrl.logger import TIMING_COLUMNS
-from guidedrl.study import find_line, load_study, run_study
+from guidedrl.experiments.study import find_line, load_study, run_study
+from guidedrl.training.logger import TIMING_COLUMNS
 
 STUDIES = Path(__file__).resolve().parent.parent / "studies"
 CELL = "InvertedDoublePendulum-partial"
@@ -186,7 +186,7 @@ def test_finished_run_with_another_config_is_not_skipped_silently(tmp_path):
         ("history = 2", "histroy = 2", "algorithms.sac-h2.histroy", "unknown flag"),
         ("history = 2", 'history = "two"', "algorithms.sac-h2.history", "expected an integer"),
         ("history = 2", "actor-lr = -1", "algorithms.sac-h2.actor-lr", "--actor-lr must be"),
-        ("history = 2", "policy-delay = 3", "algorithms.sac-h2.policy-delay", "applies to algo"),
+        ("history = 2", "policy-delay = 3", "algorithms.sac-h2.policy-delay", "applies to --algo"),
         ("history = 2", "seed = 3", "algorithms.sac-h2.seed", "not a study flag"),
         ("hidden-sizes = [32, 32]", "hidden-sizes = 32", "defaults.hidden-sizes", "a list"),
         ("every = 300", "every = 0", "eval.every", "expected a positive integer"),
@@ -300,7 +300,7 @@ def test_slices_of_a_study(tmp_path):
 def test_finished_run_from_an_older_version_is_recognised(tmp_path):
     """A finished run whose config.json predates a field that does not shape results
     (here keep_checkpoints) is still the same run: skipped, not refused."""
-    from guidedrl.experiments import config_differences
+    from guidedrl.experiments.runner import config_differences
 
     cfg = load_study(write_study(tmp_path, SMOKE), out=tmp_path / "o").runs[0].config
     run_dir = Path(cfg.run_dir)

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from guidedrl.config import SACConfig, TrainConfig
-from guidedrl.logger import TIMING_COLUMNS
 from guidedrl.policy import Policy
-from guidedrl.train import train
+from guidedrl.training import train
+from guidedrl.training.logger import TIMING_COLUMNS
 
 
 def rows(run):
@@ -66,8 +66,8 @@ def test_sac_learns_pendulum_within_15000_steps(tmp_path):
     final = float(rows(run)[-1]["eval_return_mean"])
     assert final > -400, f"final evaluation return {final}"
     # The saved policy is the trained one: reloading it reproduces a good return.
-    from guidedrl.evaluation import evaluate
-    from guidedrl.train import make_env
+    from guidedrl.training import make_env
+    from guidedrl.training.evaluation import evaluate
 
     policy = Policy.load(run / "policy.safetensors")
     result = evaluate(policy, make_env(cfg), [100 + i for i in range(5)])

@@ -1,33 +1,42 @@
-"""Algorithms: each a small module with its networks, losses and one jitted update."""
+"""Algorithms: each a small module with its networks, losses and one jitted update.
+
+An algorithm is built from its own section of the configuration plus the shared
+:class:`~guidedrl.algos.base.Settings` (discount, polyak rate, learning rates, widths);
+nothing else of a run (output directory, environment id, logging) reaches it.
+"""
 
 from __future__ import annotations
 
-from guidedrl.algos.base import Algorithm, Batch
+from guidedrl.algos.base import Algorithm, Batch, Settings
 from guidedrl.config import TrainConfig
+from guidedrl.inputs import Source
+
+
+def settings(cfg: TrainConfig) -> Settings:
+    return Settings(cfg.gamma, cfg.tau, cfg.actor_lr, cfg.critic_lr, cfg.hidden_sizes)
 
 
 def make_algorithm(cfg: TrainConfig, act_dim: int) -> Algorithm:
     """The algorithm named by ``cfg.algo``, for an action space of ``act_dim`` dimensions."""
+    common = settings(cfg)
+    source = Source.parse(cfg.policy_input)
     if cfg.algo == "sac":
         from guidedrl.algos.sac import SAC
 
-        return SAC(cfg, act_dim)
+        return SAC(common, cfg.sac, act_dim, actor_input=source)
     if cfg.algo == "td3":
         from guidedrl.algos.td3 import TD3
 
-        return TD3(cfg, act_dim)
+        return TD3(common, cfg.td3, act_dim, input=source)
     if cfg.algo == "guided-sac":
         from guidedrl.algos.guided_sac import GuidedSAC
 
-        return GuidedSAC(cfg, act_dim)
+        return GuidedSAC(common, cfg.sac, cfg.guided, act_dim)
     if cfg.algo == "asym-sac":
-        from guidedrl.algos.sac import SAC
+        from guidedrl.algos.sac import AsymmetricSAC
 
-        # Asymmetric actor-critic: the actor on h_t, the critic on (h_t, s_t), no guide.
-        sac = SAC(cfg, act_dim, actor_input="observation", critic_input="observation+state")
-        sac.name = "asym-sac"
-        return sac
+        return AsymmetricSAC(common, cfg.sac, act_dim)
     raise ValueError(f"unknown algorithm {cfg.algo!r}")
 
 
-__all__ = ["Algorithm", "Batch", "make_algorithm"]
+__all__ = ["Algorithm", "Batch", "Settings", "make_algorithm"]

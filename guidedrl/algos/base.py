@@ -1,7 +1,7 @@
 """What every algorithm shares: the batch it learns from, its interface, and the losses.
 
 An algorithm owns its networks, losses and optimisers, and exposes one jitted
-``update(state, batches) -> (state, metrics)`` that runs ``G`` gradient steps in a
+``update(agent, batches) -> (agent, metrics)`` that runs ``G`` gradient steps in a
 ``lax.scan`` over a ``(G, B, ...)`` stack of batches sampled once in NumPy. The acting
 policy is separate (:mod:`guidedrl.policy`): the loop asks an algorithm only for the
 deployable actor's parameters.
@@ -9,42 +9,47 @@ deployable actor's parameters.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, NamedTuple, Protocol
 
 import jax
 import jax.numpy as jnp
 import optax
 
+from guidedrl.inputs import Source
+
 
 class Batch(NamedTuple):
     """Transitions as arrays with leading ``(G, B)`` (or ``(B,)``) axes.
 
-    ``obs``/``next_obs`` are the actor's inputs: the flat history ``h_t``/``h_{t+1}``
-    (or ``o_t`` when H = 0). ``state``/``next_state`` are the privileged full states.
+    ``history``/``next_history`` are the flat histories ``h_t``/``h_{t+1}`` (``o_t`` and
+    ``o_{t+1}`` when H = 0). ``state``/``next_state`` are the privileged full states.
     ``action`` is in [-1, 1]; ``terminated`` is 1.0 only for a true terminal state
-    (never for time-limit truncation, which bootstraps).
+    (never for time-limit truncation, which bootstraps). :meth:`Source.select
+    <guidedrl.inputs.Source.select>` picks a network's input from it.
     """
 
-    obs: Any
+    history: Any
     action: Any
     reward: Any
-    next_obs: Any
+    next_history: Any
     terminated: Any
     state: Any
     next_state: Any
 
 
-def select_input(batch: Batch, source: str, *, next_: bool = False) -> jax.Array:
-    """The network input named by ``source``: ``observation`` (h_t), ``state`` or both."""
-    obs = batch.next_obs if next_ else batch.obs
-    state = batch.next_state if next_ else batch.state
-    if source == "observation":
-        return obs
-    if source == "state":
-        return state
-    if source == "observation+state":
-        return jnp.concatenate([obs, state], axis=-1)
-    raise ValueError(f"unknown input source {source!r}")
+@dataclass(frozen=True)
+class Settings:
+    """What every algorithm reads besides its own section: discount, polyak rate, learning
+    rates and network widths (jaxrl_m's ``create_learner(..., discount, tau)``). Built
+    from a :class:`~guidedrl.config.TrainConfig` by :func:`guidedrl.algos.make_algorithm`,
+    or directly in a unit test, which then needs no environment id or output directory."""
+
+    gamma: float = 0.99
+    tau: float = 0.005
+    actor_lr: float = 1e-3
+    critic_lr: float = 1e-3
+    hidden_sizes: tuple[int, ...] = (256, 256)
 
 
 class Algorithm(Protocol):
@@ -55,16 +60,16 @@ class Algorithm(Protocol):
     actor_names: tuple[str, ...]  # acting policies; the first is the deployed control actor
     metric_names: tuple[str, ...]
 
-    @property
-    def actor_inputs(self) -> tuple[str, ...]:
-        """Input source of each acting policy (see :func:`select_input`)."""
+    actor_inputs: tuple[Source, ...]  # what each acting policy reads
+
+    def init(self, key: jax.Array, history_dim: int, state_dim: int) -> Any:
+        """A fresh agent (every network, optimiser state, temperature and PRNG key) for
+        inputs ``history_dim`` (``h_t``) and ``state_dim`` (``s_t``) wide."""
         ...
 
-    def init(self, key: jax.Array, obs_dim: int, state_dim: int) -> Any: ...
+    def update(self, agent: Any, batches: Batch) -> tuple[Any, dict[str, jax.Array]]: ...
 
-    def update(self, state: Any, batches: Batch) -> tuple[Any, dict[str, jax.Array]]: ...
-
-    def actor_params(self, state: Any) -> list[Any]:
+    def actor_params(self, agent: Any) -> list[Any]:
         """Parameters of each acting policy, in :attr:`actor_names` order."""
         ...
 
@@ -103,6 +108,12 @@ def sac_actor_loss(alpha, logp, q) -> jax.Array:
 def temperature_loss(log_alpha, logp, target_entropy) -> jax.Array:
     """``-log(alpha) E[log pi + target_entropy]`` (Haarnoja et al. 2018b, eq. 18; SB3 form)."""
     return -jnp.mean(log_alpha * jax.lax.stop_gradient(logp + target_entropy))
+
+
+def temperature_step(tx, log_alpha, alpha_opt, loss_fn, *logps):
+    """One Adam step of ``log_alpha`` on ``loss_fn(log_alpha, *logps)``."""
+    grad = jax.grad(loss_fn)(log_alpha, *logps)
+    return adam_step(tx, log_alpha, alpha_opt, grad)
 
 
 def polyak(target, online, tau):

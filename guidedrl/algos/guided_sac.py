@@ -10,7 +10,8 @@ One gradient step: (1) soft backup with ``a' ~ pi_f(.|h')`` (or the guide's, wit
 ``--target-actor guide``); (2) critic MSE; (3) an SAC actor step for each actor on the new
 critic; (4) the control actor also minimises ``beta * D(pi_f, pi_g)`` with the guide
 detached (``--imitation``); (5) both temperatures toward ``-dim(A)``; (6) polyak. The SAC
-pieces (backup, critic step, actor objective, temperature loss) are :class:`SAC`'s.
+pieces (backup, critic step, temperature loss) are :class:`~guidedrl.algos.soft.SoftCore`'s,
+shared with SAC.
 """
 
 from __future__ import annotations
@@ -23,22 +24,23 @@ from flax import struct
 
 from guidedrl.algos.base import (
     Batch,
+    Settings,
     adam_step,
     copy_tree,
     polyak,
     sac_actor_loss,
     scan_gradient_steps,
-    select_input,
+    temperature_loss,
+    temperature_step,
 )
-from guidedrl.algos.base import temperature_loss as _temperature_loss
-from guidedrl.algos.sac import SAC
-from guidedrl.config import TrainConfig
+from guidedrl.algos.soft import SoftCore
+from guidedrl.config import GuidedSACConfig, SACConfig
+from guidedrl.inputs import Source
 
-CRITIC_SOURCES = {"history+state": "observation+state", "history": "observation", "state": "state"}
-CONTROL_INPUT, GUIDE_INPUT = "observation", "observation+state"
+CONTROL_INPUT, GUIDE_INPUT = Source.HISTORY, Source.HISTORY_STATE
 
 
-class GuidedSACState(struct.PyTreeNode):
+class GuidedSACAgent(struct.PyTreeNode):
     control: Any
     control_opt: Any
     guide: Any
@@ -84,57 +86,44 @@ class GuidedSAC:
         "q_mean",
     )
 
-    def __init__(self, cfg: TrainConfig, act_dim: int):
-        self.cfg = cfg
-        self.g = cfg.guided
-        self.act_dim = act_dim
-        self.sac = SAC(
-            cfg,
-            act_dim,
-            actor_input=CONTROL_INPUT,
-            critic_input=CRITIC_SOURCES[self.g.critic_input],
-        )
+    def __init__(self, settings: Settings, sac: SACConfig, guided: GuidedSACConfig, act_dim: int):
+        self.g = guided
+        self.core = SoftCore(settings, sac, act_dim, Source.parse(guided.critic_input))
         self.update = jax.jit(self._update, donate_argnums=0)
 
-    def init(self, key: jax.Array, obs_dim: int, state_dim: int) -> GuidedSACState:
+    def init(self, key: jax.Array, history_dim: int, state_dim: int) -> GuidedSACAgent:
         k_f, k_g, k_c, key = jax.random.split(key, 4)
-        sac = self.sac
-        dims = {
-            "observation": obs_dim,
-            "state": state_dim,
-            "observation+state": obs_dim + state_dim,
-        }
-        a = jnp.zeros((1, self.act_dim))
-        control = sac.actor_net.init(k_f, jnp.zeros((1, obs_dim)))
-        guide = sac.actor_net.init(k_g, jnp.zeros((1, obs_dim + state_dim)))
-        critic = sac.critic_net.init(k_c, jnp.zeros((1, dims[sac.critic_input])), a)
-        log_alpha = jnp.full((2,), jnp.log(self.cfg.sac.alpha), jnp.float32)
-        return GuidedSACState(
+        core = self.core
+        control = core.init_actor(k_f, CONTROL_INPUT.width(history_dim, state_dim))
+        guide = core.init_actor(k_g, GUIDE_INPUT.width(history_dim, state_dim))
+        critic = core.init_critic(k_c, core.critic_input.width(history_dim, state_dim))
+        log_alpha = jnp.full((2,), jnp.log(core.initial_alpha), jnp.float32)
+        return GuidedSACAgent(
             control=control,
-            control_opt=sac.actor_tx.init(control),
+            control_opt=core.actor_tx.init(control),
             guide=guide,
-            guide_opt=sac.actor_tx.init(guide),
+            guide_opt=core.actor_tx.init(guide),
             critic=critic,
             critic_target=copy_tree(critic),
-            critic_opt=sac.critic_tx.init(critic),
+            critic_opt=core.critic_tx.init(critic),
             log_alpha=log_alpha,
-            alpha_opt=sac.alpha_tx.init(log_alpha),
+            alpha_opt=core.alpha_tx.init(log_alpha),
             key=key,
             step=jnp.zeros((), jnp.int32),
         )
 
-    def actor_params(self, state: GuidedSACState) -> list[Any]:
-        return [state.control, state.guide]
+    def actor_params(self, agent: GuidedSACAgent) -> list[Any]:
+        return [agent.control, agent.guide]
 
     # --- pieces --------------------------------------------------------------------------
 
-    def critic_target(self, state: GuidedSACState, batch: Batch, key: jax.Array) -> jax.Array:
-        alpha = jnp.exp(state.log_alpha)
+    def critic_target(self, agent: GuidedSACAgent, batch: Batch, key: jax.Array) -> jax.Array:
+        alpha = jnp.exp(agent.log_alpha)
         if self.g.target_actor == "control":
-            actor, source, a = state.control, CONTROL_INPUT, alpha[0]
+            actor, source, a = agent.control, CONTROL_INPUT, alpha[0]
         else:
-            actor, source, a = state.guide, GUIDE_INPUT, alpha[1]
-        return self.sac.soft_target(actor, source, a, state.critic_target, batch, key)
+            actor, source, a = agent.guide, GUIDE_INPUT, alpha[1]
+        return self.core.soft_target(actor, source, a, agent.critic_target, batch, key)
 
     def actors_objective(self, actors, critic, alpha, h, hs, cx, k_f, k_g):
         """Both actors' losses, summed: the guide's SAC loss on ``(h, s)``, and the control
@@ -148,11 +137,11 @@ class GuidedSAC:
         (benchmarks/README.md). Returns the sum and ``(logp_f, logp_g, control SAC loss,
         imitation, guide loss)``.
         """
-        sac = self.sac
+        core = self.core
         control, guide = actors
-        a_f, logp_f, mean_f, log_std_f = sac.sample_with_stats(control, h, k_f)
-        a_g, logp_g, mean_g, log_std_g = sac.sample_with_stats(guide, hs, k_g)
-        q = sac.critic_net.apply(critic, jnp.concatenate([cx, cx]), jnp.concatenate([a_f, a_g]))
+        a_f, logp_f, mean_f, log_std_f = core.sample_with_stats(control, h, k_f)
+        a_g, logp_g, mean_g, log_std_g = core.sample_with_stats(guide, hs, k_g)
+        q = core.critic_net.apply(critic, jnp.concatenate([cx, cx]), jnp.concatenate([a_f, a_g]))
         q_f, q_g = jnp.split(q, 2, axis=-1)
         guide_loss = sac_actor_loss(alpha[1], logp_g, q_g)
         control_loss = sac_actor_loss(alpha[0], logp_f, q_f)
@@ -170,56 +159,57 @@ class GuidedSAC:
         return total, (logp_f, logp_g, control_loss, imitation, guide_loss)
 
     def temperature_loss(self, log_alpha, logp_f, logp_g):
-        te = self.sac.target_entropy
+        te = self.core.target_entropy
         if self.g.alpha_mode == "shared":
             return 0.5 * (
-                _temperature_loss(log_alpha[0], logp_f, te)
-                + _temperature_loss(log_alpha[0], logp_g, te)
+                temperature_loss(log_alpha[0], logp_f, te)
+                + temperature_loss(log_alpha[0], logp_g, te)
             )
-        return _temperature_loss(log_alpha[0], logp_f, te) + _temperature_loss(
+        return temperature_loss(log_alpha[0], logp_f, te) + temperature_loss(
             log_alpha[1], logp_g, te
         )
 
     # --- the update ----------------------------------------------------------------------
 
-    def _gradient_step(self, state: GuidedSACState, batch: Batch):
-        sac = self.sac
-        key, k_target, k_f, k_g = jax.random.split(state.key, 4)
-        y = self.critic_target(state, batch, k_target)
-        critic, critic_opt, critic_loss, q_mean = sac.critic_step(
-            state.critic, state.critic_opt, batch, y
+    def _gradient_step(self, agent: GuidedSACAgent, batch: Batch):
+        core = self.core
+        key, k_target, k_f, k_g = jax.random.split(agent.key, 4)
+        y = self.critic_target(agent, batch, k_target)
+        critic, critic_opt, critic_loss, q_mean = core.critic_step(
+            agent.critic, agent.critic_opt, batch, y
         )
-        alpha = jnp.exp(state.log_alpha)
-        h = select_input(batch, CONTROL_INPUT)
-        hs = select_input(batch, GUIDE_INPUT)
-        cx = select_input(batch, sac.critic_input)
+        alpha = jnp.exp(agent.log_alpha)
+        h = CONTROL_INPUT.select(batch)
+        hs = GUIDE_INPUT.select(batch)
+        cx = core.critic_input.select(batch)
 
         # Both actors' SAC steps; the guide's forward pass (pre-update parameters) also
         # gives the imitation target, so the guide is not run twice.
         grad_fn = jax.value_and_grad(self.actors_objective, has_aux=True)
         (_, (logp_f, logp_g, control_loss, imitation, guide_loss)), (g_f, g_g) = grad_fn(
-            (state.control, state.guide), critic, alpha, h, hs, cx, k_f, k_g
+            (agent.control, agent.guide), critic, alpha, h, hs, cx, k_f, k_g
         )
-        guide, guide_opt = adam_step(sac.actor_tx, state.guide, state.guide_opt, g_g)
-        control, control_opt = adam_step(sac.actor_tx, state.control, state.control_opt, g_f)
+        guide, guide_opt = adam_step(core.actor_tx, agent.guide, agent.guide_opt, g_g)
+        control, control_opt = adam_step(core.actor_tx, agent.control, agent.control_opt, g_f)
 
-        g_alpha = jax.grad(self.temperature_loss)(state.log_alpha, logp_f, logp_g)
-        log_alpha, alpha_opt = adam_step(sac.alpha_tx, state.log_alpha, state.alpha_opt, g_alpha)
+        log_alpha, alpha_opt = temperature_step(
+            core.alpha_tx, agent.log_alpha, agent.alpha_opt, self.temperature_loss, logp_f, logp_g
+        )
         if self.g.alpha_mode == "shared":
             log_alpha = log_alpha.at[1].set(log_alpha[0])
 
-        state = state.replace(
+        agent = agent.replace(
             control=control,
             control_opt=control_opt,
             guide=guide,
             guide_opt=guide_opt,
             critic=critic,
             critic_opt=critic_opt,
-            critic_target=polyak(state.critic_target, critic, self.cfg.tau),
+            critic_target=polyak(agent.critic_target, critic, core.tau),
             log_alpha=log_alpha,
             alpha_opt=alpha_opt,
             key=key,
-            step=state.step + 1,
+            step=agent.step + 1,
         )
         metrics = {
             "critic_loss": critic_loss,
@@ -232,7 +222,7 @@ class GuidedSAC:
             "guide_entropy": -jnp.mean(logp_g),
             "q_mean": q_mean,
         }
-        return state, metrics
+        return agent, metrics
 
-    def _update(self, state: GuidedSACState, batches: Batch):
-        return scan_gradient_steps(self._gradient_step, state, batches)
+    def _update(self, agent: GuidedSACAgent, batches: Batch):
+        return scan_gradient_steps(self._gradient_step, agent, batches)

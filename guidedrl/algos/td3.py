@@ -15,19 +15,20 @@ from flax import struct
 
 from guidedrl.algos.base import (
     Batch,
+    Settings,
     adam_step,
     copy_tree,
     critic_mse,
     polyak,
     scan_gradient_steps,
-    select_input,
     td_target,
 )
-from guidedrl.config import TrainConfig
+from guidedrl.config import TD3Config
+from guidedrl.inputs import Source
 from guidedrl.networks import DeterministicActor, TwinCritic, first_q
 
 
-class TD3State(struct.PyTreeNode):
+class TD3Agent(struct.PyTreeNode):
     actor: Any
     actor_target: Any
     actor_opt: Any
@@ -45,23 +46,27 @@ class TD3:
     sparse_metrics = ("actor_loss",)  # NaN in a phase without a delayed actor step
     metric_names = ("critic_loss", "actor_loss", "q_mean")
 
-    def __init__(self, cfg: TrainConfig, act_dim: int):
-        self.cfg = cfg
+    def __init__(
+        self, settings: Settings, td3: TD3Config, act_dim: int, *, input: Source = Source.HISTORY
+    ):
+        self.td3 = td3
+        self.gamma, self.tau = settings.gamma, settings.tau
         self.act_dim = act_dim
-        self.input = cfg.policy_input
-        self.actor_net = DeterministicActor(cfg.hidden_sizes, act_dim)
-        self.critic_net = TwinCritic(cfg.hidden_sizes)
-        self.actor_tx = optax.adam(cfg.actor_lr)
-        self.critic_tx = optax.adam(cfg.critic_lr)
+        self.input = input
+        self.actor_inputs = (input,)
+        self.actor_net = DeterministicActor(settings.hidden_sizes, act_dim)
+        self.critic_net = TwinCritic(settings.hidden_sizes)
+        self.actor_tx = optax.adam(settings.actor_lr)
+        self.critic_tx = optax.adam(settings.critic_lr)
         self.update = jax.jit(self._update, donate_argnums=0)
 
-    def init(self, key: jax.Array, obs_dim: int, state_dim: int) -> TD3State:
+    def init(self, key: jax.Array, history_dim: int, state_dim: int) -> TD3Agent:
         k_actor, k_critic, key = jax.random.split(key, 3)
-        x = jnp.zeros((1, obs_dim if self.input == "observation" else state_dim))
+        x = jnp.zeros((1, self.input.width(history_dim, state_dim)))
         a = jnp.zeros((1, self.act_dim))
         actor = self.actor_net.init(k_actor, x)
         critic = self.critic_net.init(k_critic, x, a)
-        return TD3State(
+        return TD3Agent(
             actor=actor,
             actor_target=copy_tree(actor),
             actor_opt=self.actor_tx.init(actor),
@@ -72,30 +77,24 @@ class TD3:
             step=jnp.zeros((), jnp.int32),
         )
 
-    @property
-    def actor_inputs(self) -> tuple[str, ...]:
-        return (self.input,)
-
-    def actor_params(self, state: TD3State) -> list[Any]:
+    def actor_params(self, state: TD3Agent) -> list[Any]:
         return [state.actor]
 
-    def critic_target(self, state: TD3State, batch: Batch, key: jax.Array) -> jax.Array:
+    def critic_target(self, state: TD3Agent, batch: Batch, key: jax.Array) -> jax.Array:
         """``y`` with target-policy smoothing: ``a' = clip(mu'(s') + clip(eps), -1, 1)``."""
-        c = self.cfg.td3
-        next_x = select_input(batch, self.input, next_=True)
+        c = self.td3
+        next_x = self.input.select(batch, next_=True)
         mu = self.actor_net.apply(state.actor_target, next_x)
         noise = jnp.clip(
             c.target_noise * jax.random.normal(key, mu.shape), -c.noise_clip, c.noise_clip
         )
         next_a = jnp.clip(mu + noise, -1.0, 1.0)
         next_q = self.critic_net.apply(state.critic_target, next_x, next_a)
-        return jax.lax.stop_gradient(
-            td_target(batch.reward, batch.terminated, self.cfg.gamma, next_q)
-        )
+        return jax.lax.stop_gradient(td_target(batch.reward, batch.terminated, self.gamma, next_q))
 
-    def _gradient_step(self, state: TD3State, batch: Batch):
+    def _gradient_step(self, state: TD3Agent, batch: Batch):
         key, k_target = jax.random.split(state.key)
-        x = select_input(batch, self.input)
+        x = self.input.select(batch)
         y = self.critic_target(state, batch, k_target)
 
         def critic_loss_fn(params):
@@ -106,7 +105,7 @@ class TD3:
         critic, critic_opt = adam_step(self.critic_tx, state.critic, state.critic_opt, grads)
         state = state.replace(critic=critic, critic_opt=critic_opt, key=key, step=state.step + 1)
 
-        def delayed(s: TD3State):
+        def delayed(s: TD3Agent):
             def actor_loss_fn(params):
                 q1 = first_q(self.critic_net, s.critic, x, self.actor_net.apply(params, x))
                 return -jnp.mean(q1)
@@ -116,20 +115,20 @@ class TD3:
             s = s.replace(
                 actor=actor,
                 actor_opt=actor_opt,
-                actor_target=polyak(s.actor_target, actor, self.cfg.tau),
-                critic_target=polyak(s.critic_target, s.critic, self.cfg.tau),
+                actor_target=polyak(s.actor_target, actor, self.tau),
+                critic_target=polyak(s.critic_target, s.critic, self.tau),
             )
             return s, loss
 
-        def skip(s: TD3State):
+        def skip(s: TD3Agent):
             return s, jnp.asarray(jnp.nan, jnp.float32)
 
         # The counter was incremented above: step 1 is the first critic update, so the
         # actor moves on critic updates 2, 4, ... for policy_delay 2 (as Spinning Up's j % 2).
         state, actor_loss = jax.lax.cond(
-            state.step % self.cfg.td3.policy_delay == 0, delayed, skip, state
+            state.step % self.td3.policy_delay == 0, delayed, skip, state
         )
         return state, {"critic_loss": critic_loss, "actor_loss": actor_loss, "q_mean": jnp.mean(q)}
 
-    def _update(self, state: TD3State, batches: Batch):
+    def _update(self, state: TD3Agent, batches: Batch):
         return scan_gradient_steps(self._gradient_step, state, batches)

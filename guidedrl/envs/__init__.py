@@ -5,6 +5,8 @@ Importing :mod:`guidedrl` registers every id in :data:`POMDP_IDS` and
 :data:`~guidedrl.envs.driving.DRIVING_IDS`.
 """
 
+import gymnasium as gym
+
 from guidedrl.envs.driving.register import DRIVING_IDS, register_driving_tasks
 from guidedrl.envs.pomdp import LAYOUTS, POMDP_IDS, make_pomdp, mask_dims, register_pomdp_tasks
 from guidedrl.envs.wrappers import (
@@ -18,6 +20,12 @@ from guidedrl.envs.wrappers import (
 register_pomdp_tasks()
 register_driving_tasks()
 
+
+def make(env_id: str, **kwargs) -> gym.Env:
+    """``gymnasium.make(env_id, **kwargs)``: the one place guidedrl makes an environment."""
+    return gym.make(env_id, **kwargs)
+
+
 __all__ = [
     "DRIVING_IDS",
     "LAYOUTS",
@@ -27,6 +35,7 @@ __all__ = [
     "ObservationDropout",
     "ObservationNoise",
     "PrivilegedState",
+    "make",
     "make_pomdp",
     "mask_dims",
 ]

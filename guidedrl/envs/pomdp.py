@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import gymnasium as gym
 
+from guidedrl.envs.ids import VERSIONS, pomdp_id
 from guidedrl.envs.wrappers import (
     MaskObservation,
     ObservationDropout,
@@ -46,8 +47,7 @@ LAYOUTS: dict[str, TaskLayout] = {
     "Walker2d": TaskLayout(_r(0, 7), _r(8, 16), _r(8, 13)),
     "Swimmer": TaskLayout(_r(0, 2), _r(3, 7), _r(1, 5)),
 }
-VERSIONS = ("v4", "v5")
-POMDP_IDS = tuple(f"guidedrl/POMDP-{t}-{v}" for v in VERSIONS for t in LAYOUTS)
+POMDP_IDS = tuple(pomdp_id(t, v) for v in VERSIONS for t in LAYOUTS)
 
 
 def mask_dims(task: str, mask: str | Sequence[int] = "default") -> tuple[int, ...]:
@@ -95,7 +95,7 @@ def make_pomdp(
 def register_pomdp_tasks() -> None:
     for version in VERSIONS:
         for task in LAYOUTS:
-            env_id = f"guidedrl/POMDP-{task}-{version}"
+            env_id = pomdp_id(task, version)
             if env_id in gym.registry:
                 continue
             gym.register(

@@ -1,8 +1,8 @@
 """``guidedrl study`` and ``guidedrl report``: the command-line side of studies.
 
 :func:`add_parsers` adds both subcommands to an existing ``add_subparsers()`` object
-(each sets ``func``, which takes the parsed namespace and returns the exit status);
-:mod:`guidedrl.cli` wires them in and turns errors into one line.
+(each sets ``func``, which takes the parsed namespace and the command line and returns
+the exit status); :mod:`guidedrl.cli` wires them in and turns errors into one line.
 """
 
 from __future__ import annotations
@@ -87,8 +87,8 @@ def add_parsers(subparsers) -> None:
     p.set_defaults(func=cmd_report)
 
 
-def cmd_study(ns: argparse.Namespace) -> int:
-    from guidedrl.study import run_study
+def cmd_study(ns: argparse.Namespace, argv: list[str]) -> int:
+    from guidedrl.experiments.study import run_study
 
     summary = run_study(
         ns.file,
@@ -101,17 +101,17 @@ def cmd_study(ns: argparse.Namespace) -> int:
         tasks=ns.tasks,
         algorithms=ns.algorithms,
         observability=ns.observability,
-        command=shlex.join(["guidedrl", *ns.argv]),
+        command=shlex.join(["guidedrl", *argv]),
     )
     print(summary)
     print(f"report: guidedrl report {summary.study.out}")
     return 0 if summary.ok else 1
 
 
-def cmd_report(ns: argparse.Namespace) -> int:
+def cmd_report(ns: argparse.Namespace, argv: list[str]) -> int:
     from pathlib import Path
 
-    from guidedrl.report import make_report
+    from guidedrl.experiments.report import make_report
 
     out = ns.out or (str(Path(ns.dirs[0]) / "report") if len(ns.dirs) == 1 else "report")
     for path in make_report(ns.dirs, out):

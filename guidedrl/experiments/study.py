@@ -38,22 +38,11 @@ sac, td3 and guided-sac with both observabilities as the original work did.
 
 Runs live in ``OUT/<task>-<observability>/<algorithm>/seed<k>``. Finished runs (with
 ``policy.safetensors``) are skipped, interrupted ones resumed from their last checkpoint
-or restarted, failures reported per run (:mod:`guidedrl.experiments`). A finished run
+or restarted, failures reported per run (:mod:`guidedrl.experiments.runner`). A finished run
 whose saved config differs from the study's (another budget, changed flags) is an error,
 not a silent skip.
 
-Two single-threaded runs at a time or one two-threaded run after the other? Measured on
-this project's 2-core machine while it was heavily loaded by other training runs (load
-average 9-10), so the numbers are rough: two SAC runs of 3,000 steps on Pendulum-v1
-(default networks, updates from step 1,000) took 35.5 s and 39.9 s of wall time side by
-side with one XLA thread each, and 35.8 s and 32.9 s one after the other with two
-threads each (each two-threaded run's loop: 9-12 s; each side-by-side run's: 22 s). No
-measurable difference: the small updates barely use a second thread, and side by side
-the start-up (imports, JIT compilation) overlaps. Measured again on the idle machine
-(2026-12-14): HalfCheetah SAC ran at 206-222 env-steps/s per run with two runs side by
-side (about 430 in all) and at 411-427 alone on one thread; a second XLA thread gives a
-lone run nothing. Single-threaded runs are also bit-reproducible, so ``workers = cores``
-with one thread each is the default.
+How many runs at a time: ``benchmarks/README.md`` (section "Studies: runs side by side").
 """
 
 from __future__ import annotations
@@ -63,10 +52,8 @@ import difflib
 import json
 import re
 import tomllib
-import types
 import typing
 from dataclasses import dataclass
-from functools import cache
 from pathlib import Path
 from typing import Any, Literal
 
@@ -74,14 +61,13 @@ from guidedrl.config import (
     ALGOS,
     PRIVILEGED_ALGOS,
     SECTIONS,
-    GuidedSACConfig,
-    SACConfig,
-    TD3Config,
     TrainConfig,
+    misplaced_section,
 )
+from guidedrl.config.reflect import sections
+from guidedrl.envs.ids import OBSERVABILITIES, VERSIONS, task_id
 from guidedrl.errors import ConfigError
 
-OBSERVABILITIES = ("partial", "full")
 STUDY_KEYS = (
     "name",
     "description",
@@ -108,7 +94,6 @@ RESERVED = {
     "eval_every": "set it in the [eval] table as every",
     "eval_episodes": "set it in the [eval] table as episodes",
 }
-SECTION_CLASSES: dict[str, type] = {"sac": SACConfig, "td3": TD3Config, "guided": GuidedSACConfig}
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*")
 
 
@@ -116,19 +101,6 @@ def _tasks() -> tuple[str, ...]:
     from guidedrl.envs.pomdp import LAYOUTS
 
     return tuple(LAYOUTS)
-
-
-def _versions() -> tuple[str, ...]:
-    from guidedrl.envs.pomdp import VERSIONS
-
-    return VERSIONS
-
-
-def env_id(task: str, observability: str, version: str = "v4") -> str:
-    """``guidedrl/POMDP-Hopper-v4`` for partial observability, ``Hopper-v4`` for full."""
-    if observability == "partial":
-        return f"guidedrl/POMDP-{task}-{version}"
-    return f"{task}-{version}"
 
 
 @dataclass(frozen=True)
@@ -258,27 +230,17 @@ class _Where:
 # --- flags ----------------------------------------------------------------------------
 
 
-@cache
-def _flag_fields() -> dict[str, tuple[str | None, type, Any]]:
-    """Flag name -> (section or None, owning class, type hint)."""
-    out: dict[str, tuple[str | None, type, Any]] = {}
-    hints = typing.get_type_hints(TrainConfig)
-    for f in dataclasses.fields(TrainConfig):
-        if f.name in SECTION_CLASSES:
-            sub = SECTION_CLASSES[f.name]
-            for name, tp in typing.get_type_hints(sub).items():
-                out[name] = (f.name, sub, tp)
-        elif f.name not in ("algo",):
-            out[f.name] = (None, TrainConfig, hints[f.name])
-    return out
+def _flag_fields() -> dict[str, Any]:
+    """The flags a study file may set (every config field but ``algo``)."""
+    from guidedrl.config.reflect import flags
+
+    return {name: f for name, f in flags().items() if name != "algo"}
 
 
 def _coerce(value: Any, tp: Any) -> Any:
-    """Check a TOML value against a field's type hint; raise ValueError with the reason."""
+    """Check a TOML value against a field's type (``| None`` removed); raise ValueError
+    with the reason."""
     origin, args = typing.get_origin(tp), typing.get_args(tp)
-    if origin in (typing.Union, types.UnionType) and type(None) in args:
-        tp = next(a for a in args if a is not type(None))
-        origin, args = typing.get_origin(tp), typing.get_args(tp)
     if tp is bool:
         if not isinstance(value, bool):
             raise ValueError(f"expected true or false, got {value!r}")
@@ -321,11 +283,11 @@ def _flags(
     for key, value in table.items():
         path = (*keys, key)
         name = key.replace("-", "_")
-        if name in SECTION_CLASSES and isinstance(value, dict):
+        if name in sections() and isinstance(value, dict):
             for sub_key, sub_value in value.items():
                 sub_name = sub_key.replace("-", "_")
-                if fields.get(sub_name, (None,))[0] != name:
-                    known = ", ".join(f.name for f in dataclasses.fields(SECTION_CLASSES[name]))
+                if sub_name not in fields or fields[sub_name].section != name:
+                    known = ", ".join(f.name for f in dataclasses.fields(sections()[name]))
                     raise where.error(
                         (*path, sub_key), f"unknown flag of section {name} (known: {known})"
                     )
@@ -337,10 +299,10 @@ def _flags(
             close = difflib.get_close_matches(name, list(fields), n=3, cutoff=0.6)
             hint = f"; did you mean {', '.join(c.replace('_', '-') for c in close)}?"
             raise where.error(path, "unknown flag" + (hint if close else ""))
-        section, _, tp = fields[name]
-        if algo is not None and section is not None and section not in SECTIONS[algo]:
-            users = [a for a in ALGOS if section in SECTIONS[a]]
-            raise where.error(path, f"applies to algo {' or '.join(users)}, not {algo}")
+        section, tp = fields[name].section, fields[name].type
+        why = misplaced_section(algo, section) if algo is not None and section else None
+        if why:
+            raise where.error(path, why)
         try:
             out[name] = (path, _coerce(value, tp))
         except ValueError as e:
@@ -355,18 +317,19 @@ def _build_config(
     table_keys: tuple[str, ...],
     fixed: dict[str, Any],
 ) -> TrainConfig:
+    from guidedrl.config.reflect import build
+
     fields = _flag_fields()
     top: dict[str, Any] = {}
-    sections: dict[str, dict[str, Any]] = {s: {} for s in SECTION_CLASSES}
+    by_section: dict[str, dict[str, Any]] = {}
     for name, (_, value) in flags.items():
-        section = fields[name][0]
+        section = fields[name].section
         if section is None:
             top[name] = value
         elif section in SECTIONS[algo]:
-            sections[section][name] = value
+            by_section.setdefault(section, {})[name] = value
     try:
-        nested = {s: cls(**sections[s]) for s, cls in SECTION_CLASSES.items()}
-        return TrainConfig(algo=algo, **top, **fixed, **nested)  # type: ignore[arg-type]
+        return build({"algo": algo, **top, **fixed}, by_section)
     except ConfigError as e:
         # Point at the flag the message names, if the file set it; else at the table.
         keys = table_keys
@@ -470,7 +433,7 @@ def load_study(
     version = data.get("version", "v4")
     if not isinstance(version, str):
         raise where.error(("version",), f'expected a string such as "v4", got {version!r}')
-    _choose(where, ("version",), version, _versions(), "version")
+    _choose(where, ("version",), version, VERSIONS, "version")
 
     seed_list = data.get("seeds", 1)
     if isinstance(seed_list, int) and not isinstance(seed_list, bool):
@@ -559,7 +522,7 @@ def load_study(
                     run_dir = out_dir / f"{task}-{obs}" / alg_name / f"seed{seed}"
                     cell = {
                         **fixed,
-                        "env": env_id(task, obs, version),
+                        "env": task_id(task, obs, version),
                         "seed": seed,
                         "out": str(run_dir),
                     }
@@ -572,7 +535,7 @@ def load_study(
 
 def check_finished_runs(study: Study) -> None:
     """Refuse to skip a finished run whose saved config is not the one the study asks for."""
-    from guidedrl.experiments import config_differences, is_finished
+    from guidedrl.experiments.runner import config_differences, is_finished
 
     for run in study.runs:
         differ = config_differences(run.config) if is_finished(run.config) else None
@@ -611,7 +574,7 @@ def run_study(
     this or an earlier call of a study into OUT ran, with its status) and, when
     ``command`` is given, the command line appended to ``commands.txt``.
     """
-    from guidedrl.experiments import BACKENDS, require_ray, run_all
+    from guidedrl.experiments.runner import BACKENDS, require_ray, run_all
 
     if backend not in BACKENDS:
         raise ConfigError(f"--backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
@@ -655,7 +618,6 @@ __all__ = [
     "Study",
     "StudyRun",
     "StudySummary",
-    "env_id",
     "find_line",
     "load_study",
     "run_study",

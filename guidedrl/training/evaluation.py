@@ -7,9 +7,7 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
-from guidedrl.errors import GuidedRLError
-from guidedrl.history import HistoryTracker
-from guidedrl.policy import Policy
+from guidedrl.policy import HistoryActor, Policy
 
 
 @dataclass(frozen=True)
@@ -39,40 +37,20 @@ def eval_seeds(seed: int, round_: int, episodes: int) -> list[int]:
     return [int(s) for s in ss.generate_state(episodes, dtype=np.uint32)]
 
 
-def policy_input(policy: Policy, tracker: HistoryTracker, obs, info) -> np.ndarray:
-    """What ``policy`` reads now; ``info["state"]`` is touched only by a policy that needs it."""
-    source = policy.input.source
-    if source == "observation":
-        return tracker.input(obs)
-    if "state" not in info:
-        raise GuidedRLError(
-            f"this policy reads the full state ({source}), but the environment does not "
-            "report info['state']"
-        )
-    state = np.asarray(info["state"], np.float32)
-    if source == "state":
-        return state
-    return np.concatenate([tracker.input(obs), state])
-
-
 def evaluate(policy: Policy, env: gym.Env, seeds: list[int]) -> EvalResult:
     """Run one deterministic episode per seed and return the undiscounted returns.
 
     A history policy reads only observations; ``info["state"]`` is read only by a policy
     whose input is the full state.
     """
-    tracker = HistoryTracker(policy.input.history_spec)
+    actor = HistoryActor(policy)
     returns, lengths = [], []
     for seed in seeds:
         obs, info = env.reset(seed=seed)
-        tracker.reset()
+        actor.reset()
         done, total, n = False, 0.0, 0
         while not done:
-            x = policy_input(policy, tracker, obs, info)
-            a = policy.act(x)
-            if not np.all(np.isfinite(a)):
-                raise GuidedRLError(f"policy produced a non-finite action {a.tolist()}")
-            tracker.push(obs, a)
+            a = actor.act(obs, info)
             obs, r, terminated, truncated, info = env.step(policy.to_env(a))
             total += float(r)
             n += 1

@@ -61,20 +61,23 @@ def flatten_agent(agent: Any) -> dict[str, np.ndarray]:
     return out
 
 
-def save_agent(path: str | Path, agent: Any, meta: dict[str, Any]) -> None:
-    """Write ``agent`` atomically: temporary file, fsync, rename."""
-    from safetensors.numpy import save_file
-
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    metadata = {
+def _agent_metadata(agent: Any, meta: dict[str, Any]) -> dict[str, str]:
+    return {
         "format": CHECKPOINT_FORMAT,
         "format_version": str(CHECKPOINT_VERSION),
         "jax_version": jax.__version__,
         "meta": json.dumps(meta),
         "key_impls": json.dumps(key_impls(agent)),
     }
-    save_file(flatten_agent(agent), str(tmp), metadata=metadata)
+
+
+def save_agent(path: str | Path, agent: Any, meta: dict[str, Any]) -> None:
+    """Write ``agent`` atomically: temporary file, fsync, rename."""
+    from safetensors.numpy import save_file
+
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    save_file(flatten_agent(agent), str(tmp), metadata=_agent_metadata(agent, meta))
     with open(tmp, "rb") as f:
         os.fsync(f.fileno())
     tmp.replace(path)
@@ -190,13 +193,8 @@ def write_run_checkpoint(
     files = {
         "agent.safetensors": _write_safetensors(
             ckpt / "agent.safetensors",
-            _agent_tensors(agent),
-            {
-                "format": CHECKPOINT_FORMAT,
-                "format_version": str(CHECKPOINT_VERSION),
-                "jax_version": jax.__version__,
-                "meta": json.dumps({"step": step}),
-            },
+            flatten_agent(agent),
+            _agent_metadata(agent, {"step": step}),
         )
     }
 
@@ -269,10 +267,6 @@ def _prune(root: Path) -> None:
     for f in (root / "buffer").iterdir():
         if f.name not in used and not f.name.endswith(".tmp"):
             f.unlink()
-
-
-def _agent_tensors(agent: Any) -> dict[str, np.ndarray]:
-    return flatten_agent(agent)
 
 
 def check_run_checkpoint(ckpt: Path) -> dict[str, Any]:

@@ -1,11 +1,14 @@
 """Configuration as data: frozen dataclasses, one docstring per field.
 
-The CLI (:mod:`guidedrl.cli`) generates its flags and ``--help`` from these classes,
-``config.json`` in every run directory is ``dataclasses.asdict`` of a resolved
-:class:`TrainConfig`, and every value is validated here, in ``__post_init__``, so the
-CLI and the Python API reject the same bad values with the same messages.
+The CLI (:mod:`guidedrl.cli`) and study files (:mod:`guidedrl.experiments.study`) read
+their flags, help texts and types from these classes through one reflector
+(:mod:`guidedrl.config.reflect`); ``config.json`` in every run directory is
+``dataclasses.asdict`` of a resolved :class:`TrainConfig`; every value is validated here,
+in ``__post_init__``, so the CLI, study files and the Python API reject the same bad
+values with the same messages. Task presets (a task's discount and episode budget) are
+in :mod:`guidedrl.config.tasks`.
 
-This module must not import JAX: the CLI sets XLA's thread flags after parsing.
+This package must not import JAX: the CLI sets XLA's thread flags after parsing.
 """
 
 from __future__ import annotations
@@ -16,14 +19,12 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from guidedrl.config.tasks import task_episodes, task_gamma
 from guidedrl.errors import ConfigError
 
 ALGOS = ("sac", "td3", "guided-sac", "asym-sac")
 # Algorithms whose training reads the privileged state info["state"].
 PRIVILEGED_ALGOS = ("guided-sac", "asym-sac")
-# Discounts fixed by a task's spec (pedestrian-crossing.md: gamma = 0.98).
-TASK_GAMMA = {"guidedrl/PedestrianCrossing-v0": 0.98, "guidedrl/PedestrianCrossing-PO-v0": 0.98}
-DRIVING_EPISODES = 10_000  # the original's training budget for the driving task
 # Nested config sections that each algorithm reads (the CLI rejects flags of others).
 SECTIONS = {
     "sac": ("sac",),
@@ -31,6 +32,31 @@ SECTIONS = {
     "guided-sac": ("sac", "guided"),
     "asym-sac": ("sac",),
 }
+# TrainConfig fields that do not change a run's results: where and how they are shown,
+# how often a resumable checkpoint is written, the thread count (runs are exact with 1;
+# config.json also records the package version). The fingerprint and the study's
+# "same run?" check both leave exactly these out.
+NOT_RESULTS = frozenset(
+    {
+        "out",
+        "overwrite",
+        "progress",
+        "tensorboard",
+        "threads",
+        "checkpoint_every",
+        "keep_checkpoints",
+    }
+)
+
+
+def misplaced_section(algo: str, section: str) -> str | None:
+    """Why a flag of config ``section`` may not be given to ``algo`` (``"applies to --algo
+    guided-sac, not --algo sac"``), or None if ``algo`` reads that section. The CLI and
+    study files both ask this, so that the rule is stated once."""
+    if section in SECTIONS.get(algo, ()):
+        return None
+    users = [a for a in ALGOS if section in SECTIONS[a]]
+    return f"applies to --algo {' or '.join(users)}, not --algo {algo}"
 
 
 def _positive(name: str, value: float) -> None:
@@ -274,8 +300,8 @@ class TrainConfig:
                 f"--history {self.history} needs --policy-input observation "
                 "(the full state is Markov; it needs no history)"
             )
-        if self.episodes is None and self.env in TASK_GAMMA:  # the driving task's preset
-            object.__setattr__(self, "episodes", DRIVING_EPISODES)
+        if self.episodes is None:  # the task's preset (the driving task: 10,000)
+            object.__setattr__(self, "episodes", task_episodes(self.env))
         if self.episodes is not None and (
             isinstance(self.episodes, bool)
             or not isinstance(self.episodes, int)
@@ -283,7 +309,7 @@ class TrainConfig:
         ):
             raise ConfigError(f"--episodes must be a positive integer, got {self.episodes!r}")
         if self.gamma is None:
-            object.__setattr__(self, "gamma", TASK_GAMMA.get(self.env, 0.99))
+            object.__setattr__(self, "gamma", task_gamma(self.env))
         _unit_interval("gamma", self.gamma)
         _unit_interval("tau", self.tau, open_low=True)
         _positive("actor_lr", self.actor_lr)
@@ -318,13 +344,20 @@ class TrainConfig:
         return dataclasses.asdict(self)
 
     def fingerprint(self) -> str:
-        """Hash of everything that shapes the results (not where or how they are shown)."""
+        """Hash of everything that shapes the results (every field but :data:`NOT_RESULTS`)."""
+        return self._hash(NOT_RESULTS)
+
+    def same_results_as(self, fingerprint: str) -> bool:
+        """Whether a checkpoint with ``fingerprint`` was written by a config with this one's
+        results. Checkpoints before 0.3 hashed ``checkpoint_every`` and ``threads`` too."""
+        legacy = NOT_RESULTS - {"checkpoint_every", "threads"}
+        return fingerprint in (self.fingerprint(), self._hash(legacy))
+
+    def _hash(self, leave_out: frozenset[str]) -> str:
         import hashlib
         import json
 
-        d = self.to_dict()
-        for k in ("out", "overwrite", "progress", "tensorboard", "keep_checkpoints"):
-            d.pop(k)
+        d = {k: v for k, v in self.to_dict().items() if k not in leave_out}
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
     @classmethod

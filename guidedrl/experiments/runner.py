@@ -19,14 +19,13 @@ Backends:
   share, and guidedrl must be installed on every node.
 
 Runs are single-threaded (bit-reproducible); on a 2-core machine two of them side by
-side were as fast as one two-threaded run after the other (:mod:`guidedrl.study` has
+side were as fast as one two-threaded run after the other (``benchmarks/README.md`` has
 the measurement), so ``workers`` should be the number of cores.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import inspect
 import json
 import multiprocessing as mp
 import os
@@ -38,26 +37,11 @@ from collections import deque
 from multiprocessing.connection import wait
 from pathlib import Path
 
-from guidedrl.config import TrainConfig
+from guidedrl.config import NOT_RESULTS, TrainConfig
 from guidedrl.errors import GuidedRLError
 
 BACKENDS = ("local", "ray")
 _MAX_STATUS = 4000  # characters of a failure's traceback kept in its status
-
-
-# Saved-config keys that do not change a run's results.
-NOT_RESULTS = frozenset(
-    {
-        "guidedrl_version",
-        "out",
-        "overwrite",
-        "progress",
-        "tensorboard",
-        "threads",
-        "checkpoint_every",
-        "keep_checkpoints",
-    }
-)
 
 
 def is_finished(cfg: TrainConfig) -> bool:
@@ -72,24 +56,23 @@ def config_differences(cfg: TrainConfig) -> list[str] | None:
     except (OSError, ValueError):
         return None
     want = json.loads(json.dumps(cfg.to_dict()))  # tuples -> lists, as saved
-    keys = sorted(k for k in set(saved) | set(want) if k not in NOT_RESULTS)
+    ignore = NOT_RESULTS | {"guidedrl_version"}
+    keys = sorted(k for k in set(saved) | set(want) if k not in ignore)
     return [f"{k} {saved.get(k)!r} -> {want.get(k)!r}" for k in keys if saved.get(k) != want.get(k)]
 
 
 def _run_one(cfg: TrainConfig) -> str:
     import warnings
 
-    from guidedrl.train import train
+    from guidedrl.training import train
 
     # -v4 tasks are deliberate (cli.py filters the same notice).
     warnings.filterwarnings("ignore", message=r".*is out of date", category=DeprecationWarning)
     try:
         # An interrupted run of this very config continues from its last checkpoint
         # (train starts it over when it has none); anything else starts over.
-        kwargs = {}
-        if "resume" in inspect.signature(train).parameters:  # checkpointing train loop
-            kwargs["resume"] = config_differences(cfg) == []
-        train(dataclasses.replace(cfg, overwrite=True, progress=False, threads=1), **kwargs)
+        resume = config_differences(cfg) == []
+        train(dataclasses.replace(cfg, overwrite=True, progress=False, threads=1), resume=resume)
         return "done"
     except Exception as e:  # reported per run; the study goes on
         status = f"failed: {type(e).__name__}: {e}\n{traceback.format_exc(limit=3)}"

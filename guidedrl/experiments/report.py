@@ -36,8 +36,9 @@ from pathlib import Path
 
 import numpy as np
 
+from guidedrl.envs.ids import parse_id
 from guidedrl.errors import GuidedRLError
-from guidedrl.plotting import run_label
+from guidedrl.experiments.plots import run_label
 
 REFERENCE_BUDGET = 1_000_000
 REFERENCE_VERSION = "v4"  # ours that keeps the original -v2 observation layout
@@ -84,7 +85,6 @@ CONFIDENCE = 0.95
 N_RESAMPLES = 10_000
 TASK_ORDER = ("HalfCheetah", "Hopper", "InvertedDoublePendulum", "Walker2d", "Swimmer")
 OBS_NAMES = {"partial": "partially observable", "full": "fully observable"}
-_ENV = re.compile(r"^(?:(?P<pomdp>guidedrl/POMDP-)|.*/)?(?P<task>.+?)(?:-(?P<version>v\d+))?$")
 CSV_COLUMNS = (
     "task",
     "observability",
@@ -107,14 +107,6 @@ CSV_COLUMNS = (
     "reference_mean",
     "reference_std",
 )
-
-
-def parse_env(env: str) -> tuple[str, str, str]:
-    """(task, observability, version) of an env id: ``guidedrl/POMDP-Hopper-v4`` ->
-    (Hopper, partial, v4), ``Hopper-v4`` -> (Hopper, full, v4)."""
-    m = _ENV.match(env)
-    assert m is not None  # the pattern matches every string
-    return m["task"], "partial" if m["pomdp"] else "full", m["version"] or ""
 
 
 @dataclass
@@ -233,7 +225,7 @@ def _read_run(path: Path) -> Run:
     for key in ("env", "algo", "steps", "seed"):
         if key not in cfg:
             raise GuidedRLError(f"{path / 'config.json'} has no {key!r}; not a guidedrl run")
-    task, obs, version = parse_env(cfg["env"])
+    task, obs, version = parse_id(cfg["env"])
     try:
         steps = np.array([int(r["step"]) for r in rows], dtype=np.int64)
         returns = np.array([float(r["eval_return_mean"]) for r in rows])

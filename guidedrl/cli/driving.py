@@ -12,34 +12,10 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from guidedrl.errors import GuidedRLError
+from guidedrl.inputs import Source
 
 BUILTIN = ("constant-speed", "ttc-brake")
-
-
-class HistoryActor:
-    """A saved guidedrl policy as an ``obs -> action`` callable with a ``reset()``."""
-
-    def __init__(self, policy):
-        from guidedrl.history import HistoryTracker
-
-        if policy.input.source != "observation":
-            raise GuidedRLError(
-                f"the policy reads {policy.input.source}; the driving test "
-                "phase gives observations only"
-            )
-        self.policy = policy
-        self.tracker = HistoryTracker(policy.input.history_spec)
-
-    def reset(self) -> None:
-        self.tracker.reset()
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        a = self.policy.act(self.tracker.input(obs))
-        self.tracker.push(obs, a)
-        return self.policy.to_env(a)
 
 
 def load_driving_policy(spec: str) -> tuple[str, Any]:
@@ -55,9 +31,14 @@ def load_driving_policy(spec: str) -> tuple[str, Any]:
         raise GuidedRLError(
             f"--policy {spec!r} is neither a run directory nor one of {', '.join(BUILTIN)}"
         )
-    from guidedrl.policy import Policy
+    from guidedrl.policy import HistoryActor, Policy
 
     policy = Policy.load(run / "policy.safetensors")
+    if policy.input.source != Source.HISTORY:
+        raise GuidedRLError(
+            f"the policy reads {policy.input.source}; the driving test phase gives "
+            "observations only"
+        )
     env = policy.meta.get("env", "")
     if "PedestrianCrossing" not in env:
         raise GuidedRLError(f"{run} was trained on {env!r}, not the pedestrian-crossing task")
@@ -71,7 +52,7 @@ def _positive(name: str, value: int) -> None:
         raise GuidedRLError(f"{name} must be a positive integer, got {value}")
 
 
-def cmd_eval_driving(ns: argparse.Namespace) -> int:
+def cmd_eval_driving(ns: argparse.Namespace, argv: list[str]) -> int:
     from guidedrl.envs.driving import (
         evaluate_driving,
         fixed_scenarios,
@@ -96,7 +77,7 @@ def cmd_eval_driving(ns: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_drive_video(ns: argparse.Namespace) -> int:
+def cmd_drive_video(ns: argparse.Namespace, argv: list[str]) -> int:
     import gymnasium as gym
 
     from guidedrl.envs.driving import fixed_scenarios, record_gif

@@ -108,10 +108,10 @@ class ReplayBuffer:
         """The transitions at ``idx`` (any shape), as fresh arrays (never views)."""
         h, h_next = self.histories(idx)
         return Batch(
-            obs=h,
+            history=h,
             action=self.action[idx],
             reward=self.reward[idx],
-            next_obs=h_next,
+            next_history=h_next,
             terminated=self.terminated[idx],
             state=self.state[idx],
             next_state=self.next_state[idx],

@@ -1,0 +1,86 @@
+"""The soft actor-critic core that SAC, asymmetric SAC and guided SAC are built from.
+
+Haarnoja et al. 2018, "Soft Actor-Critic Algorithms and Applications" (the twin-Q form
+without a value network). :class:`SoftCore` holds the squashed-Gaussian actor network,
+the twin critic, their optimisers and the temperature's, and the pieces of a gradient
+step as pure methods of ``(parameters, inputs) -> outputs``; it owns no agent. An
+algorithm (:mod:`~guidedrl.algos.sac`, :mod:`~guidedrl.algos.guided_sac`) chooses which
+actors and inputs these pieces run on.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import optax
+
+from guidedrl.algos.base import (
+    Batch,
+    Settings,
+    adam_step,
+    critic_mse,
+    sac_actor_loss,
+    soft_td_target,
+)
+from guidedrl.config import SACConfig
+from guidedrl.inputs import Source
+from guidedrl.networks import GaussianActor, TwinCritic, squashed_gaussian_sample
+
+
+class SoftCore:
+    def __init__(self, settings: Settings, sac: SACConfig, act_dim: int, critic_input: Source):
+        self.gamma = settings.gamma
+        self.tau = settings.tau
+        self.act_dim = act_dim
+        self.critic_input = critic_input
+        self.initial_alpha = sac.alpha
+        self.actor_net = GaussianActor(settings.hidden_sizes, act_dim)
+        self.critic_net = TwinCritic(settings.hidden_sizes)
+        self.actor_tx = optax.adam(settings.actor_lr)
+        self.critic_tx = optax.adam(settings.critic_lr)
+        self.alpha_tx = optax.adam(sac.alpha_lr)
+        te = sac.target_entropy
+        self.target_entropy = float(-act_dim if te is None else te)
+
+    def init_actor(self, key: jax.Array, width: int):
+        return self.actor_net.init(key, jnp.zeros((1, width)))
+
+    def init_critic(self, key: jax.Array, width: int):
+        return self.critic_net.init(key, jnp.zeros((1, width)), jnp.zeros((1, self.act_dim)))
+
+    def sample_with_stats(self, actor_params, x, key):
+        """``(a~, log pi(a~|x), mean, log_std)``: a reparameterised action and the
+        distribution it came from."""
+        mean, log_std = self.actor_net.apply(actor_params, x)
+        a, logp = squashed_gaussian_sample(key, mean, log_std)
+        return a, logp, mean, log_std
+
+    def soft_target(self, actor, actor_input: Source, alpha, critic_target, batch: Batch, key):
+        """The soft backup ``y`` with ``a' ~ actor(. | x')`` (stop-gradient)."""
+        next_a, next_logp = self.sample_with_stats(
+            actor, actor_input.select(batch, next_=True), key
+        )[:2]
+        next_q = self.critic_net.apply(
+            critic_target, self.critic_input.select(batch, next_=True), next_a
+        )
+        y = soft_td_target(batch.reward, batch.terminated, self.gamma, next_q, alpha, next_logp)
+        return jax.lax.stop_gradient(y)
+
+    def critic_step(self, critic, critic_opt, batch: Batch, y: jax.Array):
+        """One gradient step of the twin critics toward ``y``; returns the loss and mean Q."""
+        cx = self.critic_input.select(batch)
+
+        def loss_fn(params):
+            q = self.critic_net.apply(params, cx, batch.action)
+            return critic_mse(q, y), q
+
+        (loss, q), grads = jax.value_and_grad(loss_fn, has_aux=True)(critic)
+        critic, critic_opt = adam_step(self.critic_tx, critic, critic_opt, grads)
+        return critic, critic_opt, loss, jnp.mean(q)
+
+    def actor_objective(self, params, critic, alpha, x, cx, key):
+        """``E[alpha log pi(a~|x) - min_i Q_i(cx, a~)]`` with ``a~`` reparameterised;
+        returns the loss and ``log pi(a~|x)``."""
+        a, logp, _, _ = self.sample_with_stats(params, x, key)
+        q = self.critic_net.apply(critic, cx, a)
+        return sac_actor_loss(alpha, logp, q), logp

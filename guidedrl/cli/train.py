@@ -1,0 +1,185 @@
+"""``guidedrl train``, ``guidedrl eval`` and ``guidedrl plot``.
+
+Flags of ``train`` come from :func:`guidedrl.config.reflect.flags`: a field
+``batch_size`` becomes ``--batch-size`` and its docstring the help text; fields of the
+algorithm sections (``alpha``, ``policy-delay``, ``imitation``, ...) have no prefix.
+"""
+
+from __future__ import annotations
+
+import argparse
+import typing
+from typing import Any, Literal
+
+from guidedrl.errors import GuidedRLError
+
+
+def flag(name: str) -> str:
+    return "--" + name.replace("_", "-")
+
+
+def _add_flag(group, f) -> None:
+    from guidedrl.config.reflect import Flag
+
+    assert isinstance(f, Flag)
+    kwargs: dict[str, Any] = {"dest": f.dest, "default": argparse.SUPPRESS}
+    tp, origin, args = f.type, typing.get_origin(f.type), typing.get_args(f.type)
+    if tp is bool:
+        kwargs["action"] = argparse.BooleanOptionalAction
+    elif origin is Literal:
+        kwargs["choices"] = list(args)
+        kwargs["metavar"] = "{" + ",".join(args) + "}"
+    elif origin is tuple:
+        kwargs["type"] = args[0]
+        kwargs["nargs"] = "+"
+        kwargs["metavar"] = "N"
+    elif tp in (int, float, str):
+        kwargs["type"] = tp
+        kwargs["metavar"] = {int: "N", float: "X", str: "STR"}[tp]
+    else:
+        raise TypeError(f"no CLI mapping for field {f.name}: {tp}")
+    shown = " ".join(map(str, f.default)) if isinstance(f.default, tuple) else f.default
+    group.add_argument(flag(f.name), help=f"{f.help} (default: {shown})", **kwargs)
+
+
+def add_config_flags(parser: argparse.ArgumentParser) -> None:
+    """One flag per configurable field, grouped by section."""
+    from guidedrl.config import TrainConfig
+    from guidedrl.config.reflect import flags, sections
+
+    groups = {None: parser.add_argument_group(TrainConfig.__name__)}
+    for name, cls in sections().items():
+        groups[name] = parser.add_argument_group(f"{name} ({(cls.__doc__ or '').strip()})")
+    for f in flags().values():
+        _add_flag(groups[f.section], f)
+
+
+def config_from_args(ns: argparse.Namespace):
+    """A TrainConfig from the flags that were given (others keep their defaults).
+
+    A flag of an algorithm section that the chosen ``--algo`` does not read is an error,
+    not a silent no-op.
+    """
+    from guidedrl.config import ALGOS, misplaced_section
+    from guidedrl.config.reflect import build, flags
+
+    given = {f.name: getattr(ns, f.dest) for f in flags().values() if f.dest in vars(ns)}
+    algo = given.get("algo", "sac")
+    by_section: dict[str, dict[str, Any]] = {}
+    top: dict[str, Any] = {}
+    for name, value in given.items():
+        value = tuple(value) if isinstance(value, list) else value
+        section = flags()[name].section
+        if section is None:
+            top[name] = value
+            continue
+        why = misplaced_section(algo, section) if algo in ALGOS else None
+        if why:
+            raise GuidedRLError(f"{flag(name)} {why}")
+        by_section.setdefault(section, {})[name] = value
+    return build(top, by_section)
+
+
+def add_parsers(sub) -> None:
+    p = sub.add_parser(
+        "train",
+        help="train one run",
+        description="Train one run; writes config.json, progress.csv, tb/ and "
+        "policy.safetensors under --out.",
+    )
+    p.add_argument(
+        "--resume",
+        metavar="RUN_DIR",
+        default=argparse.SUPPRESS,
+        help="continue RUN_DIR from its latest complete checkpoint (its "
+        "config.json gives every other setting)",
+    )
+    add_config_flags(p)
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser(
+        "eval",
+        help="evaluate a run's saved policy",
+        description="Reload RUN_DIR/policy.safetensors and run deterministic "
+        "episodes on the run's environment.",
+    )
+    p.add_argument("run_dir", metavar="RUN_DIR")
+    p.add_argument("--episodes", type=int, default=10, help="episodes (default: 10)")
+    p.add_argument("--seed", type=int, default=12345, help="first reset seed (default: 12345)")
+    p.add_argument("--env", default=None, help="environment id (default: the run's)")
+    p.set_defaults(func=cmd_eval)
+
+    p = sub.add_parser(
+        "plot",
+        help="plot learning curves of run directories",
+        description="Evaluation return vs. environment steps; runs that share "
+        "env and algorithm are averaged with a shaded std.",
+    )
+    p.add_argument("run_dirs", metavar="RUN_DIR", nargs="+")
+    p.add_argument("--out", default="curves.png", help="output PNG (default: curves.png)")
+    p.set_defaults(func=cmd_plot)
+
+
+def cmd_train(ns: argparse.Namespace, argv: list[str]) -> int:
+    from guidedrl.config.reflect import flags
+    from guidedrl.runtime import configure_threads
+
+    if "resume" in ns:
+        given = [f.name for f in flags().values() if f.dest in vars(ns) and f.name != "progress"]
+        if given:
+            drop = ", ".join(sorted(flag(k) for k in given))
+            raise GuidedRLError(
+                f"--resume takes its settings from the run's config.json; drop {drop}"
+            )
+        from guidedrl.training import resume
+
+        run = resume(ns.resume)
+    else:
+        cfg = config_from_args(ns)
+        configure_threads(cfg.threads)  # before JAX is first imported
+        from guidedrl.training import train
+
+        run = train(cfg)
+    print(f"run written to {run}")
+    return 0
+
+
+def cmd_eval(ns: argparse.Namespace, argv: list[str]) -> int:
+    import json
+    from pathlib import Path
+
+    import numpy as np
+
+    from guidedrl.config import check_env_id
+    from guidedrl.envs import make
+    from guidedrl.policy import Policy
+    from guidedrl.training.evaluation import evaluate
+
+    if ns.episodes <= 0:
+        raise GuidedRLError(f"--episodes must be a positive integer, got {ns.episodes}")
+    run = Path(ns.run_dir)
+    if not run.is_dir():
+        raise GuidedRLError(f"run directory not found: {run}")
+    policy = Policy.load(run / "policy.safetensors")
+    env_id = ns.env or policy.meta.get("env")
+    if env_id is None and (run / "config.json").is_file():
+        env_id = json.loads((run / "config.json").read_text()).get("env")
+    if env_id is None:
+        raise GuidedRLError(f"{run}: cannot tell the environment; pass --env")
+    check_env_id(env_id)
+    env = make(env_id)
+    result = evaluate(policy, env, [ns.seed + i for i in range(ns.episodes)])
+    print(
+        f"{env_id}: mean return {result.mean:.2f} ± {np.std(result.returns):.2f} "
+        f"over {ns.episodes} episodes (min {result.returns.min():.2f}, "
+        f"max {result.returns.max():.2f})"
+    )
+    return 0
+
+
+def cmd_plot(ns: argparse.Namespace, argv: list[str]) -> int:
+    from guidedrl.experiments.plots import plot_runs
+
+    path = plot_runs(ns.run_dirs, ns.out)
+    print(f"learning curves written to {path}")
+    return 0

@@ -1,0 +1,115 @@
+"""The training loop — the one loop every algorithm runs in.
+
+Collect (uniform-random actions for ``start_steps``, then the acting actor's
+exploration), store each step once in the replay buffer, run ``update_every`` gradient
+steps every ``update_every`` environment steps once ``update_after`` steps are stored
+(one jitted ``lax.scan`` per phase), evaluate the deterministic policy every
+``eval_every`` steps, checkpoint at episode ends, and save the deployable policy at the
+end. The pieces it calls are in :mod:`guidedrl.training.setup`.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from guidedrl.config import TrainConfig
+from guidedrl.errors import GuidedRLError
+from guidedrl.training.setup import Training
+from guidedrl.training.signals import RunInterrupted, stop_requests
+
+
+def train(cfg: TrainConfig, *, resume: bool = False) -> Path:
+    """Train one run described by ``cfg``; returns its run directory.
+
+    ``resume=True`` continues the run in ``cfg.run_dir`` from its latest complete
+    checkpoint (see :func:`resume`); without one it starts over in the same directory.
+    """
+    tr = Training.open(cfg, resume=resume)
+    s = tr.state
+    bar = _progress_bar(cfg, s.step)
+    every = cfg.checkpoint_every
+    next_checkpoint = (s.step // every + 1) * every if every else None
+    try:
+        with stop_requests() as stop:
+            obs, info = tr.reset()
+            ep_step, ep_return = 0, 0.0
+            tr.started = time.perf_counter()
+            since = (s.step, tr.started)  # for steps_per_second
+            for t in range(s.step + 1, cfg.steps + 1):
+                s.step = t
+                who = tr.schedule.actor(s.episode, ep_step) if tr.schedule else 0
+                a = tr.action(t, who, obs, info)
+                next_obs, reward, terminated, truncated, next_info = tr.env.step(tr.to_env(a))
+                tr.buffer.add(
+                    obs, info["state"], a, reward, terminated, next_obs, next_info["state"],
+                    ep_step, who,
+                )  # fmt: skip
+                tr.actors[0].push(obs, a)
+                obs, info = next_obs, next_info
+                ep_step, ep_return = ep_step + 1, ep_return + float(reward)
+                ended = terminated or truncated
+                if ended:
+                    s.returns_since_eval.append(ep_return)
+                    s.episode += 1
+                    obs, info = tr.reset()
+                    ep_step, ep_return = 0, 0.0
+
+                if t >= cfg.update_after and t % cfg.update_every == 0:
+                    tr.update(t)
+                # The run ends at --steps, or at the end of episode --episodes if sooner.
+                last = t == cfg.steps or (
+                    cfg.episodes is not None and ended and s.episode >= cfg.episodes
+                )
+                if t % cfg.eval_every == 0 or last:
+                    row = tr.evaluate(since)
+                    since = (t, time.perf_counter())
+                    if bar is not None:
+                        bar.set_postfix(
+                            eval=f"{row['eval_return_mean']:.1f}",
+                            sps=f"{row['steps_per_second']:.0f}",
+                            refresh=False,
+                        )
+                if last:
+                    break
+                # Checkpoints (and stops on a signal) happen only at episode ends, where the
+                # next reset is a function of (seed, episode): resuming is then exact.
+                if ended and (stop or (next_checkpoint is not None and t >= next_checkpoint)):
+                    tr.checkpoint()
+                    if stop:
+                        raise RunInterrupted(stop[0], t, tr.run)
+                    next_checkpoint = (t // every + 1) * every
+                if bar is not None and t % 100 == 0:
+                    bar.update(100)
+            tr.finish()
+    finally:
+        if bar is not None:
+            bar.close()
+        tr.close()
+    return tr.run
+
+
+def _progress_bar(cfg: TrainConfig, initial: int):
+    if not cfg.progress:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=cfg.steps, initial=initial, unit="step", dynamic_ncols=True, mininterval=1.0)
+
+
+def resume(run_dir: str | Path) -> Path:
+    """Continue the run in ``run_dir`` from its latest complete checkpoint."""
+    run = Path(run_dir)
+    cfg_path = run / "config.json"
+    if not cfg_path.is_file():
+        raise GuidedRLError(f"{run} is not a run directory (no config.json)")
+    try:
+        data = json.loads(cfg_path.read_text())
+    except json.JSONDecodeError as e:
+        raise GuidedRLError(f"{cfg_path} is not valid JSON ({e})") from None
+    data.pop("guidedrl_version", None)
+    cfg = TrainConfig.from_dict({**data, "out": str(run)})
+    if (run / "policy.safetensors").is_file():
+        raise GuidedRLError(f"{run} has already finished ({cfg.steps} steps); nothing to resume")
+    return train(cfg, resume=True)

@@ -1,0 +1,302 @@
+"""What a run is made of, wired once: environments, run directory, algorithm and agent,
+acting policies, schedule, replay buffer, logger and loop state (resumed from the latest
+complete checkpoint when asked). :mod:`guidedrl.training.loop` drives it."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import guidedrl
+from guidedrl.config import PRIVILEGED_ALGOS, TrainConfig
+from guidedrl.errors import GuidedRLError
+from guidedrl.runtime import PRNG_IMPL
+
+
+def make_env(cfg: TrainConfig) -> gym.Env:
+    """The task, with ``info["state"]`` (the observation itself for a plain Gymnasium id)."""
+    from guidedrl.envs import make
+    from guidedrl.envs.wrappers import PrivilegedState
+
+    kwargs = {}
+    if cfg.max_episode_steps is not None:
+        kwargs["max_episode_steps"] = cfg.max_episode_steps
+    env = make(cfg.env, **kwargs)
+    _, info = env.reset(seed=0)
+    if "state" not in info:
+        if cfg.algo in PRIVILEGED_ALGOS:
+            raise GuidedRLError(
+                f"--algo {cfg.algo} needs the privileged state info['state'], which {cfg.env} "
+                "does not provide (use a guidedrl/POMDP-* id)"
+            )
+        # No privileged state: the task is fully observable and its state is the observation.
+        env = PrivilegedState(env)
+    if not isinstance(env.action_space, gym.spaces.Box):
+        raise GuidedRLError(
+            f"{cfg.env} has a {type(env.action_space).__name__} action space; "
+            "guidedrl needs a continuous (Box) action space"
+        )
+    if not np.all(np.isfinite(env.action_space.low)) or not np.all(
+        np.isfinite(env.action_space.high)
+    ):
+        raise GuidedRLError(f"{cfg.env} has an unbounded action space")
+    return env
+
+
+def prepare_run_dir(cfg: TrainConfig) -> Path:
+    run = Path(cfg.run_dir)
+    if run.exists() and any(run.iterdir()):
+        if not cfg.overwrite:
+            raise GuidedRLError(
+                f"run directory {run} already exists; pass --overwrite to "
+                "replace it or choose another --out"
+            )
+        shutil.rmtree(run)
+    run.mkdir(parents=True, exist_ok=True)
+    config = {"guidedrl_version": guidedrl.__version__, **cfg.to_dict()}
+    (run / "config.json").write_text(json.dumps(config, indent=2) + "\n")
+    return run
+
+
+def episode_seed(seed: int, episode: int) -> int:
+    """Reset seed of training episode ``episode``: a function of (seed, episode) only.
+
+    This is what makes checkpoints at episode boundaries exact without saving the
+    simulator: a resumed run resets its next episode exactly as the original did.
+    """
+    return int(np.random.SeedSequence([seed, 0x7EA1, episode]).generate_state(1)[0])
+
+
+def warn(message: str) -> None:
+    print(f"guidedrl: {message}", file=sys.stderr)
+
+
+@dataclass
+class Training:
+    """One run's pieces. ``actors[0]`` is the deployed control actor; all actors of a run
+    share one history of the running episode."""
+
+    cfg: TrainConfig
+    run: Path
+    env: gym.Env
+    eval_env: gym.Env
+    algo: Any
+    agent: Any
+    actors: list  # HistoryActor per acting policy
+    schedule: Any  # Schedule, or None with a single actor
+    buffer: Any  # ReplayBuffer
+    logger: Any  # ProgressLogger
+    state: Any  # LoopState
+    resumed: bool
+    started: float = 0.0  # perf_counter at the start of this sitting
+
+    @classmethod
+    def open(cls, cfg: TrainConfig, *, resume: bool) -> Training:
+        import jax
+
+        from guidedrl.algos import make_algorithm
+        from guidedrl.history import HistorySpec, HistoryTracker
+        from guidedrl.policy import HistoryActor, Policy, PolicyInput
+        from guidedrl.training import checkpoint as ckpt
+        from guidedrl.training.buffer import ReplayBuffer
+        from guidedrl.training.logger import ProgressLogger
+        from guidedrl.training.schedule import Schedule
+        from guidedrl.training.state import LoopState
+
+        env, eval_env = make_env(cfg), make_env(cfg)
+        run = Path(cfg.run_dir)
+        found = ckpt.latest_run_checkpoint(run, log=warn) if resume else None
+        if found is None:
+            if resume:
+                warn(f"{run}: no complete checkpoint; starting the run over")
+                cfg = dataclasses.replace(cfg, overwrite=True)
+            run = prepare_run_dir(cfg)
+
+        obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+        _, info = env.reset(seed=episode_seed(cfg.seed, 0))
+        state_dim = np.asarray(info["state"]).shape[0]
+        hist = HistorySpec(obs_dim, act_dim, cfg.history, cfg.history_actions)
+
+        seeds = np.random.SeedSequence(cfg.seed).spawn(4)
+        state = LoopState.fresh(seeds)
+        key = jax.random.key(int(seeds[2].generate_state(1)[0]), impl=PRNG_IMPL)
+        algo = make_algorithm(cfg, act_dim)
+        agent = algo.init(key, hist.dim, state_dim)
+
+        meta = {"algo": cfg.algo, "env": cfg.env, "guidedrl_version": guidedrl.__version__}
+        tracker = HistoryTracker(hist)
+        actors = []
+        for name, source, params in zip(
+            algo.actor_names,
+            algo.actor_inputs,
+            jax.device_get(algo.actor_params(agent)),
+            strict=True,
+        ):
+            inp = PolicyInput(source, obs_dim, act_dim, cfg.history, cfg.history_actions, state_dim)
+            policy = Policy(
+                algo.policy_kind,
+                params,
+                inp,
+                env.action_space.low,
+                env.action_space.high,
+                act_noise=cfg.td3.act_noise,
+                meta={**meta, "actor": name},
+            )
+            actors.append(HistoryActor(policy, tracker))
+        schedule = None
+        if len(actors) > 1:
+            schedule = Schedule(cfg.guided.schedule, cfg.guided.guide_prob, state.rng["schedule"])
+        buffer = ReplayBuffer(min(cfg.buffer_size, cfg.steps), obs_dim, state_dim, act_dim, hist)
+
+        if found is not None:
+            path, manifest = found
+            if not cfg.same_results_as(manifest["config_fingerprint"]):
+                raise GuidedRLError(
+                    f"{path} was written by a different configuration "
+                    f"(fingerprint {manifest['config_fingerprint']} != {cfg.fingerprint()})"
+                )
+            agent, _ = ckpt.load_agent(path / "agent.safetensors", agent)
+            ckpt.restore_buffer(path, manifest, buffer)
+            ckpt.discard_checkpoints_after(run, manifest["step"])  # bad ones newer than this
+            state.restore(manifest)
+        extra_eval = tuple(f"eval_{name}_return_mean" for name in algo.actor_names[1:])
+        logger = ProgressLogger(
+            run,
+            extra_eval + algo.metric_names,
+            cfg.tensorboard,
+            resume_step=state.step if found is not None else None,
+        )
+        training = cls(
+            cfg, run, env, eval_env, algo, agent, actors, schedule, buffer, logger, state,
+            resumed=found is not None,
+        )  # fmt: skip
+        training.sync_policies()
+        return training
+
+    # --- what the loop calls, in the order it calls them --------------------------------
+
+    def reset(self) -> tuple[np.ndarray, dict]:
+        """Start training episode ``state.episode``."""
+        self.actors[0].reset()
+        return self.env.reset(seed=episode_seed(self.cfg.seed, self.state.episode))
+
+    def action(self, t: int, who: int, obs, info) -> np.ndarray:
+        """The action in [-1, 1] of step ``t``: uniform for ``start_steps``, then actor ``who``'s
+        exploration."""
+        rng = self.state.rng["act"]
+        if t <= self.cfg.start_steps:
+            return rng.uniform(-1.0, 1.0, self.env.action_space.shape[0]).astype(np.float32)
+        return self.actors[who].explore(obs, info, rng).astype(np.float32)
+
+    def to_env(self, action: np.ndarray) -> np.ndarray:
+        return self.actors[0].policy.to_env(action)
+
+    def update(self, t: int) -> None:
+        """One update phase: ``update_every`` gradient steps in one compiled scan."""
+        import jax
+
+        cfg = self.cfg
+        batches = self.buffer.sample(self.state.rng["sample"], cfg.batch_size, cfg.update_every)
+        self.agent, metrics = self.algo.update(self.agent, batches)
+        metrics = {k: float(v) for k, v in jax.device_get(metrics).items()}
+        params = self.sync_policies()
+        check_update(metrics, params, self.algo, t)
+        self.state.phase_metrics.append(metrics)
+
+    def sync_policies(self) -> list:
+        """Copy the agent's actor parameters into the NumPy policies that act."""
+        import jax
+
+        params = jax.device_get(self.algo.actor_params(self.agent))
+        for actor, p in zip(self.actors, params, strict=True):
+            actor.policy.set_params(p)
+        return params
+
+    def evaluate(self, steps_per_second_since: tuple[int, float]) -> dict[str, Any]:
+        """Write the progress row of step ``state.step``: deterministic evaluation of every
+        actor on the same seeds, training returns and losses since the previous row."""
+        from guidedrl.training.evaluation import eval_seeds, evaluate
+
+        cfg, s = self.cfg, self.state
+        seeds = eval_seeds(cfg.seed, s.step, cfg.eval_episodes)
+        result = evaluate(self.actors[0].policy, self.eval_env, seeds)
+        row = {"step": s.step, "episodes": s.episode, **result.row()}
+        for name, actor in zip(self.algo.actor_names[1:], self.actors[1:], strict=True):
+            row[f"eval_{name}_return_mean"] = evaluate(actor.policy, self.eval_env, seeds).mean
+        since_step, since = steps_per_second_since
+        returns = s.returns_since_eval
+        row["train_return_mean"] = float(np.mean(returns)) if returns else None
+        row["train_episodes"] = len(returns)
+        row["steps_per_second"] = (s.step - since_step) / (time.perf_counter() - since)
+        row["time_elapsed"] = self.elapsed()
+        for name in self.algo.metric_names:
+            vals = np.array([m[name] for m in s.phase_metrics], np.float64)
+            row[name] = float(np.nanmean(vals)) if np.isfinite(vals).any() else None
+        for k, v in row.items():
+            if v is not None and not np.isfinite(v):
+                raise GuidedRLError(f"{k} became {v} at step {s.step}; stopping the run")
+        self.logger.write(row)
+        s.next_row_done()
+        return row
+
+    def checkpoint(self) -> None:
+        from guidedrl.training.checkpoint import write_run_checkpoint
+
+        s = self.state
+        manifest = {
+            "config_fingerprint": self.cfg.fingerprint(),
+            "algo": self.cfg.algo,
+            **s.to_manifest(),
+            "progress_rows": self.logger.rows_written,
+            "time_elapsed": self.elapsed(),
+        }
+        write_run_checkpoint(self.run, s.step, self.agent, self.buffer, manifest)
+
+    def elapsed(self) -> float:
+        return self.state.time_elapsed + time.perf_counter() - self.started
+
+    def finish(self) -> None:
+        """The final checkpoint, the whole agent, the deployable policy; then clean up."""
+        from guidedrl.training.checkpoint import save_agent
+
+        if self.cfg.checkpoint_every:
+            self.checkpoint()
+        # The whole agent (every actor, critics, targets, optimisers) is a training
+        # artefact; only the control actor is deployed.
+        meta = {"algo": self.cfg.algo, "step": self.state.step}
+        save_agent(self.run / "agent.safetensors", self.agent, meta)
+        self.actors[0].policy.save(self.run / "policy.safetensors")
+        if not self.cfg.keep_checkpoints:
+            shutil.rmtree(self.run / "checkpoints", ignore_errors=True)
+
+    def close(self) -> None:
+        self.logger.close()
+        self.env.close()
+        self.eval_env.close()
+
+
+def check_update(metrics: dict[str, float], params, algo, step: int) -> None:
+    """Stop on a NaN/inf loss or actor parameter, naming it; the last checkpoint stays."""
+    import jax
+
+    for name, v in metrics.items():
+        if np.isinf(v) or (np.isnan(v) and name not in getattr(algo, "sparse_metrics", ())):
+            raise GuidedRLError(
+                f"{name} became {v} at step {step}; stopping the run "
+                "(the last good checkpoint is kept)"
+            )
+    for actor, p in zip(algo.actor_names, params, strict=True):
+        if not all(np.isfinite(x).all() for x in jax.tree.leaves(p)):
+            raise GuidedRLError(
+                f"the {actor} actor's parameters became non-finite at step {step}; "
+                "stopping the run (the last good checkpoint is kept)"
+            )
