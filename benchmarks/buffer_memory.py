@@ -37,7 +37,7 @@ def main() -> None:
     buf.size = N
     rss = proc.memory_info().rss - before
     b = buf.sample(rng, 100, 50)
-    assert b.obs.shape == (50, 100, spec.dim)
+    assert b.history.shape == (50, 100, spec.dim)
     stacked = N * 4 * (2 * spec.dim + 2 * STATE + ACT + 2)
     print(
         f"buffer arrays: {buf.nbytes / 1e6:.0f} MB; resident increase: {rss / 1e6:.0f} MB "

@@ -17,6 +17,14 @@ LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0  # Spinning Up's clip of the actor's log-s
 _LOG2 = 0.6931471805599453
 
 
+def hidden_layers(x: jax.Array, hidden_sizes: Sequence[int]) -> jax.Array:
+    """The ReLU layers ``hidden_0, hidden_1, ...``, called inside a compact module (they
+    become its submodules, with these names)."""
+    for i, width in enumerate(hidden_sizes):
+        x = nn.relu(nn.Dense(width, name=f"hidden_{i}")(x))
+    return x
+
+
 class MLP(nn.Module):
     """ReLU MLP with a linear output layer."""
 
@@ -25,9 +33,7 @@ class MLP(nn.Module):
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
-        for i, width in enumerate(self.hidden_sizes):
-            x = nn.relu(nn.Dense(width, name=f"hidden_{i}")(x))
-        return nn.Dense(self.out_dim, name="out")(x)
+        return nn.Dense(self.out_dim, name="out")(hidden_layers(x, self.hidden_sizes))
 
 
 class GaussianActor(nn.Module):
@@ -38,15 +44,15 @@ class GaussianActor(nn.Module):
 
     @nn.compact
     def __call__(self, x: jax.Array) -> tuple[jax.Array, jax.Array]:
-        for i, width in enumerate(self.hidden_sizes):
-            x = nn.relu(nn.Dense(width, name=f"hidden_{i}")(x))
+        x = hidden_layers(x, self.hidden_sizes)
         mean = nn.Dense(self.act_dim, name="mean")(x)
         log_std = jnp.clip(nn.Dense(self.act_dim, name="log_std")(x), LOG_STD_MIN, LOG_STD_MAX)
         return mean, log_std
 
 
 class DeterministicActor(nn.Module):
-    """``a = tanh(MLP(x))`` in [-1, 1] (TD3)."""
+    """``a = tanh(MLP(x))`` in [-1, 1] (TD3). Its layers sit under ``mlp/`` (the name of
+    every TD3 checkpoint since 0.1); the NumPy policy reads them without that prefix."""
 
     hidden_sizes: Sequence[int]
     act_dim: int

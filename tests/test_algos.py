@@ -1,24 +1,24 @@
 """SAC and TD3: targets by hand on a tiny batch, losses that go down, one compile."""
 
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from guidedrl.algos import Batch, make_algorithm
+from guidedrl.algos import Batch, Settings
 from guidedrl.algos.base import critic_mse, soft_td_target, td_target, temperature_loss
-from guidedrl.config import TD3Config, TrainConfig
+from guidedrl.algos.sac import SAC
+from guidedrl.algos.td3 import TD3
+from guidedrl.config import SACConfig, TD3Config
 
 
 def tiny_batch(rng, n=4, x_dim=3, a_dim=2, lead=()):
     f = lambda *s: rng.standard_normal(lead + (n,) + s).astype(np.float32)  # noqa: E731
     return Batch(
-        obs=f(x_dim),
+        history=f(x_dim),
         action=np.tanh(f(a_dim)),
         reward=f(),
-        next_obs=f(x_dim),
+        next_history=f(x_dim),
         terminated=(rng.random(lead + (n,)) < 0.5).astype(np.float32),
         state=f(x_dim),
         next_state=f(x_dim),
@@ -60,47 +60,54 @@ def test_soft_and_td3_backups_by_hand():
 
 
 def test_sac_target_on_tiny_batch_matches_numpy():
-    cfg = TrainConfig(env="Pendulum-v1", hidden_sizes=(8, 8), gamma=0.9)
-    sac = make_algorithm(cfg, 2)
+    sac = SAC(Settings(gamma=0.9, hidden_sizes=(8, 8)), SACConfig(), 2)
     st = sac.init(jax.random.key(0), 3, 3)
     b = tiny_batch(np.random.default_rng(0))
     key = jax.random.key(7)
     y = np.asarray(sac.critic_target(st, b, key))
     # By hand: the same reparameterised sample, the target critics in NumPy.
-    mean, log_std = sac.actor_net.apply(st.actor, b.next_obs)
+    mean, log_std = sac.core.actor_net.apply(st.actor, b.next_history)
     eps = np.asarray(jax.random.normal(key, mean.shape))
     u = np.asarray(mean) + np.exp(np.asarray(log_std)) * eps
     a2 = np.tanh(u)
     gauss = (-0.5 * eps**2 - np.asarray(log_std) - 0.5 * np.log(2 * np.pi)).sum(-1)
     logp = gauss - np.log(1 - a2**2 + 1e-12).sum(-1)  # naive formula, fine for small |u|
-    q = np_twin_q(st.critic_target, b.next_obs, a2).min(0)
+    q = np_twin_q(st.critic_target, b.next_history, a2).min(0)
     expect = b.reward + 0.9 * (1 - b.terminated) * (q - 0.2 * logp)
     np.testing.assert_allclose(y, expect, rtol=1e-4, atol=1e-4)
 
 
 def test_td3_target_on_tiny_batch_matches_numpy():
-    cfg = TrainConfig(
-        algo="td3", env="Pendulum-v1", hidden_sizes=(8,), gamma=0.8, td3=TD3Config(target_noise=0.0)
-    )
-    td3 = make_algorithm(cfg, 2)
+    settings = Settings(gamma=0.8, hidden_sizes=(8,))
+    td3 = TD3(settings, TD3Config(target_noise=0.0), 2)
     st = td3.init(jax.random.key(0), 3, 3)
     b = tiny_batch(np.random.default_rng(1))
     y = np.asarray(td3.critic_target(st, b, jax.random.key(0)))
     p = jax.device_get(st.actor_target)["params"]["mlp"]
-    a2 = np.tanh(np_mlp(p, b.next_obs))
-    q = np_twin_q(st.critic_target, b.next_obs, a2).min(0)
+    a2 = np.tanh(np_mlp(p, b.next_history))
+    q = np_twin_q(st.critic_target, b.next_history, a2).min(0)
     np.testing.assert_allclose(y, b.reward + 0.8 * (1 - b.terminated) * q, rtol=1e-5, atol=1e-5)
-    # With smoothing noise the target action is clipped to [-1, 1] and noise to +-0.5.
-    cfg = dataclasses.replace(cfg, td3=TD3Config(target_noise=10.0, noise_clip=0.5))
-    noisy = make_algorithm(cfg, 2)
-    y2 = np.asarray(noisy.critic_target(st, b, jax.random.key(0)))
-    assert not np.allclose(y, y2)
+    # With smoothing noise the noise is clipped to +-0.5 and the action to [-1, 1]
+    # (Fujimoto et al. eq. 14): the same numbers by hand, from the same key.
+    noisy = TD3(settings, TD3Config(target_noise=10.0, noise_clip=0.5), 2)
+    key = jax.random.key(3)
+    y2 = np.asarray(noisy.critic_target(st, b, key))
+    mu = np.tanh(np_mlp(p, b.next_history))
+    eps = np.asarray(jax.random.normal(key, mu.shape))
+    assert np.abs(10.0 * eps).max() > 0.5  # the clip is exercised
+    a_noisy = np.clip(mu + np.clip(10.0 * eps, -0.5, 0.5), -1.0, 1.0)
+    q2 = np_twin_q(st.critic_target, b.next_history, a_noisy).min(0)
+    expect = b.reward + 0.8 * (1 - b.terminated) * q2
+    np.testing.assert_allclose(y2, expect, rtol=1e-5, atol=1e-5)
+    unclipped = np.clip(mu + 10.0 * eps, -1.0, 1.0)
+    q3 = np_twin_q(st.critic_target, b.next_history, unclipped).min(0)
+    assert not np.allclose(y2, b.reward + 0.8 * (1 - b.terminated) * q3, atol=1e-3)
 
 
 @pytest.mark.parametrize("algo", ["sac", "td3"])
 def test_update_compiles_once_and_reduces_critic_loss(algo):
-    cfg = TrainConfig(algo=algo, env="Pendulum-v1", hidden_sizes=(32, 32), critic_lr=3e-3)
-    agent = make_algorithm(cfg, 2)
+    settings = Settings(hidden_sizes=(32, 32), critic_lr=3e-3)
+    agent = SAC(settings, SACConfig(), 2) if algo == "sac" else TD3(settings, TD3Config(), 2)
     st = agent.init(jax.random.key(0), 3, 3)
     rng = np.random.default_rng(0)
     fixed = tiny_batch(rng, n=8, lead=(10,))
@@ -116,10 +123,7 @@ def test_update_compiles_once_and_reduces_critic_loss(algo):
 
 
 def test_td3_actor_moves_only_on_delayed_steps():
-    cfg = TrainConfig(
-        algo="td3", env="Pendulum-v1", hidden_sizes=(8,), td3=TD3Config(policy_delay=3)
-    )
-    td3 = make_algorithm(cfg, 1)
+    td3 = TD3(Settings(hidden_sizes=(8,)), TD3Config(policy_delay=3), 1)
     st = td3.init(jax.random.key(0), 3, 3)
     rng = np.random.default_rng(0)
     before = jax.device_get(st.actor)
@@ -133,20 +137,13 @@ def test_td3_actor_moves_only_on_delayed_steps():
 
 
 def test_sac_tuned_temperature_moves_toward_target_entropy():
-    from guidedrl.config import SACConfig
-
-    cfg = TrainConfig(
-        env="Pendulum-v1",
-        hidden_sizes=(8,),
-        actor_lr=1e-9,
-        sac=SACConfig(tune_alpha=True, alpha_lr=0.05, target_entropy=-50.0),
-    )
-    sac = make_algorithm(cfg, 2)
+    settings = Settings(hidden_sizes=(8,), actor_lr=1e-9)
+    sac = SAC(settings, SACConfig(tune_alpha=True, alpha_lr=0.05, target_entropy=-50.0), 2)
     st = sac.init(jax.random.key(0), 3, 3)
     # Entropy of the initial policy (~ +1) is far above -50: alpha must shrink.
     st, m = sac.update(st, tiny_batch(np.random.default_rng(0), lead=(20,)))
     assert float(jnp.exp(st.log_alpha)) < 0.2 * 0.5
-    fixed = make_algorithm(dataclasses.replace(cfg, sac=SACConfig()), 2)
+    fixed = SAC(settings, SACConfig(), 2)
     st = fixed.init(jax.random.key(0), 3, 3)
     st, _ = fixed.update(st, tiny_batch(np.random.default_rng(0), lead=(20,)))
     np.testing.assert_allclose(float(jnp.exp(st.log_alpha)), 0.2, rtol=1e-6)

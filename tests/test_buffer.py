@@ -60,7 +60,7 @@ def test_termination_kept_apart_from_truncation():
     buf.add([1], [1], [0], 1.0, True, [2], [2], 0)
     b = buf.gather(np.array([0, 1]))
     np.testing.assert_array_equal(b.terminated, [0.0, 1.0])
-    np.testing.assert_array_equal(b.next_obs[:, 0], [1, 2])
+    np.testing.assert_array_equal(b.next_history[:, 0], [1, 2])
     np.testing.assert_array_equal(b.state[:, 0], [0, 1])
     np.testing.assert_array_equal(b.next_state[:, 0], [1, 2])
 
@@ -89,11 +89,11 @@ def test_sample_shapes_and_copies():
     for k in range(30):
         buf.add(np.ones(3) * k, np.ones(5), np.zeros(2), 0.0, False, np.ones(3), np.ones(5), k)
     b = buf.sample(np.random.default_rng(0), batch_size=16, num_batches=7)
-    assert b.obs.shape == (7, 16, 4 * 6 + 3) and b.next_obs.shape == b.obs.shape
+    assert b.history.shape == (7, 16, 4 * 6 + 3) and b.next_history.shape == b.history.shape
     assert b.state.shape == (7, 16, 5) and b.action.shape == (7, 16, 2)
-    assert b.reward.shape == (7, 16) and b.obs.dtype == np.float32
+    assert b.reward.shape == (7, 16) and b.history.dtype == np.float32
     assert not np.shares_memory(b.state, buf.state)
-    assert np.all(b.obs.max(axis=-1) < 30)  # only stored steps are sampled
+    assert np.all(b.history.max(axis=-1) < 30)  # only stored steps are sampled
 
 
 def test_memory_of_a_million_halfcheetah_steps_is_under_400mb():

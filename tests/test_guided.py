@@ -9,30 +9,28 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from guidedrl.algos import Batch, make_algorithm
-from guidedrl.algos.base import select_input
+from guidedrl.algos import Batch, Settings
+from guidedrl.algos.guided_sac import GuidedSAC
+from guidedrl.algos.sac import AsymmetricSAC
 from guidedrl.config import GuidedSACConfig, SACConfig, TrainConfig
+from guidedrl.inputs import Source
 from guidedrl.training.schedule import CONTROL, GUIDE, Schedule
 
 OBS, STATE, ACT = 6, 4, 2
+SMALL = Settings(hidden_sizes=(32, 32))
 
 
-def cfg_for(**guided):
-    return TrainConfig(
-        algo="guided-sac",
-        env="guidedrl/POMDP-Hopper-v4",
-        hidden_sizes=(32, 32),
-        guided=GuidedSACConfig(**guided),
-    )
+def algo_for(settings=SMALL, sac=SACConfig(), **guided) -> GuidedSAC:  # noqa: B008
+    return GuidedSAC(settings, sac, GuidedSACConfig(**guided), ACT)
 
 
 def batch(rng, n=16, lead=(5,)):
     f = lambda *s: rng.standard_normal(lead + (n,) + s).astype(np.float32)  # noqa: E731
     return Batch(
-        obs=f(OBS),
+        history=f(OBS),
         action=np.tanh(f(ACT)),
         reward=f(),
-        next_obs=f(OBS),
+        next_history=f(OBS),
         terminated=np.zeros(lead + (n,), np.float32),
         state=f(STATE),
         next_state=f(STATE),
@@ -60,13 +58,13 @@ def test_alternate_episode_and_guide_prob():
 
 
 def test_control_actor_never_reads_the_privileged_state():
-    algo = make_algorithm(cfg_for(), ACT)
+    algo = algo_for()
     st = algo.init(jax.random.key(0), OBS, STATE)
     b = batch(np.random.default_rng(0), lead=())
     perturbed = b._replace(state=b.state + 100.0)
-    net = algo.sac.actor_net
-    control = lambda bb: net.apply(st.control, select_input(bb, "observation"))  # noqa: E731
-    guide = lambda bb: net.apply(st.guide, select_input(bb, "observation+state"))  # noqa: E731
+    net = algo.core.actor_net
+    control = lambda bb: net.apply(st.control, Source.HISTORY.select(bb))  # noqa: E731
+    guide = lambda bb: net.apply(st.guide, Source.HISTORY_STATE.select(bb))  # noqa: E731
     np.testing.assert_array_equal(control(b)[0], control(perturbed)[0])
     assert not np.allclose(guide(b)[0], guide(perturbed)[0])
     # The control action's gradient with respect to the state is exactly zero.
@@ -80,7 +78,7 @@ def params_equal(a, b):
 
 @pytest.mark.parametrize("imitation", ["none", "mse"])
 def test_without_imitation_the_guide_does_not_move_the_control_actor(imitation):
-    algo = make_algorithm(cfg_for(imitation=imitation), ACT)
+    algo = algo_for(imitation=imitation)
     b = batch(np.random.default_rng(1), lead=(1,))
 
     def control_after_update(guide_seed):
@@ -96,8 +94,8 @@ def test_without_imitation_the_guide_does_not_move_the_control_actor(imitation):
 
 @pytest.mark.parametrize("imitation", ["mse", "kl"])
 def test_imitation_loss_decreases_on_a_fixed_batch(imitation):
-    cfg = dataclasses.replace(cfg_for(imitation=imitation, imitation_weight=10.0), critic_lr=1e-9)
-    algo = make_algorithm(cfg, ACT)
+    settings = dataclasses.replace(SMALL, critic_lr=1e-9)
+    algo = algo_for(settings, imitation=imitation, imitation_weight=10.0)
     st = algo.init(jax.random.key(0), OBS, STATE)
     b = batch(np.random.default_rng(2), lead=(10,))
     losses = []
@@ -110,10 +108,7 @@ def test_imitation_loss_decreases_on_a_fixed_batch(imitation):
 @pytest.mark.parametrize("mode", ["per-actor", "shared"])
 @pytest.mark.parametrize("target,direction", [(-50.0, -1), (50.0, 1)])
 def test_temperatures_move_toward_the_target_entropy(mode, target, direction):
-    cfg = dataclasses.replace(
-        cfg_for(alpha_mode=mode), sac=SACConfig(alpha_lr=0.01, target_entropy=target)
-    )
-    algo = make_algorithm(cfg, ACT)
+    algo = algo_for(sac=SACConfig(alpha_lr=0.01, target_entropy=target), alpha_mode=mode)
     st = algo.init(jax.random.key(0), OBS, STATE)
     st, m = algo.update(st, batch(np.random.default_rng(3), lead=(20,)))
     alpha = np.exp(np.asarray(st.log_alpha))
@@ -124,21 +119,27 @@ def test_temperatures_move_toward_the_target_entropy(mode, target, direction):
         assert alpha[0] != alpha[1]
 
 
-def test_target_actor_flag_changes_the_backup():
+@pytest.mark.parametrize("target", ["control", "guide"])
+def test_the_backup_reads_the_target_actor_alone(target):
+    """y depends on the --target-actor's parameters and not at all on the other actor's."""
     b = batch(np.random.default_rng(4), lead=())
-    ys = []
-    for target in ("control", "guide"):
-        algo = make_algorithm(cfg_for(target_actor=target), ACT)
-        st = algo.init(jax.random.key(0), OBS, STATE)
-        ys.append(np.asarray(algo.critic_target(st, b, jax.random.key(1))))
-    assert not np.allclose(*ys)
+    algo = algo_for(target_actor=target)
+    st = algo.init(jax.random.key(0), OBS, STATE)
+    other = algo.init(jax.random.key(5), OBS, STATE)
+    key = jax.random.key(1)
+    y = np.asarray(algo.critic_target(st, b, key))
+    moved_other = "guide" if target == "control" else "control"
+    y_other = algo.critic_target(st.replace(**{moved_other: getattr(other, moved_other)}), b, key)
+    y_target = algo.critic_target(st.replace(**{target: getattr(other, target)}), b, key)
+    np.testing.assert_array_equal(y, np.asarray(y_other))
+    assert not np.allclose(y, np.asarray(y_target))
 
 
 @pytest.mark.parametrize(
     "critic_input,width", [("history+state", OBS + STATE), ("state", STATE), ("history", OBS)]
 )
 def test_critic_input_flag(critic_input, width):
-    algo = make_algorithm(cfg_for(critic_input=critic_input), ACT)
+    algo = algo_for(critic_input=critic_input)
     st = algo.init(jax.random.key(0), OBS, STATE)
     assert st.critic["params"]["q"]["hidden_0"]["kernel"].shape == (2, width + ACT, 32)
 
@@ -203,7 +204,7 @@ def test_guided_run_trains_and_deploys_the_control_actor_only(tmp_path):
     ):
         assert rows[-1][col] != "", col
     policy = Policy.load(run / "policy.safetensors")
-    assert policy.meta["actor"] == "control" and policy.input.source == "observation"
+    assert policy.meta["actor"] == "control" and policy.input.source is Source.HISTORY
     assert policy.input.history == 4 and policy.input.state_dim == 0
     assert policy.params["hidden_0.kernel"].shape[0] == 4 * (11 + 3 + 1) + 11
     env = NoPeek(gym.make("guidedrl/POMDP-Hopper-v4"))
@@ -223,7 +224,7 @@ def test_guided_run_trains_and_deploys_the_control_actor_only(tmp_path):
 
 
 def test_asym_sac_critic_sees_history_and_state(tmp_path):
-    algo = make_algorithm(TrainConfig(algo="asym-sac", hidden_sizes=(8,)), ACT)
+    algo = AsymmetricSAC(Settings(hidden_sizes=(8,)), SACConfig(), ACT)
     st = algo.init(jax.random.key(0), OBS, STATE)
     assert st.actor["params"]["hidden_0"]["kernel"].shape == (OBS, 8)
     assert st.critic["params"]["q"]["hidden_0"]["kernel"].shape == (2, OBS + STATE + ACT, 8)
@@ -234,7 +235,7 @@ def test_agent_checkpoint_round_trip_holds_guide_and_critic(tmp_path):
     from guidedrl.errors import PolicyFileError
     from guidedrl.training.checkpoint import load_agent, save_agent
 
-    algo = make_algorithm(cfg_for(), ACT)
+    algo = algo_for()
     st = algo.init(jax.random.key(0), OBS, STATE)
     st, _ = algo.update(st, batch(np.random.default_rng(0), lead=(2,)))
     save_agent(tmp_path / "agent.safetensors", st, {"algo": "guided-sac"})
@@ -245,6 +246,6 @@ def test_agent_checkpoint_round_trip_holds_guide_and_critic(tmp_path):
     np.testing.assert_array_equal(jax.random.key_data(back.key), jax.random.key_data(st.key))
     assert int(back.step) == 2
     # A checkpoint of another shape (a smaller network) is refused by name and shape.
-    small = make_algorithm(dataclasses.replace(cfg_for(), hidden_sizes=(8,)), ACT)
+    small = algo_for(Settings(hidden_sizes=(8,)))
     with pytest.raises(PolicyFileError, match="expected"):
         load_agent(tmp_path / "agent.safetensors", small.init(jax.random.key(0), OBS, STATE))

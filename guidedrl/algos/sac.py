@@ -85,16 +85,21 @@ class SAC:
     def actor_params(self, agent: SACAgent) -> list[Any]:
         return [agent.actor]
 
+    def critic_target(self, agent: SACAgent, batch: Batch, key: jax.Array) -> jax.Array:
+        """The soft backup ``y`` for every transition of ``batch``."""
+        alpha = jnp.exp(agent.log_alpha)
+        return self.core.soft_target(
+            agent.actor, self.actor_input, alpha, agent.critic_target, batch, key
+        )
+
     def _temperature_loss(self, log_alpha, logp):
         return temperature_loss(log_alpha, logp, self.core.target_entropy)
 
     def _gradient_step(self, agent: SACAgent, batch: Batch):
         core = self.core
         key, k_target, k_actor = jax.random.split(agent.key, 3)
+        y = self.critic_target(agent, batch, k_target)
         alpha = jnp.exp(agent.log_alpha)
-        y = core.soft_target(
-            agent.actor, self.actor_input, alpha, agent.critic_target, batch, k_target
-        )
         critic, critic_opt, critic_loss, q_mean = core.critic_step(
             agent.critic, agent.critic_opt, batch, y
         )

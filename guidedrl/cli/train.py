@@ -122,7 +122,6 @@ def add_parsers(sub) -> None:
 
 def cmd_train(ns: argparse.Namespace, argv: list[str]) -> int:
     from guidedrl.config.reflect import flags
-    from guidedrl.runtime import configure_threads
 
     if "resume" in ns:
         given = [f.name for f in flags().values() if f.dest in vars(ns) and f.name != "progress"]
@@ -136,7 +135,6 @@ def cmd_train(ns: argparse.Namespace, argv: list[str]) -> int:
         run = resume(ns.resume)
     else:
         cfg = config_from_args(ns)
-        configure_threads(cfg.threads)  # before JAX is first imported
         from guidedrl.training import train
 
         run = train(cfg)

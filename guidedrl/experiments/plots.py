@@ -1,66 +1,93 @@
-"""Learning-curve plots from run directories (Spinning Up style: group runs by condition)."""
+"""Learning curves (Spinning Up style: runs grouped by condition, mean over seeds with a
+± 1 std band). :func:`plot_panels` is the one plotter: ``guidedrl plot`` and the
+report's ``curves.png`` both build :class:`Panel` objects for it."""
 
 from __future__ import annotations
 
-import csv
-import json
 from collections import defaultdict
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from guidedrl.errors import GuidedRLError
+from guidedrl.experiments.runs import read_run
 
 
-def read_progress(run_dir: str | Path) -> dict[str, np.ndarray]:
-    path = Path(run_dir) / "progress.csv"
-    if not path.is_file():
-        raise GuidedRLError(f"no progress.csv in {run_dir}")
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    if not rows:
-        raise GuidedRLError(f"{path} has no evaluation rows yet")
-    return {k: np.array([float(r[k]) if r[k] != "" else np.nan for r in rows]) for k in rows[0]}
+@dataclass
+class Curve:
+    label: str
+    steps: np.ndarray
+    returns: np.ndarray  # (seeds, len(steps))
+    color: object = None
 
 
-def run_label(cfg: dict) -> str:
-    """A condition's name: the algorithm and its history length."""
-    return f"{cfg['algo']} H={cfg.get('history') or 0}"
+@dataclass
+class Panel:
+    title: str
+    curves: list[Curve] = field(default_factory=list)
 
 
-def plot_runs(run_dirs: list[str], out: str | Path) -> Path:
-    """One panel per environment; per algorithm the mean over seeds and a ±1 std band."""
+def pyplot():
+    """matplotlib.pyplot on the file-only Agg backend (no display needed)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def plot_panels(grid: list[list[Panel | None]], path: str | Path, *, size=(6.0, 4.0)) -> Path:
+    """Rows × columns of panels (None leaves a cell empty); one PNG at ``path``."""
+    plt = pyplot()
+
+    rows, cols = len(grid), max(len(r) for r in grid)
+    fig, axes = plt.subplots(rows, cols, figsize=(size[0] * cols, size[1] * rows), squeeze=False)
+    for i, row in enumerate(grid):
+        for j in range(cols):
+            ax, panel = axes[i][j], row[j] if j < len(row) else None
+            if panel is None or not panel.curves:
+                if panel is not None:
+                    ax.set_title(panel.title)
+                ax.axis("off")
+                continue
+            for c in panel.curves:
+                mean, std = c.returns.mean(0), c.returns.std(0)
+                ax.plot(c.steps, mean, color=c.color, label=c.label)
+                ax.fill_between(c.steps, mean - std, mean + std, color=c.color, alpha=0.2)
+            ax.set_title(panel.title, fontsize=10)
+            ax.set_xlabel("environment steps")
+            ax.set_ylabel("evaluation return (deterministic)")
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def seeds_label(label: str, n: int) -> str:
+    return f"{label} ({n} seed{'s' * (n > 1)})"
+
+
+def plot_runs(run_dirs: list[str], out: str | Path) -> Path:
+    """One panel per environment; per condition the mean over seeds and a ±1 std band."""
     groups: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
     for d in run_dirs:
-        cfg_path = Path(d) / "config.json"
-        if not cfg_path.is_file():
-            raise GuidedRLError(f"{d} is not a run directory (no config.json)")
-        cfg = json.loads(cfg_path.read_text())
-        label = run_label(cfg)
-        groups[cfg["env"]][label].append(read_progress(d))
-    fig, axes = plt.subplots(1, len(groups), figsize=(5.5 * len(groups), 4), squeeze=False)
-    for ax, (env, by_algo) in zip(axes[0], sorted(groups.items()), strict=True):
-        for label, runs in sorted(by_algo.items()):
-            n = min(len(r["step"]) for r in runs)
-            steps = runs[0]["step"][:n]
-            ret = np.stack([r["eval_return_mean"][:n] for r in runs])
-            mean, std = ret.mean(0), ret.std(0)
-            ax.plot(steps, mean, label=f"{label} ({len(runs)} seed{'s' * (len(runs) > 1)})")
-            ax.fill_between(steps, mean - std, mean + std, alpha=0.25)
-        budget = int(max(r["step"][-1] for runs in by_algo.values() for r in runs))
-        ax.set_title(f"{env} — {budget:,} steps")
-        ax.set_xlabel("environment steps")
-        ax.set_ylabel("evaluation return (deterministic)")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
-    return out
+        run = read_run(d)
+        if len(run.steps) == 0:
+            raise GuidedRLError(f"{run.path / 'progress.csv'} has no evaluation rows yet")
+        groups[run.config["env"]][run.label].append(run)
+    panels = []
+    for env, by_label in sorted(groups.items()):
+        budget = int(max(r.steps[-1] for runs in by_label.values() for r in runs))
+        panel = Panel(f"{env} — {budget:,} steps")
+        for label, runs in sorted(by_label.items()):
+            n = min(len(r.steps) for r in runs)
+            returns = np.stack([r.returns[:n] for r in runs])
+            panel.curves.append(Curve(seeds_label(label, len(runs)), runs[0].steps[:n], returns))
+        panels.append(panel)
+    return plot_panels([panels], out, size=(5.5, 4.0))

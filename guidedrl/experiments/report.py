@@ -26,7 +26,6 @@ printed beside ours only for cells of our ``-v4`` tasks at a budget of exactly
 from __future__ import annotations
 
 import csv
-import json
 import math
 import re
 import warnings
@@ -38,7 +37,8 @@ import numpy as np
 
 from guidedrl.envs.ids import parse_id
 from guidedrl.errors import GuidedRLError
-from guidedrl.experiments.plots import run_label
+from guidedrl.experiments.plots import Curve, Panel, plot_panels, pyplot, seeds_label
+from guidedrl.experiments.runs import find_runs, read_run
 
 REFERENCE_BUDGET = 1_000_000
 REFERENCE_VERSION = "v4"  # ours that keeps the original -v2 observation layout
@@ -209,43 +209,17 @@ def iqm_ci(strata: list[np.ndarray]) -> tuple[float, float, float]:
     return point, float(res.confidence_interval.low), float(res.confidence_interval.high)
 
 
-def _label(path: Path, cfg: dict, task: str, obs: str) -> str:
+def _label(path: Path, run, task: str, obs: str) -> str:
     if re.fullmatch(r"seed\d+", path.name) and path.parent.parent.name == f"{task}-{obs}":
         return path.parent.name
-    return run_label(cfg)
+    return run.label
 
 
 def _read_run(path: Path) -> Run:
-    try:
-        cfg = json.loads((path / "config.json").read_text())
-        with open(path / "progress.csv", newline="") as f:
-            rows = list(csv.DictReader(f))
-    except (OSError, ValueError) as e:
-        raise GuidedRLError(f"cannot read run directory {path}: {e}") from None
-    for key in ("env", "algo", "steps", "seed"):
-        if key not in cfg:
-            raise GuidedRLError(f"{path / 'config.json'} has no {key!r}; not a guidedrl run")
-    task, obs, version = parse_id(cfg["env"])
-    try:
-        steps = np.array([int(r["step"]) for r in rows], dtype=np.int64)
-        returns = np.array([float(r["eval_return_mean"]) for r in rows])
-    except (KeyError, TypeError, ValueError) as e:
-        raise GuidedRLError(f"{path / 'progress.csv'} is malformed: {e}") from None
-    return Run(path, cfg, task, obs, version, _label(path, cfg, task, obs), steps, returns)
-
-
-def find_runs(dirs: list[str | Path]) -> list[Path]:
-    """Every directory under ``dirs`` (or one of them) with config.json and progress.csv."""
-    found: set[Path] = set()
-    for d in dirs:
-        d = Path(d)
-        if not d.is_dir():
-            raise GuidedRLError(f"not a directory: {d}")
-        for cfg in [d / "config.json", *d.rglob("config.json")]:
-            if cfg.is_file() and (cfg.parent / "progress.csv").is_file():
-                found.add(cfg.parent.resolve())
-    # A directory inside a run (checkpoints, tb) is part of that run, not another one.
-    return sorted(p for p in found if not any(a in found for a in p.parents))
+    run = read_run(path)
+    task, obs, version = parse_id(run.config["env"])
+    label = _label(path, run, task, obs)
+    return Run(path, run.config, task, obs, version, label, run.steps, run.returns)
 
 
 def _shown(path: Path) -> str:
@@ -445,56 +419,38 @@ def write_markdown(cells: list[Cell], runs: list[Run], skipped: list[Run], path:
 def plot_curves(cells: list[Cell], path: Path) -> Path:
     """One panel per task and observability (partial left, full right): the mean over
     seeds of the evaluation return vs. environment steps, shaded ± 1 std."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     tasks = sorted({c.task for c in cells}, key=_task_key)
     observabilities = [o for o in ("partial", "full") if any(c.observability == o for c in cells)]
     labels = sorted({(c.algo, c.algorithm) for c in cells}, key=lambda a: _algo_order(*a))
     colors = {lab: plt.get_cmap("tab10")(i % 10) for i, (_, lab) in enumerate(labels)}
-    fig, axes = plt.subplots(
-        len(tasks),
-        len(observabilities),
-        figsize=(6 * len(observabilities), 4 * len(tasks)),
-        squeeze=False,
-    )
-    for i, task in enumerate(tasks):
-        for j, obs in enumerate(observabilities):
-            ax = axes[i][j]
-            panel = [c for c in cells if c.task == task and c.observability == obs]
-            if not panel:
-                ax.set_title(f"{task} — {OBS_NAMES[obs]}: no runs")
-                ax.axis("off")
+    grid: list[list[Panel | None]] = []
+    for task in tasks:
+        row: list[Panel | None] = []
+        for obs in observabilities:
+            cell_list = [c for c in cells if c.task == task and c.observability == obs]
+            if not cell_list:
+                row.append(Panel(f"{task} — {OBS_NAMES[obs]}: no runs"))
                 continue
-            budgets = sorted({c.budget for c in panel})
-            for c in panel:
-                steps = c.runs[0].steps
-                ret = np.stack([np.interp(steps, r.steps, r.returns) for r in c.runs])
-                mean, std = ret.mean(0), ret.std(0)
-                label = c.algorithm if len(budgets) == 1 else f"{c.algorithm}, {c.budget:,}"
-                label += f" ({len(c.runs)} seed{'s' * (len(c.runs) > 1)})"
-                ax.plot(steps, mean, color=colors[c.algorithm], label=label)
-                ax.fill_between(steps, mean - std, mean + std, color=colors[c.algorithm], alpha=0.2)
-            seeds = sorted({len(c.runs) for c in panel})
+            budgets = sorted({c.budget for c in cell_list})
+            seeds = sorted({len(c.runs) for c in cell_list})
             seed_text = f"{seeds[0]}" if len(seeds) == 1 else f"{seeds[0]}–{seeds[-1]}"
             seed_text += " seed" if seeds == [1] else " seeds"
-            versions = "/".join(sorted({c.version for c in panel if c.version}))
-            ax.set_title(
+            versions = "/".join(sorted({c.version for c in cell_list if c.version}))
+            panel = Panel(
                 f"{task}{f' ({versions})' if versions else ''} — {OBS_NAMES[obs]}\n"
-                f"{' / '.join(f'{b:,}' for b in budgets)} steps, {seed_text}, "
-                "mean ± std",
-                fontsize=10,
+                f"{' / '.join(f'{b:,}' for b in budgets)} steps, {seed_text}, mean ± std"
             )
-            ax.set_xlabel("environment steps")
-            ax.set_ylabel("evaluation return (deterministic)")
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+            for c in cell_list:
+                steps = c.runs[0].steps
+                ret = np.stack([np.interp(steps, r.steps, r.returns) for r in c.runs])
+                label = c.algorithm if len(budgets) == 1 else f"{c.algorithm}, {c.budget:,}"
+                label = seeds_label(label, len(c.runs))
+                panel.curves.append(Curve(label, steps, ret, colors[c.algorithm]))
+            row.append(panel)
+        grid.append(row)
+    return plot_panels(grid, path)
 
 
 def make_report(dirs: list[str | Path], out_dir: str | Path) -> list[Path]:

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from guidedrl.config import TrainConfig
 from guidedrl.errors import GuidedRLError
+from guidedrl.runtime import configure_threads
 from guidedrl.training.setup import Training
 from guidedrl.training.signals import RunInterrupted, stop_requests
 
@@ -26,6 +27,7 @@ def train(cfg: TrainConfig, *, resume: bool = False) -> Path:
     ``resume=True`` continues the run in ``cfg.run_dir`` from its latest complete
     checkpoint (see :func:`resume`); without one it starts over in the same directory.
     """
+    configure_threads(cfg.threads)  # only has effect before JAX is first imported
     tr = Training.open(cfg, resume=resume)
     s = tr.state
     bar = _progress_bar(cfg, s.step)

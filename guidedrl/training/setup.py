@@ -141,7 +141,8 @@ class Training:
             jax.device_get(algo.actor_params(agent)),
             strict=True,
         ):
-            inp = PolicyInput(source, obs_dim, act_dim, cfg.history, cfg.history_actions, state_dim)
+            width = state_dim if source.reads_state else 0
+            inp = PolicyInput(source, obs_dim, act_dim, cfg.history, cfg.history_actions, width)
             policy = Policy(
                 algo.policy_kind,
                 params,
