@@ -1,7 +1,55 @@
 import os
 
+import numpy as np
+import pytest
+
 # One XLA thread: bit-reproducible results (set before anything imports JAX).
 os.environ.setdefault(
     "XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
 )
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+def small_config(out, **fields):
+    """The small, quiet run that most tests train: POMDP-Hopper, 300 steps, one
+    16-unit layer, 100 warm-up steps, one evaluation episode at the end; ``fields``
+    override any of it."""
+    from guidedrl.config import TrainConfig
+
+    base = dict(
+        env="guidedrl/POMDP-Hopper-v4",
+        steps=300,
+        start_steps=100,
+        update_after=100,
+        eval_every=300,
+        eval_episodes=1,
+        hidden_sizes=(16,),
+        out=str(out),
+        progress=False,
+        tensorboard=False,
+    )
+    return TrainConfig(**{**base, **fields})
+
+
+def random_batch(rng, n, history_dim, state_dim, act_dim, lead=(), terminated=None):
+    """A Batch of standard-normal histories, states and rewards, tanh actions."""
+    from guidedrl.algos import Batch
+
+    f = lambda *s: rng.standard_normal(lead + (n,) + s).astype(np.float32)  # noqa: E731
+    if terminated is None:
+        terminated = np.zeros(lead + (n,), np.float32)
+    return Batch(
+        history=f(history_dim),
+        action=np.tanh(f(act_dim)),
+        reward=f(),
+        next_history=f(history_dim),
+        terminated=terminated,
+        state=f(state_dim),
+        next_state=f(state_dim),
+    )
+
+
+@pytest.fixture
+def small(tmp_path):
+    """``small("name", **fields)``: :func:`small_config` writing to ``tmp_path / name``."""
+    return lambda name="run", **fields: small_config(tmp_path / name, **fields)

@@ -4,8 +4,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import random_batch
 
-from guidedrl.algos import Batch, Settings
+from guidedrl.algos import Settings
 from guidedrl.algos.base import critic_mse, soft_td_target, td_target, temperature_loss
 from guidedrl.algos.sac import SAC
 from guidedrl.algos.td3 import TD3
@@ -13,16 +14,8 @@ from guidedrl.config import SACConfig, TD3Config
 
 
 def tiny_batch(rng, n=4, x_dim=3, a_dim=2, lead=()):
-    f = lambda *s: rng.standard_normal(lead + (n,) + s).astype(np.float32)  # noqa: E731
-    return Batch(
-        history=f(x_dim),
-        action=np.tanh(f(a_dim)),
-        reward=f(),
-        next_history=f(x_dim),
-        terminated=(rng.random(lead + (n,)) < 0.5).astype(np.float32),
-        state=f(x_dim),
-        next_state=f(x_dim),
-    )
+    terminated = (rng.random(lead + (n,)) < 0.5).astype(np.float32)
+    return random_batch(rng, n, x_dim, x_dim, a_dim, lead, terminated)
 
 
 def np_mlp(params, x):

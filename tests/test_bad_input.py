@@ -148,23 +148,12 @@ def test_env_kwargs_rejected():
 
 @pytest.fixture(scope="module")
 def finished_run(tmp_path_factory):
-    from guidedrl.config import TrainConfig
+    from conftest import small_config
+
     from guidedrl.training import train
 
-    return train(
-        TrainConfig(
-            env="Pendulum-v1",
-            steps=300,
-            start_steps=100,
-            update_after=100,
-            eval_every=300,
-            eval_episodes=1,
-            hidden_sizes=(8,),
-            out=str(tmp_path_factory.mktemp("r") / "run"),
-            progress=False,
-            tensorboard=False,
-        )
-    )
+    out = tmp_path_factory.mktemp("r") / "run"
+    return train(small_config(out, env="Pendulum-v1", hidden_sizes=(8,)))
 
 
 def corrupt_policy(run, how):
@@ -234,10 +223,9 @@ def test_bad_run_config_on_resume(tmp_path, content, named):
     assert code == 2 and len(err.splitlines()) == 1 and named in err, err
 
 
-def test_nan_loss_stops_the_run_naming_it(tmp_path, monkeypatch):
+def test_nan_loss_stops_the_run_naming_it(tmp_path, monkeypatch, small):
     """A NaN in a loss stops the run with its name and step; the last checkpoint stays."""
     import guidedrl.algos as algos
-    from guidedrl.config import TrainConfig
     from guidedrl.errors import GuidedRLError
     from guidedrl.training import train
 
@@ -258,19 +246,8 @@ def test_nan_loss_stops_the_run_naming_it(tmp_path, monkeypatch):
         return algo
 
     monkeypatch.setattr(algos, "make_algorithm", poisoned)
-    cfg = TrainConfig(
-        env="Pendulum-v1",
-        steps=2000,
-        start_steps=100,
-        update_after=100,
-        update_every=50,
-        eval_every=1000,
-        eval_episodes=1,
-        hidden_sizes=(8,),
-        checkpoint_every=200,
-        out=str(tmp_path / "run"),
-        progress=False,
-        tensorboard=False,
+    cfg = small(
+        env="Pendulum-v1", steps=2000, eval_every=1000, hidden_sizes=(8,), checkpoint_every=200
     )
     with pytest.raises(GuidedRLError, match=r"critic_loss became nan at step 450"):
         train(cfg)

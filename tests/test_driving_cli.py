@@ -21,26 +21,11 @@ def test_eval_driving_builtin_writes_csv_and_markdown(tmp_path, capsys):
     assert "ttc-brake" in capsys.readouterr().out
 
 
-def test_trained_run_evaluates_and_records_a_gif(tmp_path):
-    from guidedrl.config import TrainConfig
+def test_trained_run_evaluates_and_records_a_gif(tmp_path, small):
     from guidedrl.training import train
 
-    run = train(
-        TrainConfig(
-            algo="guided-sac",
-            env="guidedrl/PedestrianCrossing-PO-v0",
-            steps=400,
-            start_steps=200,
-            update_after=200,
-            eval_every=400,
-            eval_episodes=1,
-            hidden_sizes=(16,),
-            out=str(tmp_path / "run"),
-            progress=False,
-            tensorboard=False,
-            checkpoint_every=0,
-        )
-    )
+    env = "guidedrl/PedestrianCrossing-PO-v0"
+    run = train(small(algo="guided-sac", env=env, steps=400, eval_every=400, checkpoint_every=0))
     assert (
         main(
             [

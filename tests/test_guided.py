@@ -8,8 +8,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import random_batch
 
-from guidedrl.algos import Batch, Settings
+from guidedrl.algos import Settings
 from guidedrl.algos.guided_sac import GuidedSAC
 from guidedrl.algos.sac import AsymmetricSAC
 from guidedrl.config import GuidedSACConfig, SACConfig, TrainConfig
@@ -25,16 +26,7 @@ def algo_for(settings=SMALL, sac=SACConfig(), **guided) -> GuidedSAC:  # noqa: B
 
 
 def batch(rng, n=16, lead=(5,)):
-    f = lambda *s: rng.standard_normal(lead + (n,) + s).astype(np.float32)  # noqa: E731
-    return Batch(
-        history=f(OBS),
-        action=np.tanh(f(ACT)),
-        reward=f(),
-        next_history=f(OBS),
-        terminated=np.zeros(lead + (n,), np.float32),
-        state=f(STATE),
-        next_state=f(STATE),
-    )
+    return random_batch(rng, n, OBS, STATE, ACT, lead)
 
 
 def sequence(schedule, lengths):
@@ -170,38 +162,25 @@ class NoPeek(gym.Wrapper):
         return obs, r, term, trunc, NoPeekInfo(info)
 
 
-def test_guided_run_trains_and_deploys_the_control_actor_only(tmp_path):
+def test_guided_run_trains_and_deploys_the_control_actor_only(small):
     from guidedrl.cli import main
     from guidedrl.policy import Policy
     from guidedrl.training import train
     from guidedrl.training.evaluation import evaluate
 
-    cfg = TrainConfig(
+    cfg = small(
+        "g",
         algo="guided-sac",
-        env="guidedrl/POMDP-Hopper-v4",
         steps=600,
         start_steps=200,
         update_after=200,
         eval_every=300,
         eval_episodes=2,
         hidden_sizes=(32, 32),
-        out=str(tmp_path / "g"),
-        progress=False,
-        tensorboard=False,
     )
     run = train(cfg)
     rows = list(csv.DictReader(open(run / "progress.csv")))
-    for col in (
-        "eval_return_mean",
-        "eval_guide_return_mean",
-        "actor_loss",
-        "guide_actor_loss",
-        "imitation_loss",
-        "alpha",
-        "guide_alpha",
-        "entropy",
-        "guide_entropy",
-    ):
+    for col in ("eval_return_mean", "eval_guide_return_mean", *GuidedSAC.metric_names):
         assert rows[-1][col] != "", col
     policy = Policy.load(run / "policy.safetensors")
     assert policy.meta["actor"] == "control" and policy.input.source is Source.HISTORY

@@ -16,7 +16,9 @@ import psutil
 import pytest
 
 from guidedrl.errors import ConfigError, GuidedRLError
-from guidedrl.experiments.study import find_line, load_study, run_study
+from guidedrl.experiments.study import run_study
+from guidedrl.experiments.study_file import load_study
+from guidedrl.experiments.toml_keys import find_line
 from guidedrl.training.logger import TIMING_COLUMNS
 
 STUDIES = Path(__file__).resolve().parent.parent / "studies"
@@ -164,6 +166,33 @@ def test_killed_study_reruns_only_the_missing_runs(tmp_path):
     cli = shlex.join(["guidedrl", "study", str(path), "--out", str(out), "--workers", "1"])
     assert (out / "commands.txt").read_text() == cli + "\n"
     assert json.loads((out / "status.json").read_text()) == summary.status
+
+
+@pytest.mark.parametrize("changed", ["checkpoint_every", "threads"])
+def test_interrupted_run_resumes_after_a_change_that_keeps_results(tmp_path, changed):
+    """A run interrupted under another checkpoint_every or threads is the same run: the
+    study resumes it from its checkpoint (it used to fail on the fingerprint)."""
+    import dataclasses
+
+    from guidedrl.training import train
+
+    text = SMOKE.replace("[defaults]\n", "[defaults]\ncheckpoint-every = 200\n")
+    path = write_study(tmp_path, text if changed == "threads" else SMOKE)
+    study = load_study(path, out=tmp_path / "out", algorithms=["sac-h2"], seeds=1)
+    cfg = study.runs[0].config
+    before = {"checkpoint_every": 100} if changed == "checkpoint_every" else {"threads": 2}
+    run = train(dataclasses.replace(cfg, keep_checkpoints=True, **before))
+    (run / "policy.safetensors").unlink()  # as if killed after its last checkpoint
+    newest = sorted((run / "checkpoints").glob("step-*"))[-1]
+    resumed_from = sorted((run / "checkpoints").glob("step-*"))[-2]
+    import shutil
+
+    shutil.rmtree(newest)
+    summary = run_study(path, out=tmp_path / "out", algorithms=["sac-h2"], seeds=1, progress=False)
+    assert summary.status == {str(run): "done"}, summary.status
+    rows = list(csv.DictReader(open(run / "progress.csv")))
+    assert [int(r["step"]) for r in rows] == [300, 600]
+    assert int(resumed_from.name.removeprefix("step-")) < 600
 
 
 def test_finished_run_with_another_config_is_not_skipped_silently(tmp_path):

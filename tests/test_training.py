@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from guidedrl.config import SACConfig, TrainConfig
+from guidedrl.inputs import Source
 from guidedrl.policy import Policy
 from guidedrl.training import train
 from guidedrl.training.logger import TIMING_COLUMNS
@@ -21,22 +22,19 @@ def without_timing(rs):
 
 
 @pytest.mark.parametrize("algo,history", [("sac", 2), ("td3", 0)])
-def test_same_seed_same_progress(tmp_path, algo, history):
+def test_same_seed_same_progress(small, algo, history):
     def go(name, seed=0):
-        cfg = TrainConfig(
+        cfg = small(
+            name,
             algo=algo,
-            env="guidedrl/POMDP-Hopper-v4",
             steps=1500,
             seed=seed,
-            out=str(tmp_path / name),
             history=history,
             start_steps=500,
             update_after=500,
             eval_every=500,
             eval_episodes=2,
             hidden_sizes=(32, 32),
-            progress=False,
-            tensorboard=False,
         )
         return rows(train(cfg))
 
@@ -97,39 +95,18 @@ def test_sac_with_tuned_alpha_and_td3_learn_pendulum(tmp_path):
         assert final > -400, f"{name}: final evaluation return {final}"
 
 
-def test_policy_input_state_uses_privileged_state(tmp_path):
-    cfg = TrainConfig(
-        env="guidedrl/POMDP-Hopper-v4",
-        steps=300,
-        policy_input="state",
-        start_steps=100,
-        update_after=100,
-        eval_every=300,
-        eval_episodes=1,
-        hidden_sizes=(16,),
-        out=str(tmp_path / "r"),
-        progress=False,
-        tensorboard=False,
-    )
+def test_policy_input_state_uses_privileged_state(small):
+    # The driving task's observation (10 wide) and state (9 wide) differ, so the input
+    # width tells which one the policy reads.
+    cfg = small(env="guidedrl/PedestrianCrossing-PO-v0", policy_input="state")
     policy = Policy.load(train(cfg) / "policy.safetensors")
-    assert policy.input.source == "state" and policy.input.obs_dim == 11
-    assert policy.params["hidden_0.kernel"].shape == (11, 16)
+    assert policy.input.source is Source.STATE
+    assert policy.input.obs_dim == 10 and policy.input.state_dim == 9
+    assert policy.params["hidden_0.kernel"].shape == (9, 16)
 
 
-def test_saved_policy_round_trip_and_refusals(tmp_path):
-    cfg = TrainConfig(
-        env="guidedrl/POMDP-Hopper-v4",
-        steps=200,
-        history=4,
-        start_steps=100,
-        update_after=100,
-        eval_every=200,
-        eval_episodes=1,
-        hidden_sizes=(16,),
-        out=str(tmp_path / "r"),
-        progress=False,
-        tensorboard=False,
-    )
+def test_saved_policy_round_trip_and_refusals(tmp_path, small):
+    cfg = small(steps=200, history=4, eval_every=200)
     path = train(cfg) / "policy.safetensors"
     p = Policy.load(path)
     assert p.meta["algo"] == "sac" and p.meta["env"] == "guidedrl/POMDP-Hopper-v4"
@@ -164,20 +141,8 @@ def test_saved_policy_round_trip_and_refusals(tmp_path):
         Policy.load(tmp_path / "other.safetensors")
 
 
-def test_episode_budget_ends_the_run_at_an_episode_end(tmp_path):
-    cfg = TrainConfig(
-        env="Pendulum-v1",
-        steps=5000,
-        episodes=3,
-        start_steps=100,
-        update_after=100,
-        eval_every=250,
-        eval_episodes=1,
-        hidden_sizes=(8,),
-        out=str(tmp_path / "r"),
-        progress=False,
-        tensorboard=False,
-    )
+def test_episode_budget_ends_the_run_at_an_episode_end(tmp_path, small):
+    cfg = small("r", env="Pendulum-v1", steps=5000, episodes=3, eval_every=250, hidden_sizes=(8,))
     rs = rows(train(cfg))
     assert [int(r["step"]) for r in rs] == [250, 500, 600]  # Pendulum: 200-step episodes
     assert int(rs[-1]["episodes"]) == 3

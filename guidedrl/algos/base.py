@@ -126,12 +126,12 @@ def adam_step(tx: optax.GradientTransformation, params, opt_state, grads):
     return optax.apply_updates(params, updates), opt_state
 
 
-def scan_gradient_steps(gradient_step, state, batches: Batch):
+def scan_gradient_steps(gradient_step, agent, batches: Batch):
     """Run ``gradient_step`` over the leading ``G`` axis of ``batches`` in one ``lax.scan``;
     the metrics are averaged over the G steps (NaN entries, such as TD3's actor loss on
     critic-only steps, are skipped)."""
-    state, metrics = jax.lax.scan(gradient_step, state, batches)
-    return state, jax.tree.map(lambda m: jnp.nanmean(m, axis=0), metrics)
+    agent, metrics = jax.lax.scan(gradient_step, agent, batches)
+    return agent, jax.tree.map(lambda m: jnp.nanmean(m, axis=0), metrics)
 
 
 def copy_tree(tree):

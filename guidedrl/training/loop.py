@@ -29,7 +29,7 @@ def train(cfg: TrainConfig, *, resume: bool = False) -> Path:
     """
     configure_threads(cfg.threads)  # only has effect before JAX is first imported
     tr = Training.open(cfg, resume=resume)
-    s = tr.state
+    s = tr.loop
     bar = _progress_bar(cfg, s.step)
     every = cfg.checkpoint_every
     next_checkpoint = (s.step // every + 1) * every if every else None

@@ -95,7 +95,7 @@ class Training:
     schedule: Any  # Schedule, or None with a single actor
     buffer: Any  # ReplayBuffer
     logger: Any  # ProgressLogger
-    state: Any  # LoopState
+    loop: Any  # LoopState
     resumed: bool
     started: float = 0.0  # perf_counter at the start of this sitting
 
@@ -127,7 +127,7 @@ class Training:
         hist = HistorySpec(obs_dim, act_dim, cfg.history, cfg.history_actions)
 
         seeds = np.random.SeedSequence(cfg.seed).spawn(4)
-        state = LoopState.fresh(seeds)
+        loop = LoopState.fresh(seeds)
         key = jax.random.key(int(seeds[2].generate_state(1)[0]), impl=PRNG_IMPL)
         algo = make_algorithm(cfg, act_dim)
         agent = algo.init(key, hist.dim, state_dim)
@@ -155,7 +155,7 @@ class Training:
             actors.append(HistoryActor(policy, tracker))
         schedule = None
         if len(actors) > 1:
-            schedule = Schedule(cfg.guided.schedule, cfg.guided.guide_prob, state.rng["schedule"])
+            schedule = Schedule(cfg.guided.schedule, cfg.guided.guide_prob, loop.rng["schedule"])
         buffer = ReplayBuffer(min(cfg.buffer_size, cfg.steps), obs_dim, state_dim, act_dim, hist)
 
         if found is not None:
@@ -168,16 +168,16 @@ class Training:
             agent, _ = ckpt.load_agent(path / "agent.safetensors", agent)
             ckpt.restore_buffer(path, manifest, buffer)
             ckpt.discard_checkpoints_after(run, manifest["step"])  # bad ones newer than this
-            state.restore(manifest)
+            loop.restore(manifest)
         extra_eval = tuple(f"eval_{name}_return_mean" for name in algo.actor_names[1:])
         logger = ProgressLogger(
             run,
             extra_eval + algo.metric_names,
             cfg.tensorboard,
-            resume_step=state.step if found is not None else None,
+            resume_step=loop.step if found is not None else None,
         )
         training = cls(
-            cfg, run, env, eval_env, algo, agent, actors, schedule, buffer, logger, state,
+            cfg, run, env, eval_env, algo, agent, actors, schedule, buffer, logger, loop,
             resumed=found is not None,
         )  # fmt: skip
         training.sync_policies()
@@ -186,14 +186,14 @@ class Training:
     # --- what the loop calls, in the order it calls them --------------------------------
 
     def reset(self) -> tuple[np.ndarray, dict]:
-        """Start training episode ``state.episode``."""
+        """Start training episode ``loop.episode``."""
         self.actors[0].reset()
-        return self.env.reset(seed=episode_seed(self.cfg.seed, self.state.episode))
+        return self.env.reset(seed=episode_seed(self.cfg.seed, self.loop.episode))
 
     def action(self, t: int, who: int, obs, info) -> np.ndarray:
         """The action in [-1, 1] of step ``t``: uniform for ``start_steps``, then actor ``who``'s
         exploration."""
-        rng = self.state.rng["act"]
+        rng = self.loop.rng["act"]
         if t <= self.cfg.start_steps:
             return rng.uniform(-1.0, 1.0, self.env.action_space.shape[0]).astype(np.float32)
         return self.actors[who].explore(obs, info, rng).astype(np.float32)
@@ -206,12 +206,12 @@ class Training:
         import jax
 
         cfg = self.cfg
-        batches = self.buffer.sample(self.state.rng["sample"], cfg.batch_size, cfg.update_every)
+        batches = self.buffer.sample(self.loop.rng["sample"], cfg.batch_size, cfg.update_every)
         self.agent, metrics = self.algo.update(self.agent, batches)
         metrics = {k: float(v) for k, v in jax.device_get(metrics).items()}
         params = self.sync_policies()
         check_update(metrics, params, self.algo, t)
-        self.state.phase_metrics.append(metrics)
+        self.loop.phase_metrics.append(metrics)
 
     def sync_policies(self) -> list:
         """Copy the agent's actor parameters into the NumPy policies that act."""
@@ -223,11 +223,11 @@ class Training:
         return params
 
     def evaluate(self, steps_per_second_since: tuple[int, float]) -> dict[str, Any]:
-        """Write the progress row of step ``state.step``: deterministic evaluation of every
+        """Write the progress row of step ``loop.step``: deterministic evaluation of every
         actor on the same seeds, training returns and losses since the previous row."""
         from guidedrl.training.evaluation import eval_seeds, evaluate
 
-        cfg, s = self.cfg, self.state
+        cfg, s = self.cfg, self.loop
         seeds = eval_seeds(cfg.seed, s.step, cfg.eval_episodes)
         result = evaluate(self.actors[0].policy, self.eval_env, seeds)
         row = {"step": s.step, "episodes": s.episode, **result.row()}
@@ -252,7 +252,7 @@ class Training:
     def checkpoint(self) -> None:
         from guidedrl.training.checkpoint import write_run_checkpoint
 
-        s = self.state
+        s = self.loop
         manifest = {
             "config_fingerprint": self.cfg.fingerprint(),
             "algo": self.cfg.algo,
@@ -263,7 +263,7 @@ class Training:
         write_run_checkpoint(self.run, s.step, self.agent, self.buffer, manifest)
 
     def elapsed(self) -> float:
-        return self.state.time_elapsed + time.perf_counter() - self.started
+        return self.loop.time_elapsed + time.perf_counter() - self.started
 
     def finish(self) -> None:
         """The final checkpoint, the whole agent, the deployable policy; then clean up."""
@@ -273,7 +273,7 @@ class Training:
             self.checkpoint()
         # The whole agent (every actor, critics, targets, optimisers) is a training
         # artefact; only the control actor is deployed.
-        meta = {"algo": self.cfg.algo, "step": self.state.step}
+        meta = {"algo": self.cfg.algo, "step": self.loop.step}
         save_agent(self.run / "agent.safetensors", self.agent, meta)
         self.actors[0].policy.save(self.run / "policy.safetensors")
         if not self.cfg.keep_checkpoints:

@@ -3,7 +3,6 @@ carries, as one dataclass written to and read from a checkpoint manifest in one 
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -60,6 +59,3 @@ class LoopState:
     def next_row_done(self) -> None:
         """A progress row was written: start averaging afresh."""
         self.returns_since_eval, self.phase_metrics = [], []
-
-    def replace(self, **changes: Any) -> LoopState:
-        return dataclasses.replace(self, **changes)

@@ -1,0 +1,435 @@
+"""Study files: a small TOML file names a grid of runs; :func:`load_study` resolves it
+into validated run configs (:func:`guidedrl.experiments.study.run_study` trains them).
+
+A study file (``studies/*.toml`` are the presets) says which tasks, observabilities,
+algorithms and seeds to cross, at which budget::
+
+    tasks = ["Hopper", "Walker2d"]        # the POMDP task names of guidedrl.envs
+    observability = ["partial", "full"]   # default ["partial"]; partial = the id
+                                          # guidedrl/POMDP-<task>-<version>, full = <task>-<version>
+    version = "v4"                        # default v4 (the original's observation layout)
+    seeds = 10                            # seeds 0..9, or an explicit list [0, 3, 7]
+    budget = 1_000_000                    # environment steps of every run
+    out = "results/hopper"                # optional; default results/<file stem>
+
+    [eval]                                # optional: eval_every / eval_episodes
+    every = 10_000
+    episodes = 10
+
+    [defaults]                            # optional: flags given to every algorithm
+    hidden-sizes = [256, 256]
+
+    [algorithms.sac-h4]                   # one table per algorithm: a name and its flags
+    algo = "sac"
+    history = 4
+
+A flag is any field of :class:`~guidedrl.config.TrainConfig` or of its nested sections
+(``alpha``, ``policy-delay``, ``imitation``, ...), written with dashes or underscores,
+or a nested table ``[algorithms.x.guided]``. A section flag in ``[defaults]`` reaches
+only the algorithms that read that section (``alpha`` is not given to td3); in an
+algorithm's own table it must belong to that algorithm, as on the command line. The
+study owns ``env``, ``steps``, ``seed`` and ``out``; runs are single-threaded and quiet,
+so ``threads``, ``progress`` and ``overwrite`` are not flags here either.
+
+Every run's config is built and validated before anything runs; a bad file raises one
+:class:`~guidedrl.errors.ConfigError` naming the file, line, key and reason. An
+algorithm that needs the privileged state (guided-sac, asym-sac) on a fully observable
+task is *skipped with a note* (``Study.skipped``), not rejected, so one file can cross
+sac, td3 and guided-sac with both observabilities as the original work did.
+
+Runs live in ``OUT/<task>-<observability>/<algorithm>/seed<k>``. Finished runs (with
+``policy.safetensors``) are skipped, interrupted ones resumed from their last checkpoint
+or restarted, failures reported per run (:mod:`guidedrl.experiments.runner`). A finished run
+whose saved config differs from the study's (another budget, changed flags) is an error,
+not a silent skip.
+
+How many runs at a time: ``benchmarks/README.md`` (section "Studies: runs side by side").
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import re
+import tomllib
+import typing
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+from guidedrl.config import (
+    ALGOS,
+    PRIVILEGED_ALGOS,
+    SECTIONS,
+    TrainConfig,
+    misplaced_section,
+)
+from guidedrl.config.reflect import sections
+from guidedrl.envs.ids import OBSERVABILITIES, VERSIONS, task_id
+from guidedrl.errors import ConfigError
+from guidedrl.experiments.toml_keys import Where
+
+STUDY_KEYS = (
+    "name",
+    "description",
+    "tasks",
+    "observability",
+    "version",
+    "seeds",
+    "budget",
+    "out",
+    "eval",
+    "defaults",
+    "algorithms",
+)
+EVAL_KEYS = {"every": "eval_every", "episodes": "eval_episodes"}
+# TrainConfig fields a study file may not set, and why.
+RESERVED = {
+    "env": "the study sets it from tasks, observability and version",
+    "steps": "the study's budget sets it",
+    "seed": "the study's seeds set it",
+    "out": "runs live in OUT/<task>-<observability>/<algorithm>/seed<k>",
+    "overwrite": "finished runs are skipped, interrupted ones resumed or restarted",
+    "threads": "study runs are single-threaded",
+    "progress": "study runs show one overall progress bar",
+    "eval_every": "set it in the [eval] table as every",
+    "eval_episodes": "set it in the [eval] table as episodes",
+}
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*")
+
+
+def _tasks() -> tuple[str, ...]:
+    from guidedrl.envs.pomdp import LAYOUTS
+
+    return tuple(LAYOUTS)
+
+
+@dataclass(frozen=True)
+class StudyRun:
+    """One cell-and-seed of a study and the config that trains it."""
+
+    task: str
+    observability: str
+    algorithm: str
+    seed: int
+    config: TrainConfig
+
+
+@dataclass(frozen=True)
+class Study:
+    """A study file resolved into its runs (every config already validated)."""
+
+    path: Path
+    name: str
+    out: Path
+    budget: int
+    seeds: tuple[int, ...]
+    runs: tuple[StudyRun, ...]
+    skipped: tuple[str, ...]
+    """Notes on algorithm x observability combinations left out (privileged on full)."""
+
+
+# --- flags ----------------------------------------------------------------------------
+
+
+def _flag_fields() -> dict[str, Any]:
+    """The flags a study file may set (every config field but ``algo``)."""
+    from guidedrl.config.reflect import flags
+
+    return {name: f for name, f in flags().items() if name != "algo"}
+
+
+def _coerce(value: Any, tp: Any) -> Any:
+    """Check a TOML value against a field's type (``| None`` removed); raise ValueError
+    with the reason."""
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ValueError(f"expected true or false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"expected an integer, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ValueError(f"expected a number, got {value!r}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ValueError(f"expected a string, got {value!r}")
+        return value
+    if origin is Literal:
+        if value not in args:
+            raise ValueError(f"expected one of {', '.join(map(str, args))}, got {value!r}")
+        return value
+    if origin is tuple:
+        if not isinstance(value, list) or any(
+            isinstance(v, bool) or not isinstance(v, int) for v in value
+        ):
+            raise ValueError(f"expected a list of integers, got {value!r}")
+        return tuple(value)
+    raise TypeError(f"no study-file mapping for type {tp}")  # a programming error
+
+
+def _flags(
+    where: Where, table: dict, keys: tuple[str, ...], algo: str | None
+) -> dict[str, tuple[tuple[str, ...], Any]]:
+    """Validate a table of flags; returns ``{field: (key path, value)}``.
+
+    ``algo`` None means the ``[defaults]`` table: section flags are kept for whichever
+    algorithm reads them. Otherwise a section flag of another algorithm is an error.
+    """
+    fields = _flag_fields()
+    out: dict[str, tuple[tuple[str, ...], Any]] = {}
+    for key, value in table.items():
+        path = (*keys, key)
+        name = key.replace("-", "_")
+        if name in sections() and isinstance(value, dict):
+            for sub_key, sub_value in value.items():
+                sub_name = sub_key.replace("-", "_")
+                if sub_name not in fields or fields[sub_name].section != name:
+                    known = ", ".join(f.name for f in dataclasses.fields(sections()[name]))
+                    raise where.error(
+                        (*path, sub_key), f"unknown flag of section {name} (known: {known})"
+                    )
+                out.update(_flags(where, {sub_key: sub_value}, path, algo))
+            continue
+        if name in RESERVED:
+            raise where.error(path, f"not a study flag: {RESERVED[name]}")
+        if name not in fields:
+            close = difflib.get_close_matches(name, list(fields), n=3, cutoff=0.6)
+            hint = f"; did you mean {', '.join(c.replace('_', '-') for c in close)}?"
+            raise where.error(path, "unknown flag" + (hint if close else ""))
+        section, tp = fields[name].section, fields[name].type
+        why = misplaced_section(algo, section) if algo is not None and section else None
+        if why:
+            raise where.error(path, why)
+        try:
+            out[name] = (path, _coerce(value, tp))
+        except ValueError as e:
+            raise where.error(path, str(e)) from None
+    return out
+
+
+def _build_config(
+    where: Where,
+    algo: str,
+    flags: dict[str, tuple[tuple[str, ...], Any]],
+    table_keys: tuple[str, ...],
+    fixed: dict[str, Any],
+) -> TrainConfig:
+    from guidedrl.config.reflect import build
+
+    fields = _flag_fields()
+    top: dict[str, Any] = {}
+    by_section: dict[str, dict[str, Any]] = {}
+    for name, (_, value) in flags.items():
+        section = fields[name].section
+        if section is None:
+            top[name] = value
+        elif section in SECTIONS[algo]:
+            by_section.setdefault(section, {})[name] = value
+    try:
+        return build({"algo": algo, **top, **fixed}, by_section)
+    except ConfigError as e:
+        # Point at the flag the message names, if the file set it; else at the table.
+        keys = table_keys
+        for name, (path, _) in flags.items():
+            if re.search(rf"--{re.escape(name.replace('_', '-'))}\b", str(e)):
+                keys = path
+                break
+        raise where.error(keys, str(e)) from None
+
+
+# --- the study file -------------------------------------------------------------------
+
+
+def _str_list(where: Where, data: dict, key: str, default: list[str] | None) -> list[str]:
+    value = data.get(key, default)
+    if value is None:
+        raise where.error((), f"missing {key}")
+    if isinstance(value, str):
+        value = [value]
+    if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
+        raise where.error((key,), f"expected a non-empty list of strings, got {value!r}")
+    if len(set(value)) != len(value):
+        raise where.error((key,), f"duplicate entries in {value!r}")
+    return value
+
+
+def _positive_int(where: Where, keys: tuple[str, ...], value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
+        raise where.error(keys, f"expected a positive integer, got {value!r}")
+    return value
+
+
+def _choose(where: Where, keys: tuple[str, ...], value: str, known: tuple[str, ...], what: str):
+    if value in known:
+        return
+    close = difflib.get_close_matches(value, list(known), n=2, cutoff=0.5)
+    hint = f"; did you mean {' or '.join(close)}?" if close else ""
+    raise where.error(keys, f"unknown {what} {value!r}{hint} (known: {', '.join(known)})")
+
+
+def _slice(path: Path, flag: str, only: list[str] | None, known: list[str]) -> list[str]:
+    """The entries of ``known`` named in ``only`` (all of them when ``only`` is None)."""
+    if only is None:
+        return known
+    if not only:
+        raise ConfigError(f"{flag} needs at least one name")
+    for name in only:
+        if name not in known:
+            raise ConfigError(f"{flag} {name}: not in {path} (it has: {', '.join(known)})")
+    return [k for k in known if k in only]
+
+
+def load_study(
+    path: str | Path,
+    out: str | Path | None = None,
+    budget: int | None = None,
+    seeds: int | None = None,
+    *,
+    tasks: list[str] | None = None,
+    algorithms: list[str] | None = None,
+    observability: list[str] | None = None,
+) -> Study:
+    """Parse and validate a study file; builds (and so validates) every run's config.
+
+    ``out`` overrides the file's output directory, ``budget`` its steps, ``seeds`` keeps
+    the first N of its seeds; ``tasks``, ``algorithms`` and ``observability`` keep only
+    those entries of the file (a slice: the same run directories as the whole study).
+    Nothing is written.
+    """
+    only_tasks, only_algorithms, only_observability = tasks, algorithms, observability
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise ConfigError(f"cannot read study file {path}: {e.strerror or e}") from None
+    where = Where(path, text)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        m = re.fullmatch(r"(.*) \(at line (\d+), column (\d+)\)", str(e))
+        loc = f"{path}:{m.group(2)}:{m.group(3)}" if m else str(path)
+        raise ConfigError(f"{loc}: invalid TOML: {m.group(1) if m else e}") from None
+
+    for key in data:
+        if key not in STUDY_KEYS:
+            close = difflib.get_close_matches(key, STUDY_KEYS, n=2, cutoff=0.6)
+            hint = f"; did you mean {' or '.join(close)}?" if close else ""
+            raise where.error((key,), f"unknown study key{hint} (known: {', '.join(STUDY_KEYS)})")
+
+    name = data.get("name", path.stem)
+    if not isinstance(name, str) or not name:
+        raise where.error(("name",), f"expected a non-empty string, got {name!r}")
+    tasks = _str_list(where, data, "tasks", None)
+    for i, task in enumerate(tasks):
+        _choose(where, ("tasks",), task, _tasks(), f"task (entry {i + 1})")
+    observabilities = _str_list(where, data, "observability", ["partial"])
+    for obs in observabilities:
+        _choose(where, ("observability",), obs, OBSERVABILITIES, "observability")
+    tasks = _slice(path, "--tasks", only_tasks, tasks)
+    observabilities = _slice(path, "--observability", only_observability, observabilities)
+    version = data.get("version", "v4")
+    if not isinstance(version, str):
+        raise where.error(("version",), f'expected a string such as "v4", got {version!r}')
+    _choose(where, ("version",), version, VERSIONS, "version")
+
+    seed_list = data.get("seeds", 1)
+    if isinstance(seed_list, int) and not isinstance(seed_list, bool):
+        seed_list = list(range(_positive_int(where, ("seeds",), seed_list)))
+    elif not (
+        isinstance(seed_list, list)
+        and seed_list
+        and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seed_list)
+        and len(set(seed_list)) == len(seed_list)
+    ):
+        raise where.error(
+            ("seeds",), f"expected a count or a list of distinct seeds >= 0, got {seed_list!r}"
+        )
+    if seeds is not None:
+        if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds <= 0:
+            raise ConfigError(f"--seeds must be a positive integer, got {seeds!r}")
+        if seeds > len(seed_list):
+            raise ConfigError(f"--seeds {seeds}: {path} has only {len(seed_list)} seeds")
+        seed_list = seed_list[:seeds]
+
+    if budget is not None:
+        if isinstance(budget, bool) or not isinstance(budget, int) or budget <= 0:
+            raise ConfigError(f"--budget must be a positive integer, got {budget!r}")
+    elif "budget" in data:
+        budget = _positive_int(where, ("budget",), data["budget"])
+    else:
+        raise where.error((), "missing budget (environment steps per run)")
+
+    if out is None:
+        out = data.get("out", f"results/{path.stem}")
+        if not isinstance(out, str) or not out:
+            raise where.error(("out",), f"expected a directory name, got {out!r}")
+    out_dir = Path(out).resolve()  # absolute: Ray workers need not share our cwd
+
+    fixed: dict[str, Any] = {"steps": budget, "progress": False, "threads": 1}
+    ev = data.get("eval", {})
+    if not isinstance(ev, dict):
+        raise where.error(("eval",), "expected a table [eval] with every and episodes")
+    for key, value in ev.items():
+        if key not in EVAL_KEYS:
+            raise where.error(
+                ("eval", key), f"unknown eval setting (known: {', '.join(EVAL_KEYS)})"
+            )
+        fixed[EVAL_KEYS[key]] = _positive_int(where, ("eval", key), value)
+
+    defaults = data.get("defaults", {})
+    if not isinstance(defaults, dict):
+        raise where.error(("defaults",), "expected a table of flags")
+    default_flags = _flags(where, defaults, ("defaults",), None)
+
+    algorithms = data.get("algorithms")
+    if not isinstance(algorithms, dict) or not algorithms:
+        raise where.error(
+            ("algorithms",), "expected one or more tables [algorithms.NAME] with algo = ..."
+        )
+    runs: list[StudyRun] = []
+    skipped: list[str] = []
+    keep = set(_slice(path, "--algorithms", only_algorithms, list(algorithms)))
+    for alg_name, table in algorithms.items():
+        keys = ("algorithms", alg_name)
+        if not isinstance(table, dict):
+            raise where.error(keys, "expected a table with algo = ... and flags")
+        if not _NAME.fullmatch(alg_name):
+            raise where.error(
+                keys, "algorithm names become directory names: use A-Z a-z 0-9 _ . + -"
+            )
+        algo = table.get("algo")
+        if algo is None:
+            raise where.error(keys, f"missing algo (one of {', '.join(ALGOS)})")
+        if not isinstance(algo, str):
+            raise where.error((*keys, "algo"), f"expected a string, got {algo!r}")
+        _choose(where, (*keys, "algo"), algo, ALGOS, "algorithm")
+        own = _flags(where, {k: v for k, v in table.items() if k != "algo"}, keys, algo)
+        flags = {**default_flags, **own}
+        if alg_name not in keep:
+            continue  # validated above all the same: a slice of a bad file is refused too
+        for obs in observabilities:
+            if obs == "full" and algo in PRIVILEGED_ALGOS:
+                skipped.append(
+                    f"{alg_name} ({algo}) skipped on fully observable tasks: it trains on the "
+                    "privileged state that only the partially observable ids report"
+                )
+                continue
+            for task in tasks:
+                for seed in seed_list:
+                    run_dir = out_dir / f"{task}-{obs}" / alg_name / f"seed{seed}"
+                    cell = {
+                        **fixed,
+                        "env": task_id(task, obs, version),
+                        "seed": seed,
+                        "out": str(run_dir),
+                    }
+                    cfg = _build_config(where, algo, flags, keys, cell)
+                    runs.append(StudyRun(task, obs, alg_name, seed, cfg))
+    if not runs:
+        raise where.error((), "no runs: every algorithm was skipped")
+    return Study(path, name, out_dir, budget, tuple(seed_list), tuple(runs), tuple(skipped))
