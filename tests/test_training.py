@@ -46,20 +46,14 @@ def test_same_seed_same_progress(small, algo, history):
 
 
 @pytest.mark.slow
-def test_sac_learns_pendulum_within_15000_steps(tmp_path):
-    cfg = TrainConfig(
-        algo="sac",
-        env="Pendulum-v1",
-        steps=15_000,
-        seed=0,
-        out=str(tmp_path / "run"),
-        start_steps=2_000,
-        update_after=1_000,
-        eval_every=5_000,
-        eval_episodes=10,
-        progress=False,
-        tensorboard=False,
-    )
+def pendulum(small, name, **fields):
+    """Pendulum-v1 at the default network size, learning from step 1,000."""
+    base = dict(env="Pendulum-v1", start_steps=2_000, update_after=1_000, hidden_sizes=(256, 256))
+    return small(name, **{**base, **fields})
+
+
+def test_sac_learns_pendulum_within_15000_steps(small):
+    cfg = pendulum(small, "run", steps=15_000, seed=0, eval_every=5_000, eval_episodes=10)
     run = train(cfg)
     final = float(rows(run)[-1]["eval_return_mean"])
     assert final > -400, f"final evaluation return {final}"
@@ -73,24 +67,12 @@ def test_sac_learns_pendulum_within_15000_steps(tmp_path):
 
 
 @pytest.mark.slow
-def test_sac_with_tuned_alpha_and_td3_learn_pendulum(tmp_path):
+def test_sac_with_tuned_alpha_and_td3_learn_pendulum(small):
     for name, kw in (
         ("sac-tuned", dict(algo="sac", sac=SACConfig(tune_alpha=True))),
         ("td3", dict(algo="td3")),
     ):
-        cfg = TrainConfig(
-            env="Pendulum-v1",
-            steps=12_000,
-            seed=1,
-            out=str(tmp_path / name),
-            start_steps=2_000,
-            update_after=1_000,
-            eval_every=6_000,
-            eval_episodes=5,
-            progress=False,
-            tensorboard=False,
-            **kw,
-        )
+        cfg = pendulum(small, name, steps=12_000, seed=1, eval_every=6_000, eval_episodes=5, **kw)
         final = float(rows(train(cfg))[-1]["eval_return_mean"])
         assert final > -400, f"{name}: final evaluation return {final}"
 

@@ -26,8 +26,6 @@ from guidedrl.algos.base import (
     Batch,
     Settings,
     adam_step,
-    copy_tree,
-    polyak,
     sac_actor_loss,
     scan_gradient_steps,
     temperature_loss,
@@ -98,18 +96,8 @@ class GuidedSAC:
         guide = core.init_actor(k_g, GUIDE_INPUT.width(history_dim, state_dim))
         critic = core.init_critic(k_c, core.critic_input.width(history_dim, state_dim))
         log_alpha = jnp.full((2,), jnp.log(core.initial_alpha), jnp.float32)
-        return GuidedSACAgent(
-            control=control,
-            control_opt=core.actor_tx.init(control),
-            guide=guide,
-            guide_opt=core.actor_tx.init(guide),
-            critic=critic,
-            critic_target=copy_tree(critic),
-            critic_opt=core.critic_tx.init(critic),
-            log_alpha=log_alpha,
-            alpha_opt=core.alpha_tx.init(log_alpha),
-            key=key,
-            step=jnp.zeros((), jnp.int32),
+        return core.fresh_agent(
+            GuidedSACAgent, critic, log_alpha, key, control=control, guide=guide
         )
 
     def actor_params(self, agent: GuidedSACAgent) -> list[Any]:
@@ -198,19 +186,9 @@ class GuidedSAC:
         if self.g.alpha_mode == "shared":
             log_alpha = log_alpha.at[1].set(log_alpha[0])
 
-        agent = agent.replace(
-            control=control,
-            control_opt=control_opt,
-            guide=guide,
-            guide_opt=guide_opt,
-            critic=critic,
-            critic_opt=critic_opt,
-            critic_target=polyak(agent.critic_target, critic, core.tau),
-            log_alpha=log_alpha,
-            alpha_opt=alpha_opt,
-            key=key,
-            step=agent.step + 1,
-        )
+        actors = {"control": control, "control_opt": control_opt}
+        actors |= {"guide": guide, "guide_opt": guide_opt}
+        agent = core.advance(agent, critic, critic_opt, log_alpha, alpha_opt, key, **actors)
         metrics = {
             "critic_loss": critic_loss,
             "actor_loss": control_loss,

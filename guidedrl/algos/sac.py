@@ -18,8 +18,6 @@ from guidedrl.algos.base import (
     Batch,
     Settings,
     adam_step,
-    copy_tree,
-    polyak,
     scan_gradient_steps,
     temperature_loss,
     temperature_step,
@@ -70,17 +68,7 @@ class SAC:
         actor = core.init_actor(k_actor, self.actor_input.width(history_dim, state_dim))
         critic = core.init_critic(k_critic, core.critic_input.width(history_dim, state_dim))
         log_alpha = jnp.asarray(jnp.log(core.initial_alpha), jnp.float32)
-        return SACAgent(
-            actor=actor,
-            actor_opt=core.actor_tx.init(actor),
-            critic=critic,
-            critic_target=copy_tree(critic),
-            critic_opt=core.critic_tx.init(critic),
-            log_alpha=log_alpha,
-            alpha_opt=core.alpha_tx.init(log_alpha),
-            key=key,
-            step=jnp.zeros((), jnp.int32),
-        )
+        return core.fresh_agent(SACAgent, critic, log_alpha, key, actor=actor)
 
     def actor_params(self, agent: SACAgent) -> list[Any]:
         return [agent.actor]
@@ -112,16 +100,8 @@ class SAC:
             log_alpha, alpha_opt = temperature_step(
                 core.alpha_tx, log_alpha, alpha_opt, self._temperature_loss, logp
             )
-        agent = agent.replace(
-            actor=actor,
-            actor_opt=actor_opt,
-            critic=critic,
-            critic_opt=critic_opt,
-            critic_target=polyak(agent.critic_target, critic, core.tau),
-            log_alpha=log_alpha,
-            alpha_opt=alpha_opt,
-            key=key,
-            step=agent.step + 1,
+        agent = core.advance(
+            agent, critic, critic_opt, log_alpha, alpha_opt, key, actor=actor, actor_opt=actor_opt
         )
         metrics = {
             "critic_loss": critic_loss,

@@ -18,7 +18,9 @@ from guidedrl.algos.base import (
     Batch,
     Settings,
     adam_step,
+    copy_tree,
     critic_mse,
+    polyak,
     sac_actor_loss,
     soft_td_target,
 )
@@ -47,6 +49,22 @@ class SoftCore:
 
     def init_critic(self, key: jax.Array, width: int):
         return self.critic_net.init(key, jnp.zeros((1, width)), jnp.zeros((1, self.act_dim)))
+
+    def fresh_agent(self, cls, critic, log_alpha, key, **actors):
+        """A new agent of type ``cls``: each actor (name -> params) with a fresh Adam state
+        ``<name>_opt``, the critic and its target copy, the temperature, key, step 0."""
+        opts = {f"{name}_opt": self.actor_tx.init(p) for name, p in actors.items()}
+        return cls(
+            **actors,
+            **opts,
+            critic=critic,
+            critic_target=copy_tree(critic),
+            critic_opt=self.critic_tx.init(critic),
+            log_alpha=log_alpha,
+            alpha_opt=self.alpha_tx.init(log_alpha),
+            key=key,
+            step=jnp.zeros((), jnp.int32),
+        )
 
     def sample_with_stats(self, actor_params, x, key):
         """``(a~, log pi(a~|x), mean, log_std)``: a reparameterised action and the
@@ -84,3 +102,18 @@ class SoftCore:
         a, logp, _, _ = self.sample_with_stats(params, x, key)
         q = self.critic_net.apply(critic, cx, a)
         return sac_actor_loss(alpha, logp, q), logp
+
+    def advance(self, agent, critic, critic_opt, log_alpha, alpha_opt, key, **actors):
+        """The agent after one gradient step: new actors (``actors``: name -> params or
+        optimiser state), critic and temperature, the target critic moved by polyak, the
+        PRNG key and the step counter advanced."""
+        return agent.replace(
+            **actors,
+            critic=critic,
+            critic_opt=critic_opt,
+            critic_target=polyak(agent.critic_target, critic, self.tau),
+            log_alpha=log_alpha,
+            alpha_opt=alpha_opt,
+            key=key,
+            step=agent.step + 1,
+        )
