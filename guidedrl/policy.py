@@ -102,8 +102,10 @@ class Policy:
     def set_params(self, params: dict[str, np.ndarray]) -> None:
         """Replace the weights (after an update phase) with host copies of ``params``."""
         flat = flatten_params(params)
-        flat = {k.removeprefix("params.").removeprefix("mlp."): v for k, v in flat.items()}
-        self.params = flat
+        self.params = {k.removeprefix("params.").removeprefix("mlp."): v for k, v in flat.items()}
+        self._set_head(self.params)
+
+    def _set_head(self, flat: dict[str, np.ndarray]) -> None:
         n = 0
         while f"hidden_{n}.kernel" in flat:
             n += 1
@@ -137,6 +139,10 @@ class Policy:
         a = np.tanh(mean) + self.act_noise * rng.standard_normal(mean.shape).astype(np.float32)
         return np.clip(a, -1.0, 1.0)
 
+    def actor(self, tracker: HistoryTracker | None = None) -> HistoryActor:
+        """What acts with this policy in an episode (a history, shared if ``tracker``)."""
+        return HistoryActor(self, tracker)
+
     def to_env(self, action: np.ndarray) -> np.ndarray:
         """Map an action in [-1, 1] to the environment's bounds."""
         return self.action_low + (action + 1.0) * 0.5 * (self.action_high - self.action_low)
@@ -154,6 +160,7 @@ class Policy:
             "action_low": json.dumps(self.action_low.tolist()),
             "action_high": json.dumps(self.action_high.tolist()),
             "extra": json.dumps(self.meta),
+            **self._file_metadata(),
         }
         path = Path(path)
         tmp = path.with_suffix(path.suffix + ".tmp")
@@ -161,6 +168,9 @@ class Policy:
             {k: np.ascontiguousarray(v) for k, v in self.params.items()}, str(tmp), metadata=meta
         )
         tmp.replace(path)
+
+    def _file_metadata(self) -> dict[str, str]:
+        return {}
 
     @classmethod
     def load(cls, path: str | Path) -> Policy:
@@ -189,14 +199,24 @@ class Policy:
             low = np.asarray(json.loads(meta["action_low"]), np.float32)
             high = np.asarray(json.loads(meta["action_high"]), np.float32)
             extra = json.loads(meta.get("extra", "{}"))
-            policy = cls(meta["kind"], tensors, inp, low, high, meta=extra)
+            if "recurrent" in meta:
+                from guidedrl.recurrent import EncoderSpec
+
+                spec = EncoderSpec(**json.loads(meta["recurrent"]))
+                policy = RecurrentPolicy(
+                    meta["kind"], tensors, inp, low, high, meta=extra, spec=spec
+                )
+            else:
+                policy = cls(meta["kind"], tensors, inp, low, high, meta=extra)
         except (KeyError, TypeError, ValueError, json.JSONDecodeError) as e:
             raise PolicyFileError(f"{path} has inconsistent policy metadata ({e})") from None
         policy._check_shapes(path)
         return policy
 
     def _check_shapes(self, path: Path) -> None:
-        prev = self.input.dim
+        self._check_head(path, self.input.dim)
+
+    def _check_head(self, path: Path, prev: int) -> None:
         for i, (w, b) in enumerate(self._hidden):
             if w.ndim != 2 or w.shape[0] != prev or b.shape != (w.shape[1],):
                 raise PolicyFileError(
@@ -238,9 +258,13 @@ class HistoryActor:
         history = self.tracker.input(obs) if source.reads_history else None
         return source.select_np(history, info)
 
-    def push(self, obs: np.ndarray, action: np.ndarray) -> None:
-        """Record that ``action`` (in [-1, 1]) was taken after ``obs``."""
+    def push(self, obs: np.ndarray, action: np.ndarray, reward: float = 0.0) -> None:
+        """Record that ``action`` (in [-1, 1]) was taken after ``obs`` (the reward is not
+        part of a history)."""
         self.tracker.push(obs, action)
+
+    def observe_reward(self, reward: float) -> None:
+        """The reward of the last :meth:`act`; a history does not read rewards."""
 
     def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
         """The deterministic action in [-1, 1] (recorded in the history)."""
@@ -256,4 +280,137 @@ class HistoryActor:
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """``obs -> environment action``: the callable that driving evaluation steps."""
+        return self.policy.to_env(self.act(obs))
+
+
+def _sigmoid(x: np.ndarray) -> np.ndarray:
+    return 1.0 / (1.0 + np.exp(-x))
+
+
+class RecurrentPolicy(Policy):
+    """A recurrent actor in NumPy: the encoder of :mod:`guidedrl.recurrent` (embeddings,
+    one GRU/LSTM cell) and the MLP head of :class:`Policy` on its output ``z_t``.
+
+    Parameters are named ``encoder.*`` and ``head.*``; :meth:`act` and :meth:`explore`
+    take ``z_t``, which :class:`RecurrentActor` computes step by step.
+    """
+
+    def __init__(self, *args, spec, **kwargs):
+        self.spec = spec
+        super().__init__(*args, **kwargs)
+
+    def set_params(self, params) -> None:
+        flat = flatten_params(params)
+        self.params = {k.replace("params.", ""): v for k, v in flat.items()}
+        head = {k.removeprefix("head."): v for k, v in self.params.items() if k.startswith("head.")}
+        self._set_head(head)
+        e = {
+            k.removeprefix("encoder."): v
+            for k, v in self.params.items()
+            if k.startswith("encoder.")
+        }
+        self._embed = [(e["embed_obs.kernel"], e["embed_obs.bias"])]
+        self._embed.append((e["embed_act.kernel"], e["embed_act.bias"]))
+        if self.spec.rew_embed:
+            self._embed.append((e["embed_rew.kernel"], e["embed_rew.bias"]))
+        self._gates = (e["input_gates.kernel"], e["input_gates.bias"], e["hidden_gates.kernel"])
+
+    def step(self, carry: np.ndarray, obs, prev_action, prev_reward: float) -> np.ndarray:
+        """The next carry (mirrors :meth:`guidedrl.recurrent.Encoder.cell`)."""
+        inputs = [np.asarray(obs, np.float32), np.asarray(prev_action, np.float32)]
+        if self.spec.rew_embed:
+            inputs.append(np.asarray([prev_reward], np.float32))
+        embedded = [
+            np.maximum(v @ w + b, 0.0) for v, (w, b) in zip(inputs, self._embed, strict=True)
+        ]
+        x = np.concatenate(embedded)
+        wi, bi, wh = self._gates
+        hid = self.spec.hidden
+        xg, hg = x @ wi + bi, carry[-hid:] @ wh
+        if self.spec.cell == "gru":
+            xr, xz, xn = np.split(xg, 3)
+            hr, hz, hn = np.split(hg, 3)
+            r, z = _sigmoid(xr + hr), _sigmoid(xz + hz)
+            n = np.tanh(xn + r * hn)
+            return ((1.0 - z) * n + z * carry).astype(np.float32)
+        i, f, g, o = np.split(xg + hg, 4)
+        c = _sigmoid(f) * carry[:hid] + _sigmoid(i) * np.tanh(g)
+        return np.concatenate([c, _sigmoid(o) * np.tanh(c)]).astype(np.float32)
+
+    def actor(self, tracker: HistoryTracker | None = None) -> RecurrentActor:
+        return RecurrentActor(self)
+
+    def _file_metadata(self) -> dict[str, str]:
+        return {"recurrent": json.dumps(asdict(self.spec))}
+
+    def _check_shapes(self, path: Path) -> None:
+        self._check_head(path, self.spec.hidden)
+        dims = [self.input.obs_dim, self.input.act_dim, 1][: len(self._embed)]
+        for (w, b), d in zip(self._embed, dims, strict=True):
+            if w.shape[0] != d or b.shape != (w.shape[1],):
+                raise PolicyFileError(f"{path}: embedding of shape {w.shape}, expected ({d}, ·)")
+        wi, bi, wh = self._gates
+        width = sum(w.shape[1] for w, _ in self._embed)
+        gates = (3 if self.spec.cell == "gru" else 4) * self.spec.hidden
+        if (
+            wi.shape != (width, gates)
+            or bi.shape != (gates,)
+            or wh.shape != (self.spec.hidden, gates)
+        ):
+            raise PolicyFileError(
+                f"{path}: recurrent cell of shape {wi.shape}, expected ({width}, {gates})"
+            )
+
+
+class RecurrentActor:
+    """A :class:`RecurrentPolicy` with its carry: ``o_t``, ``a_{t-1}`` and ``r_{t-1}`` go in
+    at each step; the carry restarts from zero at :meth:`reset` (an episode's start)."""
+
+    def __init__(self, policy: RecurrentPolicy):
+        self.policy = policy
+        self.reset()
+
+    def reset(self) -> None:
+        p = self.policy
+        self.carry = np.zeros(p.spec.carry_dim, np.float32)
+        self.prev_action = np.zeros(p.input.act_dim, np.float32)
+        self.prev_reward = 0.0
+        self._next: tuple[object, np.ndarray] | None = None  # (obs, carry after it)
+
+    def _advance(self, obs) -> np.ndarray:
+        if self._next is None or self._next[0] is not obs:
+            self._next = (
+                obs,
+                self.policy.step(self.carry, obs, self.prev_action, self.prev_reward),
+            )
+        return self._next[1]
+
+    def input(self, obs, info=None) -> np.ndarray:
+        """``z_t``: the encoder's output after ``obs`` (not yet committed)."""
+        return self._advance(obs)[-self.policy.spec.hidden :]
+
+    def push(self, obs, action, reward: float = 0.0) -> None:
+        """Commit step t: ``obs`` was seen, ``action`` taken, ``reward`` received."""
+        self.carry = self._advance(obs)
+        self._next = None
+        self.prev_action = np.asarray(action, np.float32)
+        self.prev_reward = float(reward)
+
+    def observe_reward(self, reward: float) -> None:
+        """The reward of the last :meth:`act`, the next step's ``r_{t-1}``."""
+        self.prev_reward = float(reward)
+
+    def act(self, obs, info=None) -> np.ndarray:
+        """The deterministic action in [-1, 1]; the step is committed with reward 0 until
+        :meth:`observe_reward` says otherwise."""
+        a = self.policy.act(self.input(obs))
+        if not np.all(np.isfinite(a)):
+            raise GuidedRLError(f"policy produced a non-finite action {a.tolist()}")
+        self.push(obs, a)
+        return a
+
+    def explore(self, obs, info, rng: np.random.Generator) -> np.ndarray:
+        return self.policy.explore(self.input(obs), rng)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
         return self.policy.to_env(self.act(obs))

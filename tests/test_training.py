@@ -131,3 +131,26 @@ def test_episode_budget_ends_the_run_at_an_episode_end(tmp_path, small):
     assert (tmp_path / "r" / "policy.safetensors").is_file()
     assert TrainConfig(env="guidedrl/PedestrianCrossing-PO-v0").episodes == 10_000
     assert TrainConfig(env="guidedrl/POMDP-Hopper-v4").episodes is None
+
+
+@pytest.mark.parametrize(
+    "run",
+    ["results/pomdp/Hopper-partial/guided-sac/seed0", "results/pomdp/Hopper-partial/td3/seed0"],
+)
+def test_policies_written_by_earlier_versions_still_load_and_act(run):
+    """Committed 0.1 policy files (sources spelt ``observation``, TD3 layers under ``mlp``)
+    load, read the history, and act exactly as their own parameters say."""
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / run / "policy.safetensors"
+    policy = Policy.load(path)
+    assert policy.input.source is Source.HISTORY
+    x = np.linspace(-1, 1, policy.input.dim).astype(np.float32)
+    h = x
+    for i in range(len(policy._hidden)):
+        h = np.maximum(
+            h @ policy.params[f"hidden_{i}.kernel"] + policy.params[f"hidden_{i}.bias"], 0
+        )
+    head = "mean" if policy.kind == "gaussian" else "out"
+    expect = np.tanh(h @ policy.params[f"{head}.kernel"] + policy.params[f"{head}.bias"])
+    np.testing.assert_allclose(policy.act(x), expect, rtol=1e-6)

@@ -36,6 +36,10 @@ def make_algorithm(cfg: TrainConfig, act_dim: int) -> Algorithm:
         from guidedrl.algos.sac import AsymmetricSAC
 
         return AsymmetricSAC(common, cfg.sac, act_dim)
+    if cfg.algo == "recurrent-sac":
+        from guidedrl.algos.recurrent_sac import RecurrentSAC
+
+        return RecurrentSAC(common, cfg.sac, cfg.recurrent, act_dim)
     raise ValueError(f"unknown algorithm {cfg.algo!r}")
 
 

@@ -137,3 +137,29 @@ def scan_gradient_steps(gradient_step, agent, batches: Batch):
 def copy_tree(tree):
     """A real copy, so target parameters never alias (or get donated with) the online ones."""
     return jax.tree.map(jnp.array, tree)
+
+
+class SequenceBatch(NamedTuple):
+    """Windows of ``L`` consecutive steps, arrays with leading ``(G, B, L)`` (or
+    ``(B, L)``) axes, for recurrent algorithms.
+
+    Step ``t`` of a window holds ``obs`` ``o_t``, ``prev_action``/``prev_reward``
+    ``a_{t-1}``/``r_{t-1}`` (zero at an episode's first step), ``action`` ``a_t``,
+    ``reward`` ``r_t``, ``next_obs`` ``o_{t+1}`` and ``terminated`` (1.0 only for a true
+    terminal state; truncation bootstraps). ``mask`` is 1.0 for the steps of the window's
+    own episode and 0.0 for earlier steps of another episode (zero padding).
+    """
+
+    obs: Any
+    prev_action: Any
+    prev_reward: Any
+    action: Any
+    reward: Any
+    next_obs: Any
+    terminated: Any
+    mask: Any
+
+
+def masked_mean(x: jax.Array, mask: jax.Array) -> jax.Array:
+    """Mean of ``x`` over the entries where ``mask`` is 1 (0 if there are none)."""
+    return jnp.sum(x * mask) / jnp.maximum(jnp.sum(mask), 1.0)

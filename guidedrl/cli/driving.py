@@ -31,7 +31,7 @@ def load_driving_policy(spec: str) -> tuple[str, Any]:
         raise GuidedRLError(
             f"--policy {spec!r} is neither a run directory nor one of {', '.join(BUILTIN)}"
         )
-    from guidedrl.policy import HistoryActor, Policy
+    from guidedrl.policy import Policy
 
     policy = Policy.load(run / "policy.safetensors")
     if policy.input.source != Source.HISTORY:
@@ -44,7 +44,7 @@ def load_driving_policy(spec: str) -> tuple[str, Any]:
         raise GuidedRLError(f"{run} was trained on {env!r}, not the pedestrian-crossing task")
     if policy.input.obs_dim != 10:
         raise GuidedRLError(f"{run}: policy observes {policy.input.obs_dim} values, the task 10")
-    return f"{policy.meta.get('algo', 'policy')} ({run.name})", HistoryActor(policy)
+    return f"{policy.meta.get('algo', 'policy')} ({run.name})", policy.actor()
 
 
 def _positive(name: str, value: int) -> None:

@@ -22,7 +22,7 @@ from typing import Any, Literal
 from guidedrl.config.tasks import task_episodes, task_gamma
 from guidedrl.errors import ConfigError
 
-ALGOS = ("sac", "td3", "guided-sac", "asym-sac")
+ALGOS = ("sac", "td3", "guided-sac", "asym-sac", "recurrent-sac")
 # Algorithms whose training reads the privileged state info["state"].
 PRIVILEGED_ALGOS = ("guided-sac", "asym-sac")
 # Nested config sections that each algorithm reads (the CLI rejects flags of others).
@@ -31,7 +31,10 @@ SECTIONS = {
     "td3": ("td3",),
     "guided-sac": ("sac", "guided"),
     "asym-sac": ("sac",),
+    "recurrent-sac": ("sac", "recurrent"),
 }
+# Algorithms whose memory is a recurrent encoder (they take no --history).
+RECURRENT_ALGOS = ("recurrent-sac",)
 # TrainConfig fields that do not change a run's results: where and how they are shown,
 # how often a resumable checkpoint is written, the thread count (runs are exact with 1;
 # config.json also records the package version). The fingerprint and the study's
@@ -47,6 +50,24 @@ NOT_RESULTS = frozenset(
         "keep_checkpoints",
     }
 )
+
+
+def results_of(saved: dict[str, Any]) -> dict[str, Any]:
+    """The result-shaping part of a config dict (a ``config.json`` or ``to_dict()``):
+    without :data:`NOT_RESULTS`, the package version, and the sections that its
+    algorithm does not read (the CLI and study files refuse their flags)."""
+    unread = {s for names in SECTIONS.values() for s in names} - set(
+        SECTIONS.get(saved.get("algo"), ())
+    )
+    drop = NOT_RESULTS | unread | {"guidedrl_version"}
+    return {k: v for k, v in saved.items() if k not in drop}
+
+
+def _hash(d: dict[str, Any]) -> str:
+    import hashlib
+    import json
+
+    return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def misplaced_section(algo: str, section: str) -> str | None:
@@ -189,10 +210,46 @@ class GuidedSACConfig:
 
 
 @dataclass(frozen=True)
+class RecurrentConfig:
+    """Recurrent encoders (Ni et al. 2022): o_t, a_{t-1}, r_{t-1} embedded, one GRU/LSTM.
+
+    Defaults are Ni et al.'s MuJoCo POMDP settings (pomdp-baselines,
+    configs/pomdp/hopper_blt/p/rnn.yml: gru, 128 units, embeddings 32/16/16, windows of 64)
+    except --seq-batch (see the README); the temperature is always tuned.
+    """
+
+    rnn: Literal["gru", "lstm"] = "gru"
+    """Recurrent cell of the actor's and the critic's encoder."""
+    rnn_hidden: int = 128
+    """Units of the recurrent cell."""
+    embed_dim: int = 32
+    """Width of the observation embedding; the action and reward embeddings are half."""
+    seq_len: int = 64
+    """Length L of the training windows (context length), in steps."""
+    seq_batch: int = 64
+    """Windows per gradient step."""
+    rnn_reward_input: bool = True
+    """Feed the previous reward r_{t-1} to the encoders."""
+
+    def __post_init__(self) -> None:
+        _choice("rnn", self.rnn, ("gru", "lstm"))
+        for name in ("rnn_hidden", "embed_dim", "seq_len", "seq_batch"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
+                raise ConfigError(
+                    f"--{name.replace('_', '-')} must be a positive integer, got {value!r}"
+                )
+        if self.embed_dim < 2:
+            raise ConfigError(
+                f"--embed-dim must be >= 2 (the others are half), got {self.embed_dim}"
+            )
+
+
+@dataclass(frozen=True)
 class TrainConfig:
     """One training run: environment, algorithm, budget, schedule and evaluation."""
 
-    algo: Literal["sac", "td3", "guided-sac", "asym-sac"] = "sac"
+    algo: Literal["sac", "td3", "guided-sac", "asym-sac", "recurrent-sac"] = "sac"
     """Algorithm to train."""
     env: str = "guidedrl/POMDP-Hopper-v4"
     """Gymnasium environment id (guidedrl/POMDP-*-v4|v5, or a plain id such as Hopper-v4)."""
@@ -260,6 +317,7 @@ class TrainConfig:
     sac: SACConfig = field(default_factory=SACConfig)
     td3: TD3Config = field(default_factory=TD3Config)
     guided: GuidedSACConfig = field(default_factory=GuidedSACConfig)
+    recurrent: RecurrentConfig = field(default_factory=RecurrentConfig)
 
     def __post_init__(self) -> None:
         _choice("algo", self.algo, ALGOS)
@@ -295,6 +353,15 @@ class TrainConfig:
             raise ConfigError(f"--seed must be an integer in [0, 2^31), got {self.seed!r}")
         if not isinstance(self.history, int) or self.history < 0:
             raise ConfigError(f"--history must be an integer >= 0, got {self.history!r}")
+        if self.algo in RECURRENT_ALGOS and self.history > 0:
+            raise ConfigError(
+                f"--algo {self.algo} remembers through its recurrent encoder; "
+                f"--history {self.history} is not allowed (it takes --seq-len)"
+            )
+        if self.algo in RECURRENT_ALGOS and self.policy_input != "observation":
+            raise ConfigError(
+                f"--algo {self.algo} reads observations; --policy-input state is not allowed"
+            )
         if self.policy_input == "state" and self.history > 0:
             raise ConfigError(
                 f"--history {self.history} needs --policy-input observation "
@@ -343,22 +410,22 @@ class TrainConfig:
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
+    def results_dict(self) -> dict[str, Any]:
+        """The fields that shape this run's results: all but :data:`NOT_RESULTS` and the
+        sections that its algorithm does not read (:func:`results_of` for a saved dict)."""
+        return results_of(self.to_dict())
+
     def fingerprint(self) -> str:
-        """Hash of everything that shapes the results (every field but :data:`NOT_RESULTS`)."""
-        return self._hash(NOT_RESULTS)
+        """Hash of :meth:`results_dict`."""
+        return _hash(self.results_dict())
 
     def same_results_as(self, fingerprint: str) -> bool:
         """Whether a checkpoint with ``fingerprint`` was written by a config with this one's
-        results. Checkpoints before 0.3 hashed ``checkpoint_every`` and ``threads`` too."""
-        legacy = NOT_RESULTS - {"checkpoint_every", "threads"}
-        return fingerprint in (self.fingerprint(), self._hash(legacy))
-
-    def _hash(self, leave_out: frozenset[str]) -> str:
-        import hashlib
-        import json
-
-        d = {k: v for k, v in self.to_dict().items() if k not in leave_out}
-        return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+        results. Checkpoints before 0.3 hashed every field but out, overwrite, progress,
+        tensorboard and keep_checkpoints (there was no recurrent section)."""
+        old = NOT_RESULTS - {"checkpoint_every", "threads"} | {"recurrent"}
+        legacy = {k: v for k, v in self.to_dict().items() if k not in old}
+        return fingerprint in (self.fingerprint(), _hash(legacy))
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
@@ -368,7 +435,13 @@ class TrainConfig:
         if unknown:
             raise ConfigError(f"unknown config keys: {', '.join(unknown)}")
         data = dict(data)
-        for name, sub in (("sac", SACConfig), ("td3", TD3Config), ("guided", GuidedSACConfig)):
+        sections = (
+            ("sac", SACConfig),
+            ("td3", TD3Config),
+            ("guided", GuidedSACConfig),
+            ("recurrent", RecurrentConfig),
+        )
+        for name, sub in sections:
             if name in data and isinstance(data[name], dict):
                 data[name] = sub(**data[name])
         if "hidden_sizes" in data:

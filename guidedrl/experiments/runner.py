@@ -37,7 +37,7 @@ from collections import deque
 from multiprocessing.connection import wait
 from pathlib import Path
 
-from guidedrl.config import NOT_RESULTS, TrainConfig
+from guidedrl.config import TrainConfig, results_of
 from guidedrl.errors import GuidedRLError
 
 BACKENDS = ("local", "ray")
@@ -55,9 +55,9 @@ def config_differences(cfg: TrainConfig) -> list[str] | None:
         saved = json.loads((Path(cfg.run_dir) / "config.json").read_text())
     except (OSError, ValueError):
         return None
-    want = json.loads(json.dumps(cfg.to_dict()))  # tuples -> lists, as saved
-    ignore = NOT_RESULTS | {"guidedrl_version"}
-    keys = sorted(k for k in set(saved) | set(want) if k not in ignore)
+    want = json.loads(json.dumps(cfg.results_dict()))  # tuples -> lists, as saved
+    saved = results_of(saved)
+    keys = sorted(set(saved) | set(want))
     return [f"{k} {saved.get(k)!r} -> {want.get(k)!r}" for k in keys if saved.get(k) != want.get(k)]
 
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from guidedrl.algos.base import Batch
+from guidedrl.algos.base import Batch, SequenceBatch
 from guidedrl.history import HistorySpec
 
 
@@ -123,6 +123,41 @@ class ReplayBuffer:
             raise ValueError("cannot sample from an empty replay buffer")
         idx = rng.integers(0, self.size, size=(num_batches, batch_size))
         return self.gather(idx)
+
+    def windows(self, idx: np.ndarray, length: int) -> SequenceBatch:
+        """Windows of ``length`` steps ending at the stored steps ``idx`` (any shape):
+        arrays ``(*idx.shape, length, ·)``, masked where a step belongs to an earlier
+        episode (or has been overwritten). Each step is still stored once; a window is
+        gathered by index, like a history."""
+        offsets = np.arange(length - 1, -1, -1)  # L-1, ..., 0: oldest first
+        j = (idx[..., None] - offsets) % self.capacity
+        mask = (self.episode_step[idx][..., None] >= offsets) & (
+            self.time[j] == self.time[idx][..., None] - offsets
+        )
+        # a_{t-1}, r_{t-1}: zero at an episode's start (and where the ring overwrote them).
+        prev = (j - 1) % self.capacity
+        keep = mask & (self.episode_step[j] > 0) & (self.time[prev] == self.time[j] - 1)
+        keep = keep.astype(np.float32)
+        m = mask.astype(np.float32)
+        return SequenceBatch(
+            obs=self.obs[j] * m[..., None],
+            prev_action=self.action[prev] * keep[..., None],
+            prev_reward=self.reward[prev] * keep,
+            action=self.action[j] * m[..., None],
+            reward=self.reward[j] * m,
+            next_obs=self.next_obs[j] * m[..., None],
+            terminated=self.terminated[j] * m,
+            mask=m,
+        )
+
+    def sample_windows(
+        self, rng: np.random.Generator, batch_size: int, length: int, num_batches: int = 1
+    ) -> SequenceBatch:
+        """``num_batches`` minibatches of ``batch_size`` windows of ``length`` steps, each
+        ending at a uniformly drawn stored step: ``(num_batches, batch_size, length, ·)``."""
+        if self.size == 0:
+            raise ValueError("cannot sample from an empty replay buffer")
+        return self.windows(rng.integers(0, self.size, size=(num_batches, batch_size)), length)
 
     # --- checkpoints -------------------------------------------------------------------
 

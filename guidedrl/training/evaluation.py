@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
-from guidedrl.policy import HistoryActor, Policy
+from guidedrl.policy import Policy
 
 
 @dataclass(frozen=True)
@@ -43,7 +43,7 @@ def evaluate(policy: Policy, env: gym.Env, seeds: list[int]) -> EvalResult:
     A history policy reads only observations; ``info["state"]`` is read only by a policy
     whose input is the full state.
     """
-    actor = HistoryActor(policy)
+    actor = policy.actor()
     returns, lengths = [], []
     for seed in seeds:
         obs, info = env.reset(seed=seed)
@@ -52,6 +52,7 @@ def evaluate(policy: Policy, env: gym.Env, seeds: list[int]) -> EvalResult:
         while not done:
             a = actor.act(obs, info)
             obs, r, terminated, truncated, info = env.step(policy.to_env(a))
+            actor.observe_reward(float(r))
             total += float(r)
             n += 1
             done = terminated or truncated

@@ -48,7 +48,7 @@ def train(cfg: TrainConfig, *, resume: bool = False) -> Path:
                     obs, info["state"], a, reward, terminated, next_obs, next_info["state"],
                     ep_step, who,
                 )  # fmt: skip
-                tr.actors[0].push(obs, a)
+                tr.actors[0].push(obs, a, float(reward))
                 obs, info = next_obs, next_info
                 ep_step, ep_return = ep_step + 1, ep_return + float(reward)
                 ended = terminated or truncated

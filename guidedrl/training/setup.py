@@ -91,7 +91,7 @@ class Training:
     eval_env: gym.Env
     algo: Any
     agent: Any
-    actors: list  # HistoryActor per acting policy
+    actors: list  # what acts for each acting policy (HistoryActor, RecurrentActor)
     schedule: Any  # Schedule, or None with a single actor
     buffer: Any  # ReplayBuffer
     logger: Any  # ProgressLogger
@@ -105,7 +105,7 @@ class Training:
 
         from guidedrl.algos import make_algorithm
         from guidedrl.history import HistorySpec, HistoryTracker
-        from guidedrl.policy import HistoryActor, Policy, PolicyInput
+        from guidedrl.policy import Policy, PolicyInput, RecurrentPolicy
         from guidedrl.training import checkpoint as ckpt
         from guidedrl.training.buffer import ReplayBuffer
         from guidedrl.training.logger import ProgressLogger
@@ -134,6 +134,7 @@ class Training:
 
         meta = {"algo": cfg.algo, "env": cfg.env, "guidedrl_version": guidedrl.__version__}
         tracker = HistoryTracker(hist)
+        spec = getattr(algo, "spec", None)  # a recurrent algorithm's encoder
         actors = []
         for name, source, params in zip(
             algo.actor_names,
@@ -143,16 +144,13 @@ class Training:
         ):
             width = state_dim if source.reads_state else 0
             inp = PolicyInput(source, obs_dim, act_dim, cfg.history, cfg.history_actions, width)
-            policy = Policy(
-                algo.policy_kind,
-                params,
-                inp,
-                env.action_space.low,
-                env.action_space.high,
-                act_noise=cfg.td3.act_noise,
-                meta={**meta, "actor": name},
-            )
-            actors.append(HistoryActor(policy, tracker))
+            args = (algo.policy_kind, params, inp, env.action_space.low, env.action_space.high)
+            kwargs = {"act_noise": cfg.td3.act_noise, "meta": {**meta, "actor": name}}
+            if spec is None:
+                policy = Policy(*args, **kwargs)
+            else:
+                policy = RecurrentPolicy(*args, **kwargs, spec=spec)
+            actors.append(policy.actor(tracker))
         schedule = None
         if len(actors) > 1:
             schedule = Schedule(cfg.guided.schedule, cfg.guided.guide_prob, loop.rng["schedule"])
@@ -205,8 +203,14 @@ class Training:
         """One update phase: ``update_every`` gradient steps in one compiled scan."""
         import jax
 
-        cfg = self.cfg
-        batches = self.buffer.sample(self.loop.rng["sample"], cfg.batch_size, cfg.update_every)
+        cfg, rng = self.cfg, self.loop.rng["sample"]
+        if getattr(self.algo, "window", None):  # recurrent: windows of consecutive steps
+            algo = self.algo
+            batches = self.buffer.sample_windows(
+                rng, algo.window_batch, algo.window, cfg.update_every
+            )
+        else:
+            batches = self.buffer.sample(rng, cfg.batch_size, cfg.update_every)
         self.agent, metrics = self.algo.update(self.agent, batches)
         metrics = {k: float(v) for k, v in jax.device_get(metrics).items()}
         params = self.sync_policies()
