@@ -55,6 +55,7 @@ import numpy as np
 
 from guidedrl.envs.driving.geometry import (
     EGO_LANE_Y,
+    GOAL_X,
     OFFROAD_Y,
     SPAWN_SIDES,
     STREET,
@@ -69,6 +70,7 @@ DISCOUNT = 0.98
 """The discount gamma of this task (spec: "Discount gamma = 0.98 for this task")."""
 
 OBSERVABILITIES = ("full", "partial")
+OBSERVATIONS = ("raw", "relative")
 
 # Pedestrian modes: the numeric code b in the state (see the module docstring).
 WALKING, WAITING, STOPPED, RETURNING, ARRIVED = 0, 1, 2, 3, 4
@@ -93,6 +95,34 @@ _U_END = 11.0
 
 STATE_NAMES = ("ego_x", "ego_y", "ego_v", "ego_psi", "ped_x", "ped_y", "ped_v", "ped_theta", "b")
 OBS_NAMES = (*STATE_NAMES, "visible")
+RELATIVE_OBS_NAMES = (
+    "lane_offset",  # y - (-1.75), m
+    "heading",  # psi / 0.1 rad
+    "speed",  # v / 10 m/s
+    "to_goal",  # (140 - x) / 100 m
+    "time_left",  # remaining fraction of time_limit_s, 1 -> 0
+    "seen",  # 1 when the sensor sees the pedestrian (always 1 when fully observable)
+    "ped_dx",  # seen * (ped_x - x) / 50 m: ahead is positive
+    "ped_dy",  # seen * (ped_y - y) / 5 m
+    "ped_vx",  # seen * ped_v cos(theta) / 4 m/s
+    "ped_vy",  # seen * ped_v sin(theta) / 4 m/s
+    "walking",  # seen * one-hot of the (sensed) mode b
+    "waiting",
+    "stopped",  # always 0 when partially observable (a sensor reports it as waiting)
+    "returning",
+    "arrived",
+)
+"""The ``observation="relative"`` layout (v1); each comment gives the entry's scale."""
+_REL_SCALE = (1.0, 0.1, 10.0, 100.0, 1.0, 1.0, 50.0, 5.0, 4.0, 4.0)
+
+# Lane keeping (DrivingConfig.lane_keeping): wheel angle delta = -K_Y e - K_PSI psi for a
+# lateral error e. In arc length s the small-angle bicycle model is de/ds = psi + (l_r/L)
+# delta, dpsi/ds = delta / L (L = l_f + l_r), the same at every speed; the loop has
+# omega_n^2 = K_Y / L and 2 zeta omega_n = (l_r / L) K_Y + K_PSI / L. K_Y = 0.125 rad/m and
+# K_PSI = 0.86 give a 30 m natural wavelength and zeta = 0.9 (hardly any overshoot), and
+# stay stable at the largest arc per step (2 m at 20 m/s and dt = 0.1 s).
+_LK_GAIN_Y = 0.125
+_LK_GAIN_PSI = 0.86
 
 OPTION_KEYS = (
     "ego_speed_kmh",
@@ -131,7 +161,11 @@ class DrivingConfig:
     """
 
     dt: float = 0.1
-    """Control and integration step (s)."""
+    """Integration (physics) step (s)."""
+    action_repeat: int = 1
+    """Physics steps one action is held for: the decision interval is ``action_repeat * dt``
+    and :data:`DISCOUNT` applies per decision. A step's reward is the plain sum over its
+    physics steps; an episode ends at the physics step its event happens. v0: 1 (0.1 s)."""
     time_limit_s: float = 40.0
     """Episodes are truncated after this much simulated time (s); a car crawling at
     20 km/h from the farthest start reaches the goal in about 27 s."""
@@ -150,7 +184,35 @@ class DrivingConfig:
     """Deceleration at action -1 (m/s^2): full braking on a dry road."""
     discrete_acceleration: bool = False
     """Quantise the acceleration action to the three levels of the original work:
-    brake (< -1/3), steady, accelerate (> 1/3). The action space stays the same Box."""
+    brake (< -1/3, ``-max_brake``), steady, accelerate (> 1/3, ``max_accel``). The action
+    space stays the same Box."""
+    brake_knee: float = 0.0
+    """Shape of the acceleration map. Actions in ``[-brake_knee, 1]`` give ``max_accel``
+    times the action (a range symmetric about 0); below ``-brake_knee`` the deceleration
+    ramps linearly to ``max_brake`` at -1. 0 is v0's asymmetric map (``[-1, 0]`` to
+    ``[-max_brake, 0]``), under which a uniformly random action averages -1.25 m/s^2, so
+    a random car stops by itself; the mean is ``-(max_brake - max_accel)(1 - brake_knee)/4``
+    in general."""
+    lane_keeping: bool = False
+    """Steer with a built-in lane-keeping controller (linear feedback on the lateral offset
+    and heading, see ``_LK_GAIN_Y``) and read the steering action as a residual on it: a
+    steering action held at ``u`` settles the car ``u * lane_offset_m`` left of its lane
+    centre. False (v0): the action is the wheel angle, ``u * max_steer``."""
+    lane_offset_m: float = 0.5
+    """With ``lane_keeping``: the lateral offset (m) a steering action held at +1 settles
+    at; 0.85 m would put the car's side on the kerb line."""
+
+    observation: str = "raw"
+    """What ``obs`` holds. ``"raw"`` (v0): the 10 entries of :data:`OBS_NAMES`, world
+    metres and radians, a hidden pedestrian as zeros (the road position (0, 0)).
+    ``"relative"``: the 15 entries of :data:`RELATIVE_OBS_NAMES`: ego-relative and scaled
+    to about unit size, the remaining time, and the pedestrian's entries multiplied by the
+    ``seen`` flag, so "not seen" is the flag alone and no position."""
+    timeout_terminates: bool = False
+    """At ``time_limit_s`` end the episode as ``terminated`` (a deadline that is part of
+    the task, Pardo et al. 2018, "Time limits in reinforcement learning") rather than
+    ``truncated``, which bootstraps, so that a time-out costs a learner nothing. Meant for
+    ``observation="relative"``, which observes the remaining time (the task stays Markov)."""
 
     sensor_range_m: float = 50.0
     """Partially observable task: the pedestrian is seen only within this range (m)."""
@@ -193,6 +255,17 @@ class DrivingConfig:
     proportional to the distance gained, so standing still earns nothing."""
     progress_speed_kmh: float = 50.0
     """Speed that earns the full ``r_progress`` per step (km/h)."""
+    creep_speed_kmh: float = 0.0
+    """Progress counts only the distance gained beyond creeping at this speed (km/h):
+    the reward per physics step is ``r_progress * max(0, dx - creep dt) / ((progress_speed
+    - creep) dt)``, zero for a car at or below it. 0 (v0): all distance counts, also
+    negative."""
+    r_crash_per_kmh: float = 0.0
+    """Added to ``r_crash`` per km/h of impact speed (<= 0): a harder hit costs more."""
+    near_miss_once: bool = False
+    """Pay ``r_near`` once per episode, at the first step within the near-miss band, rather
+    than at every step there (v0), which sums to more than a crash for a car standing
+    beside a pedestrian waiting at the kerb."""
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -200,6 +273,13 @@ class DrivingConfig:
             if f.type == "bool":
                 if not isinstance(value, bool):
                     _fail(f.name, "must be True or False", value)
+            elif f.type == "int":
+                if isinstance(value, bool) or not isinstance(value, int | np.integer):
+                    _fail(f.name, "must be an integer", value)
+                object.__setattr__(self, f.name, int(value))
+            elif f.type == "str":
+                if not isinstance(value, str):
+                    _fail(f.name, "must be a string", value)
             elif f.type == "float":
                 if not _is_real(value) or not math.isfinite(value):
                     _fail(f.name, "must be a finite number", value)
@@ -225,6 +305,22 @@ class DrivingConfig:
         ):
             if not getattr(self, name) > 0:
                 _fail(name, "must be > 0", getattr(self, name))
+        if self.action_repeat < 1:
+            _fail("action_repeat", "must be >= 1", self.action_repeat)
+        if self.observation not in OBSERVATIONS:
+            _fail("observation", f"must be one of {OBSERVATIONS}", self.observation)
+        if not 0.0 <= self.brake_knee < 1.0:
+            _fail("brake_knee", "must be in [0, 1)", self.brake_knee)
+        if self.max_accel * self.brake_knee > self.max_brake:
+            _fail("brake_knee", "must keep max_accel * brake_knee <= max_brake", self.brake_knee)
+        if not 0.0 <= self.lane_offset_m < OFFROAD_Y - abs(EGO_LANE_Y):
+            _fail(
+                "lane_offset_m",
+                f"must be in [0, {OFFROAD_Y - abs(EGO_LANE_Y):g})",
+                self.lane_offset_m,
+            )
+        if not 0.0 <= self.creep_speed_kmh < self.progress_speed_kmh:
+            _fail("creep_speed_kmh", "must be in [0, progress_speed_kmh)", self.creep_speed_kmh)
         if self.max_steer >= 0.5 * math.pi:
             _fail("max_steer", "must be below pi/2", self.max_steer)
         if self.near_miss_distance_m <= self.collision_distance_m:
@@ -233,7 +329,7 @@ class DrivingConfig:
                 "must exceed collision_distance_m",
                 self.near_miss_distance_m,
             )
-        for name in ("r_near", "r_crash", "r_offroad"):
+        for name in ("r_near", "r_crash", "r_offroad", "r_crash_per_kmh"):
             if getattr(self, name) > 0:
                 _fail(name, "must be <= 0", getattr(self, name))
         for name in ("ego_noise_std", "pedestrian_noise_std"):
@@ -339,6 +435,56 @@ def check_options(options: dict[str, Any], config: DrivingConfig) -> dict[str, A
     return out
 
 
+def acceleration(u: float, config: DrivingConfig) -> float:
+    """The acceleration (m/s^2) of action ``u`` in [-1, 1] (see ``brake_knee``)."""
+    c = config
+    if c.discrete_acceleration:
+        return -c.max_brake if u < -1.0 / 3.0 else (c.max_accel if u > 1.0 / 3.0 else 0.0)
+    if u >= 0.0:
+        return u * c.max_accel
+    knee = c.brake_knee
+    if u >= -knee:
+        return u * c.max_accel
+    # The linear ramp from (-knee, -max_accel knee) to (-1, -max_brake); knee 0 is v0's.
+    return -c.max_accel * knee - (c.max_brake - c.max_accel * knee) * (-u - knee) / (1.0 - knee)
+
+
+def action_for_acceleration(a: float, config: DrivingConfig) -> float:
+    """The action in [-1, 1] whose :func:`acceleration` is ``a`` (clipped to the range);
+    with ``discrete_acceleration`` the nearest of its three levels."""
+    c = config
+    if c.discrete_acceleration:
+        return -1.0 if a < -0.5 * c.max_brake else (1.0 if a > 0.5 * c.max_accel else 0.0)
+    if a >= 0.0:
+        return min(1.0, a / c.max_accel)
+    knee = c.brake_knee
+    if a >= -c.max_accel * knee:
+        return a / c.max_accel
+    u = knee + (-a - c.max_accel * knee) * (1.0 - knee) / (c.max_brake - c.max_accel * knee)
+    return -min(1.0, u)
+
+
+def raw_observation(obs: np.ndarray, config: DrivingConfig) -> np.ndarray:
+    """The raw 10-entry observation (:data:`OBS_NAMES`) that an ``observation="relative"``
+    vector encodes (the same noise; zeros for a pedestrian not seen), so that a controller
+    written for the raw layout runs on either."""
+    obs = np.asarray(obs, dtype=np.float64)
+    if obs.shape == (len(OBS_NAMES),):
+        return obs.astype(np.float32)
+    if obs.shape != (len(RELATIVE_OBS_NAMES),):
+        raise ValueError(f"observation of shape {obs.shape} is neither raw nor relative")
+    x = GOAL_X - obs[3] * _REL_SCALE[3]
+    y = obs[0] + EGO_LANE_Y
+    out = [x, y, obs[2] * _REL_SCALE[2], obs[1] * _REL_SCALE[1]]
+    if obs[5] > 0.5:
+        vx, vy = obs[8] * _REL_SCALE[8], obs[9] * _REL_SCALE[9]
+        out += [x + obs[6] * _REL_SCALE[6], y + obs[7] * _REL_SCALE[7], math.hypot(vx, vy)]
+        out += [math.atan2(vy, vx) if (vx or vy) else 0.0, float(np.argmax(obs[10:])), 1.0]
+    else:
+        out += [0.0] * 6
+    return np.array(out, dtype=np.float32)
+
+
 class PedestrianCrossingEnv(gym.Env[np.ndarray, np.ndarray]):
     """The occluded pedestrian-crossing task; see the module docstring.
 
@@ -400,7 +546,8 @@ class PedestrianCrossingEnv(gym.Env[np.ndarray, np.ndarray]):
         self.config = config
         self.observability = observability
         self.render_mode = render_mode
-        self.metadata = {**self.metadata, "render_fps": max(1, round(1.0 / config.dt))}
+        fps = max(1, round(1.0 / (config.dt * config.action_repeat)))
+        self.metadata = {**self.metadata, "render_fps": fps}
         self.street = STREET
 
         c = config
@@ -416,16 +563,25 @@ class PedestrianCrossingEnv(gym.Env[np.ndarray, np.ndarray]):
             [x_hi, 10.0, c.v_max + 5.0, 4.0, x_hi, 10.0, v_ped + 5.0, 4.0, ARRIVED, 1.0],
             dtype=np.float32,
         )
+        if c.observation == "relative":
+            low = np.array([-10, -40, -1, -1, 0, 0, -10, -5, -3, -3, 0, 0, 0, 0, 0], np.float32)
+            high = np.array([10, 40, 0.1 * c.v_max + 1, 4, 1, 1, 10, 5, 3, 3, 1, 1, 1, 1, 1])
+            high = high.astype(np.float32)
         self.observation_space = gym.spaces.Box(low, high, dtype=np.float32)
 
         # Plain floats for the step: attribute look-ups on a frozen dataclass add up.
         self._partial = observability == "partial"
+        self._relative = c.observation == "relative"
         self._dt = c.dt
+        self._repeat = c.action_repeat
         self._max_steps = max(1, round(c.time_limit_s / c.dt))
         self._lr_ratio = c.l_r / (c.l_f + c.l_r)
         self._l_r = c.l_r
         self._range2 = c.sensor_range_m**2
-        self._progress_scale = c.r_progress / (c.progress_speed_kmh * _KMH * c.dt)
+        self._creep_step = c.creep_speed_kmh * _KMH * c.dt
+        self._progress_scale = c.r_progress / (
+            (c.progress_speed_kmh - c.creep_speed_kmh) * _KMH * c.dt
+        )
         self._ego_std = c.ego_noise_std
         self._ped_std = c.pedestrian_noise_std
         self._rects = np.ascontiguousarray(self.street.rects)
@@ -472,6 +628,8 @@ class PedestrianCrossingEnv(gym.Env[np.ndarray, np.ndarray]):
         self._next_phase()
 
         self._steps = 0
+        self._near_paid = False
+        self._timed_out = False
         self._collision = False
         self._impact_kmh = 0.0
         self._goal = False
@@ -500,10 +658,32 @@ class PedestrianCrossingEnv(gym.Env[np.ndarray, np.ndarray]):
         c = self.config
         steer = -1.0 if steer < -1.0 else (1.0 if steer > 1.0 else steer)
         acc_cmd = -1.0 if acc_cmd < -1.0 else (1.0 if acc_cmd > 1.0 else acc_cmd)
-        if c.discrete_acceleration:
-            acc_cmd = -1.0 if acc_cmd < -1.0 / 3.0 else (1.0 if acc_cmd > 1.0 / 3.0 else 0.0)
-        acc = acc_cmd * (c.max_accel if acc_cmd > 0.0 else c.max_brake)
+        acc = acceleration(acc_cmd, c)
+        reward = 0.0
+        terminated = False
+        for _ in range(self._repeat):
+            r, terminated = self._advance(steer, acc)
+            reward += r
+            if terminated or self._steps >= self._max_steps:
+                break
+        time_up = not terminated and self._steps >= self._max_steps
+        self._timed_out = time_up
+        truncated = time_up and not c.timeout_terminates
+        terminated = terminated or (time_up and c.timeout_terminates)
+        obs, state = self._observe()
+        return obs, reward, terminated, truncated, self._info(state)
+
+    def _advance(self, steer: float, acc: float) -> tuple[float, bool]:
+        """One physics step of ``dt`` with steering action ``steer`` and acceleration
+        ``acc`` (m/s^2): (reward, terminated)."""
+        c = self.config
         dt = self._dt
+        if c.lane_keeping:
+            err = self._y - EGO_LANE_Y - steer * c.lane_offset_m
+            delta = -_LK_GAIN_Y * err - _LK_GAIN_PSI * self._psi
+            delta = -c.max_steer if delta < -c.max_steer else min(delta, c.max_steer)
+        else:
+            delta = steer * c.max_steer
 
         # Speed: piecewise linear in time, clipped to [0, v_max] at the exact instant.
         x0, y0, v0 = self._x, self._y, self._v
@@ -520,11 +700,11 @@ class PedestrianCrossingEnv(gym.Env[np.ndarray, np.ndarray]):
 
         # Path: Kong et al. 2015 eq. (1), an exact arc for constant steering.
         psi = self._psi
-        if steer == 0.0:
+        if delta == 0.0:
             x1 = x0 + s * math.cos(psi)
             y1 = y0 + s * math.sin(psi)
         else:
-            beta = math.atan(self._lr_ratio * math.tan(steer * c.max_steer))
+            beta = math.atan(self._lr_ratio * math.tan(delta))
             k = math.sin(beta) / self._l_r  # curvature: dpsi/ds
             h = 0.5 * k * s
             sinc = 1.0 - h * h / 6.0 if abs(h) < 1e-4 else math.sin(h) / h
@@ -547,11 +727,15 @@ class PedestrianCrossingEnv(gym.Env[np.ndarray, np.ndarray]):
         if d_step < self._min_d:
             self._min_d = d_step
 
-        reward = self._progress_scale * (x1 - x0)
+        gain = x1 - x0
+        if self._creep_step > 0.0:
+            gain = max(0.0, gain - self._creep_step)
+        reward = self._progress_scale * gain
         terminated = False
         r_c = c.collision_distance_m
-        if r_c <= d_step < c.near_miss_distance_m:
+        if r_c <= d_step < c.near_miss_distance_m and not (c.near_miss_once and self._near_paid):
             reward += c.r_near
+            self._near_paid = True
         if d_step < r_c:
             # Impact speed: the ego speed at the instant of contact within the step.
             tau = first_contact(rx0, ry0, rx1, ry1, r_c)
@@ -560,7 +744,7 @@ class PedestrianCrossingEnv(gym.Env[np.ndarray, np.ndarray]):
             v_hit = min(c.v_max, max(0.0, v0 + acc * tau * dt))
             self._collision = True
             self._impact_kmh = 3.6 * v_hit
-            reward += c.r_crash
+            reward += c.r_crash + c.r_crash_per_kmh * self._impact_kmh
             terminated = True
         elif x1 >= self.street.goal_x:
             self._goal = True
@@ -570,11 +754,9 @@ class PedestrianCrossingEnv(gym.Env[np.ndarray, np.ndarray]):
             self._offroad = True
             reward += c.r_offroad
             terminated = True
-        truncated = not terminated and self._steps >= self._max_steps
         if self.render_mode:
             self._trail.append((x1, y1))
-        obs, state = self._observe()
-        return obs, reward, terminated, truncated, self._info(state)
+        return reward, terminated
 
     # ------------------------------------------------------------ pedestrian
     def _py(self) -> float:
@@ -638,6 +820,8 @@ class PedestrianCrossingEnv(gym.Env[np.ndarray, np.ndarray]):
         state = np.array([*ego, *ped, mode], dtype=np.float32)
         self._visible = self._sees_pedestrian()
         if not self._partial:
+            if self._relative:
+                return self._relative_obs(ego, ped, mode, True), state
             obs = np.empty(10, dtype=np.float32)
             obs[:9] = state
             obs[9] = 1.0
@@ -647,12 +831,34 @@ class PedestrianCrossingEnv(gym.Env[np.ndarray, np.ndarray]):
         z = self.np_random.standard_normal(8).tolist()
         e, p = self._ego_std, self._ped_std
         values = [ego[i] + e[i] * z[i] for i in range(4)]
+        if self._relative:
+            noisy_ped = [ped[i] + p[i] * z[4 + i] for i in range(4)]
+            return self._relative_obs(values, noisy_ped, _SENSED_MODE[mode], self._visible), state
         if self._visible:
             values += [ped[i] + p[i] * z[4 + i] for i in range(4)]
             values += [_SENSED_MODE[mode], 1.0]
         else:
             values += [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
         return np.array(values, dtype=np.float32), state
+
+    def _relative_obs(self, ego: list, ped: list, mode: int, seen: bool) -> np.ndarray:
+        """The ``observation="relative"`` vector (:data:`RELATIVE_OBS_NAMES`)."""
+        obs = np.zeros(len(RELATIVE_OBS_NAMES), dtype=np.float32)
+        x, y, v, psi = ego
+        obs[0] = y - EGO_LANE_Y
+        obs[1] = psi / _REL_SCALE[1]
+        obs[2] = v / _REL_SCALE[2]
+        obs[3] = (self.street.goal_x - x) / _REL_SCALE[3]
+        obs[4] = 1.0 - self._steps / self._max_steps
+        if seen:
+            px, py, pv, pth = ped
+            obs[5] = 1.0
+            obs[6] = (px - x) / _REL_SCALE[6]
+            obs[7] = (py - y) / _REL_SCALE[7]
+            obs[8] = pv * math.cos(pth) / _REL_SCALE[8]
+            obs[9] = pv * math.sin(pth) / _REL_SCALE[9]
+            obs[10 + mode] = 1.0
+        return obs
 
     def _info(self, state: np.ndarray) -> dict[str, Any]:
         return {
@@ -665,6 +871,7 @@ class PedestrianCrossingEnv(gym.Env[np.ndarray, np.ndarray]):
             "near_miss": self._min_d < self.config.near_miss_distance_m,
             "reached_goal": self._goal,
             "offroad": self._offroad,
+            "timed_out": self._timed_out,
             "time": self._steps * self._dt,
         }
 
