@@ -42,9 +42,12 @@ def run(env, actions, **reset):
 
 
 def test_both_ids_registered_and_pass_the_gymnasium_checker():
-    assert DRIVING_IDS == ("guidedrl/PedestrianCrossing-v0", "guidedrl/PedestrianCrossing-PO-v0")
+    assert DRIVING_IDS[:2] == (
+        "guidedrl/PedestrianCrossing-v0",
+        "guidedrl/PedestrianCrossing-PO-v0",
+    )
     register_driving_tasks()  # idempotent
-    for env_id, observability in zip(DRIVING_IDS, ("full", "partial"), strict=True):
+    for env_id, observability in zip(DRIVING_IDS[:2], ("full", "partial"), strict=True):
         env = gym.make(env_id)
         assert env.unwrapped.observability == observability
         check_env(env.unwrapped, skip_render_check=True)

@@ -255,6 +255,10 @@ class DrivingConfig:
     proportional to the distance gained, so standing still earns nothing."""
     progress_speed_kmh: float = 50.0
     """Speed that earns the full ``r_progress`` per step (km/h)."""
+    progress_capped: bool = False
+    """No progress reward for speed beyond ``progress_speed_kmh`` (a speed limit): the
+    distance counted per physics step is at most ``progress_speed * dt``. False (v0): the
+    reward keeps growing with speed up to ``v_max``."""
     creep_speed_kmh: float = 0.0
     """Progress counts only the distance gained beyond creeping at this speed (km/h):
     the reward per physics step is ``r_progress * max(0, dx - creep dt) / ((progress_speed
@@ -371,6 +375,28 @@ _OPTION_LIMITS = {
 }
 
 
+V1_CONFIG = DrivingConfig(
+    action_repeat=2,
+    time_limit_s=30.0,
+    brake_knee=0.8,
+    lane_keeping=True,
+    observation="relative",
+    timeout_terminates=True,
+    r_target=20.0,
+    r_near=-5.0,
+    near_miss_once=True,
+    r_crash=-50.0,
+    r_crash_per_kmh=-2.0,
+    r_progress=0.3,
+    progress_speed_kmh=30.0,
+    progress_capped=True,
+    creep_speed_kmh=10.0,
+)
+"""The learnable task of ``guidedrl/PedestrianCrossing-v1`` and ``-PO-v1``: every value that
+differs from :class:`DrivingConfig`'s (v0's) default, each chosen by
+``benchmarks/driving_objective.py`` (see the README's Pedestrian crossing section)."""
+
+
 def draw_scenario(rng: np.random.Generator, config: DrivingConfig) -> dict[str, Any]:
     """One training scenario: a value for every key of :data:`OPTION_KEYS`.
 
@@ -464,7 +490,7 @@ def action_for_acceleration(a: float, config: DrivingConfig) -> float:
     return -min(1.0, u)
 
 
-def raw_observation(obs: np.ndarray, config: DrivingConfig) -> np.ndarray:
+def raw_observation(obs: np.ndarray) -> np.ndarray:
     """The raw 10-entry observation (:data:`OBS_NAMES`) that an ``observation="relative"``
     vector encodes (the same noise; zeros for a pedestrian not seen), so that a controller
     written for the raw layout runs on either."""
@@ -579,6 +605,8 @@ class PedestrianCrossingEnv(gym.Env[np.ndarray, np.ndarray]):
         self._l_r = c.l_r
         self._range2 = c.sensor_range_m**2
         self._creep_step = c.creep_speed_kmh * _KMH * c.dt
+        cap = (c.progress_speed_kmh - c.creep_speed_kmh) * _KMH * c.dt
+        self._gain_cap = cap if c.progress_capped else math.inf
         self._progress_scale = c.r_progress / (
             (c.progress_speed_kmh - c.creep_speed_kmh) * _KMH * c.dt
         )
@@ -730,6 +758,8 @@ class PedestrianCrossingEnv(gym.Env[np.ndarray, np.ndarray]):
         gain = x1 - x0
         if self._creep_step > 0.0:
             gain = max(0.0, gain - self._creep_step)
+        if gain > self._gain_cap:
+            gain = self._gain_cap
         reward = self._progress_scale * gain
         terminated = False
         r_c = c.collision_distance_m

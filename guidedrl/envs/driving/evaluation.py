@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from guidedrl.envs.driving.env import (
+    DISCOUNT,
     OBSERVABILITIES,
     DrivingConfig,
     PedestrianCrossingEnv,
@@ -77,6 +78,8 @@ class EpisodeOutcome:
     min_distance_m: float
     episode_return: float
     steps: int
+    discounted_return: float = math.nan
+    """``sum_t gamma^t r_t`` over the episode's decisions (gamma = :data:`DISCOUNT`)."""
 
 
 def fixed_scenarios(
@@ -105,15 +108,25 @@ def evaluate_driving(
     *,
     config: DrivingConfig | None = None,
     seed: int = 0,
+    env_id: str | None = None,
+    gamma: float = DISCOUNT,
 ) -> tuple[list[EpisodeOutcome], dict[str, Any]]:
     """Run ``policy`` once on every scenario; return the episodes and their summary.
 
-    ``policy`` maps an observation (float32, shape (10,)) to an action; if it has a
-    ``reset()`` method (a policy with a history), it is called before each episode.
-    The environment is
-    the class itself (no Gymnasium wrappers or checker, for speed); scenario ``i`` is
-    reset with a seed fixed by ``(seed, i)``, which drives the sensor noise.
+    ``policy`` maps an observation to an action; if it has a ``reset()`` method (a policy
+    with a history), it is called before each episode. The task is ``config`` (default
+    v0's) in ``observability``, or, given ``env_id`` (e.g. ``guidedrl/PedestrianCrossing-
+    PO-v1``, the id a policy was trained on), that id's config and observability, with
+    its decision interval and observation encoding. The environment is the class itself
+    (no Gymnasium wrappers or checker, for speed); scenario ``i`` is reset with a seed
+    fixed by ``(seed, i)``, which drives the sensor noise.
     """
+    if env_id is not None:
+        from guidedrl.envs.driving.register import task_spec
+
+        if config is not None:
+            raise ValueError("evaluate_driving: pass config or env_id, not both")
+        config, observability = task_spec(env_id)
     if observability not in OBSERVABILITIES:
         raise ValueError(f"observability must be one of {OBSERVABILITIES}, got {observability!r}")
     if len(scenarios) == 0:
@@ -130,11 +143,13 @@ def evaluate_driving(
         obs, info = env.reset(seed=_episode_seed(seed, i), options=dict(scenario))
         if reset_policy is not None:
             reset_policy()
-        total, steps = 0.0, 0
+        total, discounted, weight, steps = 0.0, 0.0, 1.0, 0
         terminated = truncated = False
         while not (terminated or truncated):
             obs, reward, terminated, truncated, info = env.step(policy(obs))
             total += reward
+            discounted += weight * reward
+            weight *= gamma
             steps += 1
         crash = bool(info["collision"])
         episodes.append(
@@ -144,11 +159,12 @@ def evaluate_driving(
                 near_pass=bool(info["near_miss"]) and not crash,
                 success=bool(info["reached_goal"]),
                 offroad=bool(info["offroad"]),
-                timeout=bool(truncated),
+                timeout=bool(info["timed_out"]),
                 time_s=float(info["time"]),
                 min_distance_m=float(info["min_distance"]),
                 episode_return=float(total),
                 steps=steps,
+                discounted_return=float(discounted),
             )
         )
     return episodes, summarise(episodes, observability)
@@ -177,6 +193,8 @@ def summarise(episodes: Sequence[EpisodeOutcome], observability: str = "") -> di
         "offroad_pct": pct("offroad"),
         "timeout_pct": pct("timeout"),
         "mean_return": mean([e.episode_return for e in episodes]),
+        "mean_discounted_return": mean([e.discounted_return for e in episodes]),
+        "mean_decisions": mean([float(e.steps) for e in episodes]),
     }
 
 

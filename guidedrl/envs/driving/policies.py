@@ -1,9 +1,12 @@
 """Non-learning reference controllers for the pedestrian-crossing task.
 
-A policy here is what the evaluation calls: observation (float32, 10 entries, the layout
-of :data:`~guidedrl.envs.driving.env.OBS_NAMES`) to action ``[steering, acceleration]``
-in ``[-1, 1]``. They read the observation only, never ``info["state"]``, so the same
-controller runs unchanged in the fully and the partially observable task.
+A policy here is what the evaluation calls: observation to action ``[steering,
+acceleration]`` in ``[-1, 1]``. The observation is either layout, the raw 10 entries of
+:data:`~guidedrl.envs.driving.env.OBS_NAMES` (v0) or the 15 ego-relative ones of
+:data:`~guidedrl.envs.driving.env.RELATIVE_OBS_NAMES` (v1), decoded by
+:func:`~guidedrl.envs.driving.env.raw_observation`. They read the observation only, never
+``info["state"]``, so the same controller runs unchanged in the fully and the partially
+observable task. Steering 0 drives straight (v0) or holds the lane (v1's lane keeping).
 
 >>> import numpy as np
 >>> obs = np.array([0, -1.75, 10, 0, 30, -1.75, 0, 0, 1, 1], np.float32)
@@ -19,6 +22,9 @@ import math
 from collections.abc import Callable
 
 import numpy as np
+
+from guidedrl.envs.driving.env import DrivingConfig, action_for_acceleration, raw_observation
+from guidedrl.envs.driving.geometry import SPAWN_X
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
@@ -74,6 +80,8 @@ def ttc_brake(
     resume = np.array([0.0, resume_accel], dtype=np.float32)
 
     def policy(obs: np.ndarray) -> np.ndarray:
+        if len(obs) != 10:
+            obs = raw_observation(obs)
         ex, ey, ev, epsi, px, py, pv, pth, _b, seen = obs.tolist()
         if seen > 0.5:
             ttc = time_to_collision(
@@ -88,4 +96,78 @@ def ttc_brake(
         return (resume if ev < cruise else hold).copy()
 
     policy.__name__ = f"ttc_brake({threshold_s:g}s)"
+    return policy
+
+
+def _speed_action(v: float, target: float, config: DrivingConfig, gain: float = 2.0) -> float:
+    """Acceleration action of a proportional speed controller (``gain`` 1/s)."""
+    a = max(-config.max_brake, min(config.max_accel, gain * (target - v)))
+    return action_for_acceleration(a, config)
+
+
+def hold_speed(speed_kmh: float, config: DrivingConfig | None = None) -> Policy:
+    """Drive straight and hold ``speed_kmh`` (a proportional speed controller): 0 is
+    standing still, 5 or 10 km/h is creeping. Ignores the pedestrian."""
+    if not (math.isfinite(speed_kmh) and speed_kmh >= 0):
+        raise ValueError(f"hold_speed: speed_kmh must be >= 0, got {speed_kmh!r}")
+    config = config or DrivingConfig()
+    target = speed_kmh / 3.6
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        v = float(raw_observation(obs)[2])
+        if target == 0.0:
+            return np.array([0.0, -1.0], dtype=np.float32)
+        return np.array([0.0, _speed_action(v, target, config)], dtype=np.float32)
+
+    policy.__name__ = f"hold_speed({speed_kmh:g} km/h)"
+    return policy
+
+
+def full_throttle(obs: np.ndarray) -> np.ndarray:
+    """Drive straight at full acceleration, never brake."""
+    return np.array([0.0, 1.0], dtype=np.float32)
+
+
+def brake_when_seen(cruise_kmh: float = 30.0) -> Policy:
+    """Brake at the limit whenever a pedestrian on the carriageway (``|y| < 3.5``) is seen
+    ahead of the car; otherwise drive on as :func:`ttc_brake` does."""
+    cruise = cruise_kmh / 3.6
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        ex, _ey, ev, _psi, px, py, _pv, _pth, _b, seen = raw_observation(obs).tolist()
+        if seen > 0.5 and px > ex and abs(py) < 3.5:
+            return np.array([0.0, -1.0], dtype=np.float32)
+        return np.array([0.0, 0.5 if ev < cruise else 0.0], dtype=np.float32)
+
+    policy.__name__ = "brake_when_seen"
+    return policy
+
+
+def cautious_ttc(
+    zone_kmh: float = 25.0,
+    threshold_s: float = 2.0,
+    cruise_kmh: float = 40.0,
+    lookahead_m: float = 25.0,
+    config: DrivingConfig | None = None,
+) -> Policy:
+    """:func:`ttc_brake` that also slows to ``zone_kmh`` while a spawn gap (a place where a
+    hidden pedestrian may step out) lies within ``lookahead_m`` ahead, and cruises at
+    ``cruise_kmh`` elsewhere: it acts on where it cannot see, not only on what it sees.
+    The gaps are the fixed map's, which a learner can learn from its own position."""
+    config = config or DrivingConfig()
+    ttc = ttc_brake(threshold_s=threshold_s)
+    gaps = np.array(sorted(SPAWN_X["near"] + SPAWN_X["far"]))
+    zone, cruise = zone_kmh / 3.6, cruise_kmh / 3.6
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        raw = raw_observation(obs)
+        braking = ttc(raw)
+        if braking[1] < 0.0:
+            return braking
+        ahead = gaps - float(raw[0])
+        near_gap = bool(np.any((ahead > -2.0) & (ahead < lookahead_m)))
+        target = zone if near_gap else cruise
+        return np.array([0.0, _speed_action(float(raw[2]), target, config)], dtype=np.float32)
+
+    policy.__name__ = f"cautious_ttc({zone_kmh:g} km/h)"
     return policy

@@ -1,8 +1,13 @@
 """Gymnasium ids of the pedestrian-crossing task.
 
-``register_driving_tasks()`` registers both ids (idempotent). Keyword arguments of
-``gymnasium.make`` go to :class:`~guidedrl.envs.driving.env.PedestrianCrossingEnv`:
-``config=DrivingConfig(...)``, single config fields, ``render_mode="rgb_array"``.
+``register_driving_tasks()`` registers the four ids (idempotent): ``-v0`` and ``-PO-v0``,
+the task as first built (:class:`~guidedrl.envs.driving.env.DrivingConfig`'s defaults,
+the raw 10-entry observation), and ``-v1`` and ``-PO-v1``, the learnable redesign
+(:data:`~guidedrl.envs.driving.env.V1_CONFIG`: 0.3 s decisions, lane keeping, the
+ego-relative observation, a reshaped reward). Keyword arguments of ``gymnasium.make`` go
+to :class:`~guidedrl.envs.driving.env.PedestrianCrossingEnv`: single config fields
+(applied on top of the id's config), ``config=DrivingConfig(...)`` (replaces it whole),
+``render_mode="rgb_array"``.
 
 >>> import gymnasium as gym
 >>> register_driving_tasks()
@@ -15,10 +20,29 @@ from __future__ import annotations
 
 import gymnasium as gym
 
+from guidedrl.envs.driving.env import V1_CONFIG, DrivingConfig
+
 FULL_ID = "guidedrl/PedestrianCrossing-v0"
 PARTIAL_ID = "guidedrl/PedestrianCrossing-PO-v0"
-DRIVING_IDS = (FULL_ID, PARTIAL_ID)
-_OBSERVABILITY = {FULL_ID: "full", PARTIAL_ID: "partial"}
+FULL_ID_V1 = "guidedrl/PedestrianCrossing-v1"
+PARTIAL_ID_V1 = "guidedrl/PedestrianCrossing-PO-v1"
+DRIVING_IDS_V0 = (FULL_ID, PARTIAL_ID)
+DRIVING_IDS_V1 = (FULL_ID_V1, PARTIAL_ID_V1)
+DRIVING_IDS = DRIVING_IDS_V0 + DRIVING_IDS_V1
+"""Every id of the task, v0 then v1, fully observable first in each."""
+_TASKS = {
+    FULL_ID: (DrivingConfig(), "full"),
+    PARTIAL_ID: (DrivingConfig(), "partial"),
+    FULL_ID_V1: (V1_CONFIG, "full"),
+    PARTIAL_ID_V1: (V1_CONFIG, "partial"),
+}
+
+
+def task_spec(env_id: str) -> tuple[DrivingConfig, str]:
+    """``(config, observability)`` of a driving id; ValueError naming the known ids."""
+    if env_id not in _TASKS:
+        raise ValueError(f"{env_id!r} is not a driving id; known: {list(DRIVING_IDS)}")
+    return _TASKS[env_id]
 
 
 def register_driving_tasks() -> None:
@@ -26,10 +50,14 @@ def register_driving_tasks() -> None:
     for env_id in DRIVING_IDS:
         if env_id in gym.registry:
             continue
+        config, observability = _TASKS[env_id]
+        kwargs = {"observability": observability}
+        if env_id in DRIVING_IDS_V1:
+            kwargs["config"] = config
         gym.register(
             id=env_id,
             entry_point="guidedrl.envs.driving.env:PedestrianCrossingEnv",
-            kwargs={"observability": _OBSERVABILITY[env_id]},
+            kwargs=kwargs,
             # The task truncates itself at config.time_limit_s, so that the class used
             # directly (benchmarks, evaluation) has the same episodes as gym.make's.
             max_episode_steps=None,
