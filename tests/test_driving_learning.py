@@ -1,0 +1,42 @@
+"""SAC learns to drive through the v1 task within a small budget (slow: about a minute).
+
+On v0 SAC and guided SAC creep and time out (issue 11: 96.7-99.2 % time-outs after
+100,000 steps). On v1 a pilot run of 5,000 steps (1,000 of them random) already reached
+the goal in 88 % of 300 fixed scenarios with no time-outs; this test asks for less.
+"""
+
+import pytest
+
+from guidedrl.driving_cli import HistoryActor
+from guidedrl.envs.driving import DISCOUNT, evaluate_driving, fixed_scenarios
+from guidedrl.policy import Policy
+
+
+@pytest.mark.slow
+def test_sac_learns_to_move_and_arrive_on_v1(tmp_path):
+    from guidedrl.config import SACConfig, TrainConfig
+    from guidedrl.train import train
+
+    env_id = "guidedrl/PedestrianCrossing-PO-v1"
+    run = train(
+        TrainConfig(
+            algo="sac",
+            env=env_id,
+            gamma=DISCOUNT,  # TrainConfig presets 0.98 for the v0 ids only
+            steps=6000,
+            episodes=100_000,
+            start_steps=1000,
+            seed=0,
+            eval_every=6000,
+            eval_episodes=2,
+            out=str(tmp_path / "run"),
+            progress=False,
+            tensorboard=False,
+            checkpoint_every=0,
+            sac=SACConfig(tune_alpha=True),
+        )
+    )
+    policy = HistoryActor(Policy.load(run / "policy.safetensors"))
+    _, summary = evaluate_driving(policy, fixed_scenarios(100), env_id=env_id)
+    assert summary["success_pct"] >= 50.0, summary
+    assert summary["timeout_pct"] <= 10.0 and summary["offroad_pct"] <= 5.0, summary
