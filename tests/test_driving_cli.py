@@ -21,10 +21,13 @@ def test_eval_driving_builtin_writes_csv_and_markdown(tmp_path, capsys):
     assert "ttc-brake" in capsys.readouterr().out
 
 
-def test_trained_run_evaluates_and_records_a_gif(tmp_path, small):
+@pytest.mark.parametrize(
+    "env", ["guidedrl/PedestrianCrossing-PO-v0", "guidedrl/PedestrianCrossing-PO-v1"]
+)
+def test_trained_run_evaluates_and_records_a_gif(tmp_path, small, env, capsys):
+    """A run is replayed on the id it was trained on (v1: 0.2 s decisions, 15 inputs)."""
     from guidedrl.training import train
 
-    env = "guidedrl/PedestrianCrossing-PO-v0"
     run = train(small(algo="guided-sac", env=env, steps=400, eval_every=400, checkpoint_every=0))
     assert (
         main(
@@ -40,6 +43,10 @@ def test_trained_run_evaluates_and_records_a_gif(tmp_path, small):
         )
         == 0
     )
+    assert f"on {env};" in capsys.readouterr().out
+    other = env.replace("-v0", "-vX").replace("-v1", "-v0").replace("-vX", "-v1")
+    assert main(["eval-driving", "--policy", str(run), "--env", other]) == 2
+    assert "another version" in capsys.readouterr().err
     gif = tmp_path / "ep.gif"
     assert main(["drive-video", "--policy", str(run), "--out", str(gif), "--scenario", "5"]) == 0
     assert gif.read_bytes()[:6] in (b"GIF87a", b"GIF89a")

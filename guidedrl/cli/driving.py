@@ -1,9 +1,10 @@
 """``guidedrl eval-driving`` and ``guidedrl drive-video``: the driving task's test phase.
 
 ``POLICY`` is a run directory (its deployed control actor, acting on observations and
-its own history only) or a built-in reference controller: ``constant-speed`` (never
-brakes) or ``ttc-brake`` (brakes at the limit when the visible pedestrian's
-time-to-collision falls under 2 s).
+its own history or recurrent state only, on the id it was trained on: that id fixes the
+decision interval and observation encoding) or a built-in reference controller:
+``constant-speed`` (never brakes) or ``ttc-brake`` (brakes at the limit when the visible
+pedestrian's time-to-collision falls under 2 s), which read either observation layout.
 """
 
 from __future__ import annotations
@@ -18,14 +19,15 @@ from guidedrl.inputs import Source
 BUILTIN = ("constant-speed", "ttc-brake")
 
 
-def load_driving_policy(spec: str) -> tuple[str, Any]:
-    """``(name, callable)`` for a built-in name or a run directory."""
-    from guidedrl.envs.driving import constant_speed, ttc_brake
+def load_driving_policy(spec: str) -> tuple[str, Any, str | None]:
+    """``(name, callable, env id)`` for a built-in name (id None: any) or a run directory
+    (the id it was trained on, whose decision interval and observation it needs)."""
+    from guidedrl.envs.driving import DRIVING_IDS, constant_speed, ttc_brake
 
     if spec == "constant-speed":
-        return spec, constant_speed
+        return spec, constant_speed, None
     if spec == "ttc-brake":
-        return spec, ttc_brake()
+        return spec, ttc_brake(), None
     run = Path(spec)
     if not run.is_dir():
         raise GuidedRLError(
@@ -40,11 +42,31 @@ def load_driving_policy(spec: str) -> tuple[str, Any]:
             "observations only"
         )
     env = policy.meta.get("env", "")
-    if "PedestrianCrossing" not in env:
+    if env not in DRIVING_IDS:
         raise GuidedRLError(f"{run} was trained on {env!r}, not the pedestrian-crossing task")
-    if policy.input.obs_dim != 10:
-        raise GuidedRLError(f"{run}: policy observes {policy.input.obs_dim} values, the task 10")
-    return f"{policy.meta.get('algo', 'policy')} ({run.name})", policy.actor()
+    return f"{policy.meta.get('algo', 'policy')} ({run.name})", policy.actor(), env
+
+
+def driving_id(trained_on: str | None, observability: str | None, env: str | None) -> str:
+    """The id to evaluate on: ``--env``, else the trained id in ``--observability``'s
+    variant, else (a built-in controller) the v0 id of ``--observability``."""
+    from guidedrl.envs.driving import DRIVING_IDS
+    from guidedrl.envs.driving.register import variant
+
+    if env is not None:
+        if env not in DRIVING_IDS:
+            raise GuidedRLError(f"--env {env!r} is not a driving id ({', '.join(DRIVING_IDS)})")
+        if trained_on is not None and variant(env)[1] != variant(trained_on)[1]:
+            raise GuidedRLError(
+                f"--env {env} is another version than the policy's {trained_on} "
+                "(its decision interval and observation differ)"
+            )
+        return env
+    base = trained_on or DRIVING_IDS[1]
+    if observability is None:
+        return base
+    version = variant(base)[1]
+    return next(i for i in DRIVING_IDS if variant(i) == (observability, version))
 
 
 def _positive(name: str, value: int) -> None:
@@ -61,19 +83,25 @@ def cmd_eval_driving(ns: argparse.Namespace, argv: list[str]) -> int:
         write_summary_markdown,
     )
     from guidedrl.envs.driving.evaluation import write_episodes_csv
+    from guidedrl.envs.driving.register import variant
 
     _positive("--scenarios", ns.scenarios)
-    name, policy = load_driving_policy(ns.policy)
+    name, policy, trained_on = load_driving_policy(ns.policy)
+    env_id = driving_id(trained_on, ns.observability, ns.env)
+    observability = variant(env_id)[0]
     scenarios = fixed_scenarios(ns.scenarios, ns.seed)
-    episodes, summary = evaluate_driving(policy, scenarios, ns.observability, seed=ns.seed)
+    episodes, summary = evaluate_driving(policy, scenarios, env_id=env_id, seed=ns.seed)
     out = Path(ns.out) if ns.out else Path("driving-eval") / Path(ns.policy).name
     out.mkdir(parents=True, exist_ok=True)
-    table = {f"{name}, {ns.observability}": summary}
+    table = {f"{name}, {observability}": summary}
     write_summary_csv(table, out / "summary.csv")
     write_summary_markdown(table, out / "summary.md")
     write_episodes_csv(episodes, out / "episodes.csv")
     print(summary_markdown(table))
-    print(f"{ns.scenarios} scenarios (seed {ns.seed}); written to {out}/summary.csv, summary.md")
+    print(
+        f"{ns.scenarios} scenarios (seed {ns.seed}) on {env_id}; "
+        f"written to {out}/summary.csv, summary.md"
+    )
     return 0
 
 
@@ -86,17 +114,14 @@ def cmd_drive_video(ns: argparse.Namespace, argv: list[str]) -> int:
         raise GuidedRLError(f"--scenario must be in [0, 1000), got {ns.scenario}")
     if not ns.out.endswith(".gif"):
         raise GuidedRLError(f"--out must name a .gif file, got {ns.out!r}")
-    _, policy = load_driving_policy(ns.policy)
-    env_id = {
-        "full": "guidedrl/PedestrianCrossing-v0",
-        "partial": "guidedrl/PedestrianCrossing-PO-v0",
-    }[ns.observability]
+    _, policy, trained_on = load_driving_policy(ns.policy)
+    env_id = driving_id(trained_on, ns.observability, ns.env)
     env = gym.make(env_id, render_mode="rgb_array", disable_env_checker=True)
     options = fixed_scenarios(1000, ns.seed)[ns.scenario]
     n = record_gif(
         env, ns.out, policy=policy, seed=ns.seed * 1000 + ns.scenario, options=dict(options)
     )
-    print(f"{n} frames written to {ns.out}")
+    print(f"{n} frames written to {ns.out} ({env_id})")
     return 0
 
 
@@ -112,8 +137,15 @@ def add_parsers(sub) -> None:
     p.add_argument(
         "--observability",
         choices=("full", "partial"),
-        default="partial",
-        help="fully or partially observable task (default: partial)",
+        default=None,
+        help="fully or partially observable variant (default: the run's own, or partial "
+        "for a built-in controller)",
+    )
+    p.add_argument(
+        "--env",
+        default=None,
+        help="driving id to evaluate on (default: the run's own id; built-in controllers: "
+        "guidedrl/PedestrianCrossing-PO-v0, or its -v0 variant with --observability full)",
     )
     p.add_argument(
         "--out", default=None, help="directory for summary.csv/.md (default: driving-eval/<policy>)"
@@ -129,5 +161,11 @@ def add_parsers(sub) -> None:
     p.add_argument("--out", required=True, help="output .gif file")
     p.add_argument("--scenario", type=int, default=0, help="index of the fixed scenario")
     p.add_argument("--seed", type=int, default=0, help="scenario seed (default: 0)")
-    p.add_argument("--observability", choices=("full", "partial"), default="partial")
+    p.add_argument(
+        "--observability",
+        choices=("full", "partial"),
+        default=None,
+        help="fully or partially observable variant (default: as for eval-driving)",
+    )
+    p.add_argument("--env", default=None, help="driving id (default: as for eval-driving)")
     p.set_defaults(func=cmd_drive_video)

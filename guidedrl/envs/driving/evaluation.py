@@ -114,7 +114,8 @@ def evaluate_driving(
     """Run ``policy`` once on every scenario; return the episodes and their summary.
 
     ``policy`` maps an observation to an action; if it has a ``reset()`` method (a policy
-    with a history), it is called before each episode. The task is ``config`` (default
+    with a history), it is called before each episode, and ``observe_reward(r)`` (a
+    recurrent policy) after each step. The task is ``config`` (default
     v0's) in ``observability``, or, given ``env_id`` (e.g. ``guidedrl/PedestrianCrossing-
     PO-v1``, the id a policy was trained on), that id's config and observability, with
     its decision interval and observation encoding. The environment is the class itself
@@ -139,6 +140,7 @@ def evaluate_driving(
             raise ValueError(f"scenario {i}: {e}") from e
     episodes = []
     reset_policy = getattr(policy, "reset", None)  # policies with memory (histories)
+    observe_reward = getattr(policy, "observe_reward", None)  # recurrent: r_{t-1} is an input
     for i, scenario in enumerate(scenarios):
         obs, info = env.reset(seed=_episode_seed(seed, i), options=dict(scenario))
         if reset_policy is not None:
@@ -147,6 +149,8 @@ def evaluate_driving(
         terminated = truncated = False
         while not (terminated or truncated):
             obs, reward, terminated, truncated, info = env.step(policy(obs))
+            if observe_reward is not None:
+                observe_reward(reward)
             total += reward
             discounted += weight * reward
             weight *= gamma

@@ -3,7 +3,7 @@
 ``register_driving_tasks()`` registers the four ids (idempotent): ``-v0`` and ``-PO-v0``,
 the task as first built (:class:`~guidedrl.envs.driving.env.DrivingConfig`'s defaults,
 the raw 10-entry observation), and ``-v1`` and ``-PO-v1``, the learnable redesign
-(:data:`~guidedrl.envs.driving.env.V1_CONFIG`: 0.3 s decisions, lane keeping, the
+(:data:`~guidedrl.envs.driving.env.V1_CONFIG`: 0.2 s decisions, lane keeping, the
 ego-relative observation, a reshaped reward). Keyword arguments of ``gymnasium.make`` go
 to :class:`~guidedrl.envs.driving.env.PedestrianCrossingEnv`: single config fields
 (applied on top of the id's config), ``config=DrivingConfig(...)`` (replaces it whole),
@@ -36,6 +36,16 @@ _TASKS = {
     FULL_ID_V1: (V1_CONFIG, "full"),
     PARTIAL_ID_V1: (V1_CONFIG, "partial"),
 }
+
+
+def variant(env_id: str) -> tuple[str, str]:
+    """``(observability, version)`` of a driving id: ``("partial", "v1")`` for
+    ``guidedrl/PedestrianCrossing-PO-v1``."""
+    from guidedrl.envs.ids import parse_id
+
+    task_spec(env_id)  # a driving id, or ValueError
+    _, observability, version = parse_id(env_id)
+    return observability, version
 
 
 def task_spec(env_id: str) -> tuple[DrivingConfig, str]:
