@@ -8,6 +8,7 @@ Importing :mod:`guidedrl` registers every id in :data:`POMDP_IDS` and
 import gymnasium as gym
 
 from guidedrl.envs.driving.register import DRIVING_IDS, register_driving_tasks
+from guidedrl.envs.memory import MEMORY_ID, CueMemoryEnv, register_memory_task
 from guidedrl.envs.pomdp import LAYOUTS, POMDP_IDS, make_pomdp, mask_dims, register_pomdp_tasks
 from guidedrl.envs.wrappers import (
     HistoryObservation,
@@ -19,6 +20,7 @@ from guidedrl.envs.wrappers import (
 
 register_pomdp_tasks()
 register_driving_tasks()
+register_memory_task()
 
 
 def make(env_id: str, **kwargs) -> gym.Env:
@@ -27,6 +29,8 @@ def make(env_id: str, **kwargs) -> gym.Env:
 
 
 __all__ = [
+    "MEMORY_ID",
+    "CueMemoryEnv",
     "DRIVING_IDS",
     "LAYOUTS",
     "POMDP_IDS",
