@@ -214,8 +214,10 @@ class RecurrentConfig:
     """Recurrent encoders (Ni et al. 2022): o_t, a_{t-1}, r_{t-1} embedded, one GRU/LSTM.
 
     Defaults are Ni et al.'s MuJoCo POMDP settings (pomdp-baselines,
-    configs/pomdp/hopper_blt/p/rnn.yml: gru, 128 units, embeddings 32/16/16, windows of 64)
-    except --seq-batch (see the README); the temperature is always tuned.
+    configs/pomdp/hopper_blt/p/rnn.yml: gru, 128 units, embeddings 32/16/16) except the
+    windows: 16 of 32 steps instead of 64 of 64, which cost 14.6 GFLOP per gradient step
+    and ran at 2.9 gradient steps/s here (benchmarks/recurrent_cost.py; README). The
+    temperature is always tuned.
     """
 
     rnn: Literal["gru", "lstm"] = "gru"
@@ -224,10 +226,10 @@ class RecurrentConfig:
     """Units of the recurrent cell."""
     embed_dim: int = 32
     """Width of the observation embedding; the action and reward embeddings are half."""
-    seq_len: int = 64
-    """Length L of the training windows (context length), in steps."""
-    seq_batch: int = 64
-    """Windows per gradient step."""
+    seq_len: int = 32
+    """Length L of the training windows (context length), in steps (Ni et al.: 64)."""
+    seq_batch: int = 16
+    """Windows per gradient step (Ni et al.: 64)."""
     rnn_reward_input: bool = True
     """Feed the previous reward r_{t-1} to the encoders."""
 
