@@ -302,13 +302,17 @@ class RecurrentPolicy(Policy):
     def set_params(self, params) -> None:
         flat = flatten_params(params)
         self.params = {k.replace("params.", ""): v for k, v in flat.items()}
-        head = {k.removeprefix("head."): v for k, v in self.params.items() if k.startswith("head.")}
-        self._set_head(head)
-        e = {
-            k.removeprefix("encoder."): v
-            for k, v in self.params.items()
-            if k.startswith("encoder.")
-        }
+
+        def part(prefix: str) -> dict[str, np.ndarray]:
+            n = len(prefix)  # TD3's head sits under mlp/ (see networks.DeterministicActor)
+            return {
+                k[n:].removeprefix("mlp."): v
+                for k, v in self.params.items()
+                if k.startswith(prefix)
+            }
+
+        self._set_head(part("head."))
+        e = part("encoder.")
         self._embed = [(e["embed_obs.kernel"], e["embed_obs.bias"])]
         self._embed.append((e["embed_act.kernel"], e["embed_act.bias"]))
         if self.spec.rew_embed:

@@ -102,27 +102,35 @@ def rows(run):
         return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in csv.DictReader(f)]
 
 
-def recurrent_config(small, name, **fields):
+def recurrent_config(small, name, algo="recurrent-sac", **fields):
     from guidedrl.config import RecurrentConfig
 
-    rc = RecurrentConfig(rnn_hidden=16, embed_dim=8, seq_len=8, seq_batch=8)
-    base = dict(algo="recurrent-sac", hidden_sizes=(32,), recurrent=rc)
+    rc = RecurrentConfig(
+        rnn="lstm" if algo == "recurrent-td3" else "gru",
+        rnn_hidden=16,
+        embed_dim=8,
+        seq_len=8,
+        seq_batch=8,
+    )
+    base = dict(algo=algo, hidden_sizes=(32,), recurrent=rc)
     return small(name, **{**base, **fields})
 
 
-def test_run_deploys_a_numpy_rnn_and_resumes_exactly(tmp_path, small):
+@pytest.mark.parametrize("algo", ["recurrent-sac", "recurrent-td3"])
+def test_run_deploys_a_numpy_rnn_and_resumes_exactly(tmp_path, small, algo):
     """The saved policy is a RecurrentPolicy that ``guidedrl eval`` runs; a run resumed
     from an earlier checkpoint reproduces the uninterrupted one digit for digit."""
     from guidedrl.cli import main
     from guidedrl.training import resume, train
 
     cfg = recurrent_config(
-        small, "a", steps=900, eval_every=300, buffer_size=500, checkpoint_every=300,
+        small, "a", algo, steps=900, eval_every=300, buffer_size=500, checkpoint_every=300,
         keep_checkpoints=True,
     )  # fmt: skip
     run = train(cfg)
     policy = Policy.load(run / "policy.safetensors")
     assert isinstance(policy, RecurrentPolicy) and policy.spec.hidden == 16
+    assert policy.spec.cell == ("lstm" if algo == "recurrent-td3" else "gru")
     assert isinstance(policy.actor(), RecurrentActor)
     assert main(["eval", str(run), "--episodes", "1"]) == 0
     # Interrupt a copy after its second-newest checkpoint and resume it.
@@ -135,9 +143,10 @@ def test_run_deploys_a_numpy_rnn_and_resumes_exactly(tmp_path, small):
 
 
 @pytest.mark.slow
-def test_recurrent_sac_remembers_the_cue_and_sac_cannot(small):
+def test_recurrent_agents_remember_the_cue_and_sac_cannot(small):
     """CueMemory-v0: the cue is seen at step 0, paid for at step 4. A reactive policy earns
-    0 in expectation; measured: recurrent SAC 0.985, SAC (H = 0) -0.04 at 3,000 steps."""
+    0 in expectation; measured at 3,000 steps: recurrent SAC 0.985, recurrent TD3 1.000,
+    SAC (H = 0) -0.04."""
     from guidedrl.config import RecurrentConfig, SACConfig
     from guidedrl.training import train
 
@@ -151,6 +160,7 @@ def test_recurrent_sac_remembers_the_cue_and_sac_cannot(small):
         return float(rows(train(cfg))[-1]["eval_return_mean"])
 
     recurrent = final(small("r", algo="recurrent-sac", recurrent=rc, **common))
+    recurrent_td3 = final(small("t", algo="recurrent-td3", recurrent=rc, **common))
     reactive = final(small("s", algo="sac", sac=SACConfig(tune_alpha=True), **common))
-    assert recurrent > 0.8, recurrent
+    assert recurrent > 0.8 and recurrent_td3 > 0.8, (recurrent, recurrent_td3)
     assert reactive < 0.3, reactive

@@ -40,6 +40,10 @@ def make_algorithm(cfg: TrainConfig, act_dim: int) -> Algorithm:
         from guidedrl.algos.recurrent_sac import RecurrentSAC
 
         return RecurrentSAC(common, cfg.sac, cfg.recurrent, act_dim)
+    if cfg.algo == "recurrent-td3":
+        from guidedrl.algos.recurrent_td3 import RecurrentTD3
+
+        return RecurrentTD3(common, cfg.td3, cfg.recurrent, act_dim)
     raise ValueError(f"unknown algorithm {cfg.algo!r}")
 
 

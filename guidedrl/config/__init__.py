@@ -22,7 +22,7 @@ from typing import Any, Literal
 from guidedrl.config.tasks import task_episodes, task_gamma
 from guidedrl.errors import ConfigError
 
-ALGOS = ("sac", "td3", "guided-sac", "asym-sac", "recurrent-sac")
+ALGOS = ("sac", "td3", "guided-sac", "asym-sac", "recurrent-sac", "recurrent-td3")
 # Algorithms whose training reads the privileged state info["state"].
 PRIVILEGED_ALGOS = ("guided-sac", "asym-sac")
 # Nested config sections that each algorithm reads (the CLI rejects flags of others).
@@ -32,9 +32,10 @@ SECTIONS = {
     "guided-sac": ("sac", "guided"),
     "asym-sac": ("sac",),
     "recurrent-sac": ("sac", "recurrent"),
+    "recurrent-td3": ("td3", "recurrent"),
 }
 # Algorithms whose memory is a recurrent encoder (they take no --history).
-RECURRENT_ALGOS = ("recurrent-sac",)
+RECURRENT_ALGOS = ("recurrent-sac", "recurrent-td3")
 # TrainConfig fields that do not change a run's results: where and how they are shown,
 # how often a resumable checkpoint is written, the thread count (runs are exact with 1;
 # config.json also records the package version). The fingerprint and the study's
@@ -216,8 +217,8 @@ class RecurrentConfig:
     Defaults are Ni et al.'s MuJoCo POMDP settings (pomdp-baselines,
     configs/pomdp/hopper_blt/p/rnn.yml: gru, 128 units, embeddings 32/16/16) except the
     windows: 16 of 32 steps instead of 64 of 64, which cost 14.6 GFLOP per gradient step
-    and ran at 2.9 gradient steps/s here (benchmarks/recurrent_cost.py; README). The
-    temperature is always tuned.
+    and ran at 2.9 gradient steps/s here (benchmarks/recurrent_cost.py; README). Recurrent
+    SAC always tunes its temperature; recurrent TD3 uses the td3 section's noise and delay.
     """
 
     rnn: Literal["gru", "lstm"] = "gru"
@@ -251,7 +252,7 @@ class RecurrentConfig:
 class TrainConfig:
     """One training run: environment, algorithm, budget, schedule and evaluation."""
 
-    algo: Literal["sac", "td3", "guided-sac", "asym-sac", "recurrent-sac"] = "sac"
+    algo: Literal["sac", "td3", "guided-sac", "asym-sac", "recurrent-sac", "recurrent-td3"] = "sac"
     """Algorithm to train."""
     env: str = "guidedrl/POMDP-Hopper-v4"
     """Gymnasium environment id (guidedrl/POMDP-*-v4|v5, or a plain id such as Hopper-v4)."""
