@@ -140,3 +140,26 @@ def test_sac_tuned_temperature_moves_toward_target_entropy():
     st = fixed.init(jax.random.key(0), 3, 3)
     st, _ = fixed.update(st, tiny_batch(np.random.default_rng(0), lead=(20,)))
     np.testing.assert_allclose(float(jnp.exp(st.log_alpha)), 0.2, rtol=1e-6)
+
+
+def test_temperature_can_wait_for_the_end_of_random_actions():
+    """--tune-alpha-from start-steps: alpha holds still for the gradient steps taken while
+    actions are uniform random (their entropy is not the policy's), then moves."""
+    from guidedrl.algos import tune_from
+    from guidedrl.config import TrainConfig
+
+    cfg = TrainConfig(env="Pendulum-v1", sac=SACConfig(tune_alpha_from="start-steps"))
+    # Update phases at t = 1,000, 1,050, ..., 10,000: 181 phases of 50 gradient steps.
+    assert tune_from(cfg) == 181 * 50
+    assert tune_from(TrainConfig(env="Pendulum-v1")) == 0
+    sac = SAC(
+        Settings(hidden_sizes=(8,)),
+        SACConfig(tune_alpha=True, alpha_lr=0.05, target_entropy=-50.0),
+        2,
+        tune_from=30,
+    )
+    st = sac.init(jax.random.key(0), 3, 3)
+    st, _ = sac.update(st, tiny_batch(np.random.default_rng(0), lead=(20,)))  # steps 0-19
+    assert float(jnp.exp(st.log_alpha)) == pytest.approx(0.2, rel=1e-6)
+    st, _ = sac.update(st, tiny_batch(np.random.default_rng(1), lead=(20,)))  # 20-39
+    assert float(jnp.exp(st.log_alpha)) < 0.2 * 0.9

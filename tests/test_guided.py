@@ -228,3 +228,42 @@ def test_agent_checkpoint_round_trip_holds_guide_and_critic(tmp_path):
     small = algo_for(Settings(hidden_sizes=(8,)))
     with pytest.raises(PolicyFileError, match="expected"):
         load_agent(tmp_path / "agent.safetensors", small.init(jax.random.key(0), OBS, STATE))
+
+
+def imitation_share(normalize: bool, q_scale: float) -> float:
+    """|gradient of beta * D| / |gradient of the SAC term| on the control actor, with the
+    critic's output scaled by ``q_scale`` (returns ``q_scale`` times larger) and a
+    near-zero temperature (the SAC term is then the Q term alone)."""
+    algo = algo_for(sac=SACConfig(alpha=1e-8), imitation_normalize=normalize)
+    st = algo.init(jax.random.key(0), OBS, STATE)
+    q = st.critic["params"]["q"]
+    q = {**q, "out": jax.tree.map(lambda p: p * q_scale, q["out"])}
+    critic = {"params": {**st.critic["params"], "q": q}}
+    b = batch(np.random.default_rng(7), lead=())
+    h, hs = Source.HISTORY.select(b), Source.HISTORY_STATE.select(b)
+    cx = algo.core.critic_input.select(b)
+    alpha = jnp.exp(st.log_alpha)
+
+    def parts(control):
+        total, (_, _, control_loss, _, guide_loss) = algo.actors_objective(
+            (control, st.guide), critic, alpha, h, hs, cx, jax.random.key(1), jax.random.key(2)
+        )
+        return control_loss, total - control_loss - guide_loss
+
+    def norm(tree):
+        return float(jnp.sqrt(sum(jnp.sum(x**2) for x in jax.tree.leaves(tree))))
+
+    g_sac = jax.grad(lambda c: parts(c)[0])(st.control)
+    g_imitation = jax.grad(lambda c: parts(c)[1])(st.control)
+    return norm(g_imitation) / norm(g_sac)
+
+
+def test_normalised_imitation_keeps_its_share_when_returns_scale():
+    """--imitation-normalize: imitation's share of the control actor's gradient does not
+    depend on the scale of the returns (x10 here); without it the share falls ~10x."""
+    fixed, fixed10 = imitation_share(False, 1.0), imitation_share(False, 10.0)
+    normed, normed10 = imitation_share(True, 1.0), imitation_share(True, 10.0)
+    np.testing.assert_allclose(normed10, normed, rtol=0.02)
+    np.testing.assert_allclose(fixed10, fixed / 10.0, rtol=0.02)
+    assert GuidedSACConfig(imitation_normalize=True).imitation_weight == 0.4
+    assert GuidedSACConfig().imitation_weight == 1.0

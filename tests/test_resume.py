@@ -216,3 +216,16 @@ def test_checkpoint_keeps_the_prng_a_run_started_with(tmp_path):
     save_file(load_file(str(path)), str(bad), metadata={**metadata, "key_impls": '{"key": "nope"}'})
     with pytest.raises(PolicyFileError, match="unknown PRNG 'nope'"):
         load_agent(bad, template)
+
+
+def test_checkpoints_of_0_2_are_recognised_by_their_fingerprint():
+    """0.2 hashed checkpoint_every and threads and had no recurrent section or
+    tune_alpha_from; its checkpoints still resume (these fingerprints were computed by
+    guidedrl 0.2)."""
+    from guidedrl.config import SACConfig, TrainConfig
+
+    old = TrainConfig(env="Pendulum-v1", checkpoint_every=400)
+    assert old.same_results_as("b2e5ab454d660a87")
+    guided = TrainConfig(algo="guided-sac", sac=SACConfig(tune_alpha=True), threads=2)
+    assert guided.same_results_as("4480772aa99351eb")
+    assert not TrainConfig(env="Pendulum-v1", seed=1).same_results_as("b2e5ab454d660a87")

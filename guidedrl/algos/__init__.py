@@ -16,14 +16,26 @@ def settings(cfg: TrainConfig) -> Settings:
     return Settings(cfg.gamma, cfg.tau, cfg.actor_lr, cfg.critic_lr, cfg.hidden_sizes)
 
 
+def tune_from(cfg: TrainConfig) -> int:
+    """Gradient steps before a tuned temperature moves: 0 (``--tune-alpha-from
+    update-after``), or those taken while actions are uniform random (``start-steps``):
+    ``update_every`` for each update phase at a step ``update_after <= t <= start_steps``."""
+    if cfg.sac.tune_alpha_from == "update-after":
+        return 0
+    e = cfg.update_every
+    first = -(-max(cfg.update_after, 1) // e)  # the first update phase's step / e
+    return max(0, cfg.start_steps // e - first + 1) * e
+
+
 def make_algorithm(cfg: TrainConfig, act_dim: int) -> Algorithm:
     """The algorithm named by ``cfg.algo``, for an action space of ``act_dim`` dimensions."""
     common = settings(cfg)
     source = Source.parse(cfg.policy_input)
+    after = tune_from(cfg)
     if cfg.algo == "sac":
         from guidedrl.algos.sac import SAC
 
-        return SAC(common, cfg.sac, act_dim, actor_input=source)
+        return SAC(common, cfg.sac, act_dim, actor_input=source, tune_from=after)
     if cfg.algo == "td3":
         from guidedrl.algos.td3 import TD3
 
@@ -31,15 +43,15 @@ def make_algorithm(cfg: TrainConfig, act_dim: int) -> Algorithm:
     if cfg.algo == "guided-sac":
         from guidedrl.algos.guided_sac import GuidedSAC
 
-        return GuidedSAC(common, cfg.sac, cfg.guided, act_dim)
+        return GuidedSAC(common, cfg.sac, cfg.guided, act_dim, tune_from=after)
     if cfg.algo == "asym-sac":
         from guidedrl.algos.sac import AsymmetricSAC
 
-        return AsymmetricSAC(common, cfg.sac, act_dim)
+        return AsymmetricSAC(common, cfg.sac, act_dim, tune_from=after)
     if cfg.algo == "recurrent-sac":
         from guidedrl.algos.recurrent_sac import RecurrentSAC
 
-        return RecurrentSAC(common, cfg.sac, cfg.recurrent, act_dim)
+        return RecurrentSAC(common, cfg.sac, cfg.recurrent, act_dim, tune_from=after)
     if cfg.algo == "recurrent-td3":
         from guidedrl.algos.recurrent_td3 import RecurrentTD3
 

@@ -29,7 +29,6 @@ from guidedrl.algos.base import (
     sac_actor_loss,
     scan_gradient_steps,
     temperature_loss,
-    temperature_step,
 )
 from guidedrl.algos.soft import SoftCore
 from guidedrl.config import GuidedSACConfig, SACConfig
@@ -84,9 +83,16 @@ class GuidedSAC:
         "q_mean",
     )
 
-    def __init__(self, settings: Settings, sac: SACConfig, guided: GuidedSACConfig, act_dim: int):
+    def __init__(
+        self,
+        settings: Settings,
+        sac: SACConfig,
+        guided: GuidedSACConfig,
+        act_dim: int,
+        tune_from: int = 0,
+    ):
         self.g = guided
-        self.core = SoftCore(settings, sac, act_dim, Source.parse(guided.critic_input))
+        self.core = SoftCore(settings, sac, act_dim, Source.parse(guided.critic_input), tune_from)
         self.update = jax.jit(self._update, donate_argnums=0)
 
     def init(self, key: jax.Array, history_dim: int, state_dim: int) -> GuidedSACAgent:
@@ -141,8 +147,9 @@ class GuidedSAC:
             )
             beta = self.g.imitation_weight
             if self.g.imitation_normalize:
-                # TD3+BC's scale: keep beta comparable to the Q term whatever the return scale.
-                beta = beta / jax.lax.stop_gradient(jnp.mean(jnp.abs(q_f)) + 1e-6)
+                # TD3+BC's balance (Fujimoto & Gu 2021): the Q term's gradient grows with the
+                # returns, so the imitation weight grows with them too.
+                beta = beta * jax.lax.stop_gradient(jnp.mean(jnp.abs(q_f)))
         total = guide_loss + control_loss + beta * imitation
         return total, (logp_f, logp_g, control_loss, imitation, guide_loss)
 
@@ -180,9 +187,7 @@ class GuidedSAC:
         guide, guide_opt = adam_step(core.actor_tx, agent.guide, agent.guide_opt, g_g)
         control, control_opt = adam_step(core.actor_tx, agent.control, agent.control_opt, g_f)
 
-        log_alpha, alpha_opt = temperature_step(
-            core.alpha_tx, agent.log_alpha, agent.alpha_opt, self.temperature_loss, logp_f, logp_g
-        )
+        log_alpha, alpha_opt = core.tune(agent, self.temperature_loss, logp_f, logp_g)
         if self.g.alpha_mode == "shared":
             log_alpha = log_alpha.at[1].set(log_alpha[0])
 

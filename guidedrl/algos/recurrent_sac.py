@@ -25,7 +25,6 @@ from guidedrl.algos.base import (
     scan_gradient_steps,
     soft_td_target,
     temperature_loss,
-    temperature_step,
 )
 from guidedrl.algos.sac import SACAgent
 from guidedrl.algos.soft import SoftCore
@@ -67,12 +66,19 @@ class RecurrentSAC:
     actor_inputs = (Source.HISTORY,)
     metric_names = ("critic_loss", "actor_loss", "alpha", "entropy", "q_mean")
 
-    def __init__(self, settings: Settings, sac: SACConfig, rc: RecurrentConfig, act_dim: int):
+    def __init__(
+        self,
+        settings: Settings,
+        sac: SACConfig,
+        rc: RecurrentConfig,
+        act_dim: int,
+        tune_from: int = 0,
+    ):
         self.rc = rc
         self.spec = encoder_spec(rc)
         self.window = rc.seq_len
         self.window_batch = rc.seq_batch
-        self.core = SoftCore(settings, sac, act_dim, Source.HISTORY)
+        self.core = SoftCore(settings, sac, act_dim, Source.HISTORY, tune_from)
         self.update = jax.jit(self._update, donate_argnums=0)
 
     def init(self, key: jax.Array, history_dim: int, state_dim: int) -> SACAgent:
@@ -132,9 +138,7 @@ class RecurrentSAC:
 
         (actor_loss, logp), g = jax.value_and_grad(actor_loss_fn, has_aux=True)(agent.actor)
         actor, actor_opt = adam_step(core.actor_tx, agent.actor, agent.actor_opt, g)
-        log_alpha, alpha_opt = temperature_step(
-            core.alpha_tx, agent.log_alpha, agent.alpha_opt, self._temperature_loss, logp, m
-        )
+        log_alpha, alpha_opt = core.tune(agent, self._temperature_loss, logp, m)
         agent = core.advance(
             agent, critic, critic_opt, log_alpha, alpha_opt, key, actor=actor, actor_opt=actor_opt
         )

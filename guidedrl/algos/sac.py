@@ -20,7 +20,6 @@ from guidedrl.algos.base import (
     adam_step,
     scan_gradient_steps,
     temperature_loss,
-    temperature_step,
 )
 from guidedrl.algos.soft import SoftCore
 from guidedrl.config import SACConfig
@@ -55,10 +54,11 @@ class SAC:
         *,
         actor_input: Source = Source.HISTORY,
         critic_input: Source | None = None,
+        tune_from: int = 0,
     ):
         self.tune_alpha = sac.tune_alpha
         self.actor_input = actor_input
-        self.core = SoftCore(settings, sac, act_dim, critic_input or actor_input)
+        self.core = SoftCore(settings, sac, act_dim, critic_input or actor_input, tune_from)
         self.actor_inputs = (actor_input,)
         self.update = jax.jit(self._update, donate_argnums=0)
 
@@ -97,9 +97,7 @@ class SAC:
         actor, actor_opt = adam_step(core.actor_tx, agent.actor, agent.actor_opt, grads)
         log_alpha, alpha_opt = agent.log_alpha, agent.alpha_opt
         if self.tune_alpha:
-            log_alpha, alpha_opt = temperature_step(
-                core.alpha_tx, log_alpha, alpha_opt, self._temperature_loss, logp
-            )
+            log_alpha, alpha_opt = core.tune(agent, self._temperature_loss, logp)
         agent = core.advance(
             agent, critic, critic_opt, log_alpha, alpha_opt, key, actor=actor, actor_opt=actor_opt
         )
@@ -122,7 +120,12 @@ class AsymmetricSAC(SAC):
 
     name = "asym-sac"
 
-    def __init__(self, settings: Settings, sac: SACConfig, act_dim: int):
+    def __init__(self, settings: Settings, sac: SACConfig, act_dim: int, tune_from: int = 0):
         super().__init__(
-            settings, sac, act_dim, actor_input=Source.HISTORY, critic_input=Source.HISTORY_STATE
+            settings,
+            sac,
+            act_dim,
+            actor_input=Source.HISTORY,
+            critic_input=Source.HISTORY_STATE,
+            tune_from=tune_from,
         )

@@ -23,6 +23,7 @@ from guidedrl.algos.base import (
     polyak,
     sac_actor_loss,
     soft_td_target,
+    temperature_step,
 )
 from guidedrl.config import SACConfig
 from guidedrl.inputs import Source
@@ -30,7 +31,14 @@ from guidedrl.networks import GaussianActor, TwinCritic, squashed_gaussian_sampl
 
 
 class SoftCore:
-    def __init__(self, settings: Settings, sac: SACConfig, act_dim: int, critic_input: Source):
+    def __init__(
+        self,
+        settings: Settings,
+        sac: SACConfig,
+        act_dim: int,
+        critic_input: Source,
+        tune_from: int = 0,
+    ):
         self.gamma = settings.gamma
         self.tau = settings.tau
         self.act_dim = act_dim
@@ -43,12 +51,29 @@ class SoftCore:
         self.alpha_tx = optax.adam(sac.alpha_lr)
         te = sac.target_entropy
         self.target_entropy = float(-act_dim if te is None else te)
+        self.tune_from = tune_from  # gradient steps before the temperature starts to move
 
     def init_actor(self, key: jax.Array, width: int):
         return self.actor_net.init(key, jnp.zeros((1, width)))
 
     def init_critic(self, key: jax.Array, width: int):
         return self.critic_net.init(key, jnp.zeros((1, width)), jnp.zeros((1, self.act_dim)))
+
+    def tune(self, agent, loss_fn, *logps):
+        """``(log_alpha, alpha_opt)`` after one temperature step on ``loss_fn(log_alpha,
+        *logps)``, held where fewer than ``tune_from`` gradient steps have been taken
+        (``--tune-alpha-from start-steps``: not while every action is uniform random)."""
+        log_alpha, alpha_opt = temperature_step(
+            self.alpha_tx, agent.log_alpha, agent.alpha_opt, loss_fn, *logps
+        )
+        if self.tune_from:
+            go = agent.step >= self.tune_from
+            log_alpha, alpha_opt = jax.tree.map(
+                lambda new, old: jnp.where(go, new, old),
+                (log_alpha, alpha_opt),
+                (agent.log_alpha, agent.alpha_opt),
+            )
+        return log_alpha, alpha_opt
 
     def fresh_agent(self, cls, critic, log_alpha, key, **actors):
         """A new agent of type ``cls``: each actor (name -> params) with a fresh Adam state

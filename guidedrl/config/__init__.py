@@ -53,6 +53,11 @@ NOT_RESULTS = frozenset(
 )
 
 
+# Fields added since 0.2 whose defaults are 0.2's behaviour: a saved config without them
+# means those defaults.
+ADDED_IN_0_3 = {"sac": ("tune_alpha_from",), "": ("recurrent",)}
+
+
 def results_of(saved: dict[str, Any]) -> dict[str, Any]:
     """The result-shaping part of a config dict (a ``config.json`` or ``to_dict()``):
     without :data:`NOT_RESULTS`, the package version, and the sections that its
@@ -138,10 +143,14 @@ class SACConfig:
     """Adam learning rate of log(alpha) when tuning."""
     target_entropy: float | None = None
     """Target entropy for tuning; default -dim(A)."""
+    tune_alpha_from: Literal["update-after", "start-steps"] = "update-after"
+    """When a tuned temperature starts to move: with the first update (as published), or
+    once --start-steps' uniform-random actions end (their entropy is not the policy's)."""
 
     def __post_init__(self) -> None:
         _positive("alpha", self.alpha)
         _positive("alpha_lr", self.alpha_lr)
+        _choice("tune_alpha_from", self.tune_alpha_from, ("update-after", "start-steps"))
         if self.target_entropy is not None and not math.isfinite(self.target_entropy):
             raise ConfigError(f"--target-entropy must be finite, got {self.target_entropy!r}")
 
@@ -183,10 +192,12 @@ class GuidedSACConfig:
     """Probability that the guide acts at a step; only with --schedule guide-prob (default 0.5)."""
     imitation: Literal["mse", "kl", "none"] = "mse"
     """Imitation term of the control actor: MSE of mean actions, KL of pre-squash Gaussians."""
-    imitation_weight: float = 1.0
-    """Weight beta of the imitation term."""
+    imitation_weight: float | None = None
+    """Weight beta of the imitation term; default 1.0, and 0.4 with --imitation-normalize
+    (TD3+BC's alpha = 2.5 on the Q term is weight 1 / 2.5 on the imitation term)."""
     imitation_normalize: bool = False
-    """Divide beta by the batch's mean |Q| (as TD3+BC), so it keeps its scale on any task."""
+    """Scale beta by the batch's mean |Q| (stop-gradient), so that imitation keeps its
+    share of the control actor's gradient whatever the scale of the returns (TD3+BC)."""
     alpha_mode: Literal["per-actor", "shared"] = "per-actor"
     """One tuned temperature per actor, or one shared by both."""
     target_actor: Literal["control", "guide"] = "control"
@@ -207,6 +218,8 @@ class GuidedSACConfig:
                 f"--guide-prob {self.guide_prob} needs --schedule guide-prob "
                 f"(the schedule is {self.schedule})"
             )
+        if self.imitation_weight is None:
+            object.__setattr__(self, "imitation_weight", 0.4 if self.imitation_normalize else 1.0)
         _non_negative("imitation_weight", self.imitation_weight)
 
 
@@ -428,6 +441,7 @@ class TrainConfig:
         tensorboard and keep_checkpoints (there was no recurrent section)."""
         old = NOT_RESULTS - {"checkpoint_every", "threads"} | {"recurrent"}
         legacy = {k: v for k, v in self.to_dict().items() if k not in old}
+        legacy["sac"] = {k: v for k, v in legacy["sac"].items() if k not in ADDED_IN_0_3["sac"]}
         return fingerprint in (self.fingerprint(), _hash(legacy))
 
     @classmethod

@@ -56,7 +56,12 @@ def config_differences(cfg: TrainConfig) -> list[str] | None:
     except (OSError, ValueError):
         return None
     want = json.loads(json.dumps(cfg.results_dict()))  # tuples -> lists, as saved
-    saved = results_of(saved)
+    try:  # fields added since (absent from an older config.json) take their defaults
+        data = {k: v for k, v in saved.items() if k != "guidedrl_version"}
+        saved = TrainConfig.from_dict({**data, "out": cfg.out}).results_dict()
+        saved = json.loads(json.dumps(saved))
+    except (GuidedRLError, TypeError, ValueError):
+        saved = results_of(saved)
     keys = sorted(set(saved) | set(want))
     return [f"{k} {saved.get(k)!r} -> {want.get(k)!r}" for k in keys if saved.get(k) != want.get(k)]
 
