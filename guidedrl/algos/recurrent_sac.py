@@ -57,6 +57,22 @@ def masked_critic_mse(q: jax.Array, y: jax.Array, mask: jax.Array) -> jax.Array:
     return jnp.sum(jax.vmap(lambda qi: masked_mean((qi - jax.lax.stop_gradient(y)) ** 2, mask))(q))
 
 
+def window_critic_step(critic_net, spec, tx, critic, critic_opt, seq: SequenceBatch, y):
+    """One Adam step of a recurrent twin critic (``{"encoder", "head"}``) toward ``y`` on
+    the valid steps of the windows; returns the critic, its optimiser state, the loss
+    and the mean Q."""
+    steps, next_steps = window_steps(seq)
+
+    def loss_fn(params):
+        zq, _ = encode(spec, params["encoder"], steps, next_steps, seq.mask)
+        q = critic_net.apply(params["head"], zq, seq.action)
+        return masked_critic_mse(q, y, seq.mask), masked_mean(jnp.mean(q, axis=0), seq.mask)
+
+    (loss, q_mean), g = jax.value_and_grad(loss_fn, has_aux=True)(critic)
+    critic, critic_opt = adam_step(tx, critic, critic_opt, g)
+    return critic, critic_opt, loss, q_mean
+
+
 class RecurrentSAC:
     """Parameters: ``actor = {"encoder", "head"}``, ``critic = {"encoder", "head"}``."""
 
@@ -118,13 +134,9 @@ class RecurrentSAC:
         y = soft_td_target(seq.reward, seq.terminated, core.gamma, next_q, alpha, next_logp)
         y = jax.lax.stop_gradient(y)
 
-        def critic_loss_fn(critic):
-            zq, _ = encode(spec, critic["encoder"], steps, next_steps, m)
-            q = core.critic_net.apply(critic["head"], zq, seq.action)
-            return masked_critic_mse(q, y, m), masked_mean(jnp.mean(q, axis=0), m)
-
-        (critic_loss, q_mean), g = jax.value_and_grad(critic_loss_fn, has_aux=True)(agent.critic)
-        critic, critic_opt = adam_step(core.critic_tx, agent.critic, agent.critic_opt, g)
+        critic, critic_opt, critic_loss, q_mean = window_critic_step(
+            core.critic_net, spec, core.critic_tx, agent.critic, agent.critic_opt, seq, y
+        )
 
         zq_new, _ = encode(spec, critic["encoder"], steps, next_steps, m)
         zq_new = jax.lax.stop_gradient(zq_new)
@@ -142,14 +154,8 @@ class RecurrentSAC:
         agent = core.advance(
             agent, critic, critic_opt, log_alpha, alpha_opt, key, actor=actor, actor_opt=actor_opt
         )
-        metrics = {
-            "critic_loss": critic_loss,
-            "actor_loss": actor_loss,
-            "alpha": alpha,
-            "entropy": -masked_mean(logp, m),
-            "q_mean": q_mean,
-        }
-        return agent, metrics
+        values = (critic_loss, actor_loss, alpha, -masked_mean(logp, m), q_mean)
+        return agent, dict(zip(self.metric_names, values, strict=True))
 
     def _update(self, agent: SACAgent, batches: SequenceBatch):
         return scan_gradient_steps(self._gradient_step, agent, batches)

@@ -19,15 +19,12 @@ import optax
 from guidedrl.algos.base import (
     SequenceBatch,
     Settings,
-    adam_step,
-    copy_tree,
     masked_mean,
-    polyak,
     scan_gradient_steps,
     td_target,
 )
-from guidedrl.algos.recurrent_sac import encoder_spec, masked_critic_mse, window_steps
-from guidedrl.algos.td3 import TD3Agent
+from guidedrl.algos.recurrent_sac import encoder_spec, window_critic_step, window_steps
+from guidedrl.algos.td3 import TD3Agent, delayed_actor_step, fresh_agent
 from guidedrl.config import RecurrentConfig, TD3Config
 from guidedrl.inputs import Source
 from guidedrl.networks import DeterministicActor, TwinCritic, first_q
@@ -68,16 +65,7 @@ class RecurrentTD3:
             "encoder": init_encoder(self.spec, kc, history_dim, self.act_dim),
             "head": self.critic_net.init(kd, hid, jnp.zeros((1, self.act_dim))),
         }
-        return TD3Agent(
-            actor=actor,
-            actor_target=copy_tree(actor),
-            actor_opt=self.actor_tx.init(actor),
-            critic=critic,
-            critic_target=copy_tree(critic),
-            critic_opt=self.critic_tx.init(critic),
-            key=key,
-            step=jnp.zeros((), jnp.int32),
-        )
+        return fresh_agent(self.actor_tx, self.critic_tx, actor, critic, key)
 
     def actor_params(self, agent: TD3Agent) -> list[Any]:
         return [agent.actor]
@@ -98,38 +86,21 @@ class RecurrentTD3:
         next_q = self.critic_net.apply(agent.critic_target["head"], zq_next, next_a)
         y = jax.lax.stop_gradient(td_target(seq.reward, seq.terminated, self.gamma, next_q))
 
-        def critic_loss_fn(critic):
-            zq, _ = encode(spec, critic["encoder"], steps, next_steps, m)
-            q = self.critic_net.apply(critic["head"], zq, seq.action)
-            return masked_critic_mse(q, y, m), masked_mean(jnp.mean(q, axis=0), m)
-
-        (critic_loss, q_mean), g = jax.value_and_grad(critic_loss_fn, has_aux=True)(agent.critic)
-        critic, critic_opt = adam_step(self.critic_tx, agent.critic, agent.critic_opt, g)
+        critic, critic_opt, critic_loss, q_mean = window_critic_step(
+            self.critic_net, spec, self.critic_tx, agent.critic, agent.critic_opt, seq, y
+        )
         agent = agent.replace(critic=critic, critic_opt=critic_opt, key=key, step=agent.step + 1)
 
-        def delayed(s: TD3Agent):
+        def actor_loss_fn(params, s: TD3Agent):
             zq, _ = encode(spec, s.critic["encoder"], steps, next_steps, m)
-            zq = jax.lax.stop_gradient(zq)
+            za, _ = encode(spec, params["encoder"], steps, next_steps, m)
+            a = self.actor_net.apply(params["head"], za)
+            q1 = first_q(self.critic_net, s.critic["head"], jax.lax.stop_gradient(zq), a)
+            return -masked_mean(q1, m)
 
-            def actor_loss_fn(actor):
-                za, _ = encode(spec, actor["encoder"], steps, next_steps, m)
-                a = self.actor_net.apply(actor["head"], za)
-                return -masked_mean(first_q(self.critic_net, s.critic["head"], zq, a), m)
-
-            loss, g = jax.value_and_grad(actor_loss_fn)(s.actor)
-            actor, actor_opt = adam_step(self.actor_tx, s.actor, s.actor_opt, g)
-            s = s.replace(
-                actor=actor,
-                actor_opt=actor_opt,
-                actor_target=polyak(s.actor_target, actor, self.tau),
-                critic_target=polyak(s.critic_target, s.critic, self.tau),
-            )
-            return s, loss
-
-        def skip(s: TD3Agent):
-            return s, jnp.asarray(jnp.nan, jnp.float32)
-
-        agent, actor_loss = jax.lax.cond(agent.step % c.policy_delay == 0, delayed, skip, agent)
+        agent, actor_loss = delayed_actor_step(
+            agent, c.policy_delay, actor_loss_fn, self.actor_tx, self.tau
+        )
         return agent, {"critic_loss": critic_loss, "actor_loss": actor_loss, "q_mean": q_mean}
 
     def _update(self, agent: TD3Agent, batches: SequenceBatch):

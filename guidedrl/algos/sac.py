@@ -101,14 +101,8 @@ class SAC:
         agent = core.advance(
             agent, critic, critic_opt, log_alpha, alpha_opt, key, actor=actor, actor_opt=actor_opt
         )
-        metrics = {
-            "critic_loss": critic_loss,
-            "actor_loss": actor_loss,
-            "alpha": alpha,
-            "entropy": -jnp.mean(logp),
-            "q_mean": q_mean,
-        }
-        return agent, metrics
+        values = (critic_loss, actor_loss, alpha, -jnp.mean(logp), q_mean)
+        return agent, dict(zip(self.metric_names, values, strict=True))
 
     def _update(self, agent: SACAgent, batches: Batch):
         return scan_gradient_steps(self._gradient_step, agent, batches)

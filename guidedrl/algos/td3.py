@@ -39,6 +39,46 @@ class TD3Agent(struct.PyTreeNode):
     step: jax.Array  # int32 gradient-step counter
 
 
+def fresh_agent(actor_tx, critic_tx, actor, critic, key: jax.Array) -> TD3Agent:
+    """A new TD3 agent: online and target copies, fresh Adam states, step 0."""
+    return TD3Agent(
+        actor=actor,
+        actor_target=copy_tree(actor),
+        actor_opt=actor_tx.init(actor),
+        critic=critic,
+        critic_target=copy_tree(critic),
+        critic_opt=critic_tx.init(critic),
+        key=key,
+        step=jnp.zeros((), jnp.int32),
+    )
+
+
+def delayed_actor_step(agent: TD3Agent, policy_delay: int, actor_loss_fn, actor_tx, tau):
+    """TD3's delayed policy update (Fujimoto et al. 2018, section 5.2): every
+    ``policy_delay``-th critic step, one actor step on ``actor_loss_fn(params, agent)`` and
+    polyak of both targets; otherwise nothing, and the actor loss is NaN.
+
+    ``agent.step`` was incremented by the critic step: step 1 is the first critic update,
+    so the actor moves on critic updates 2, 4, ... for delay 2 (Spinning Up's ``j % 2``).
+    """
+
+    def delayed(s: TD3Agent):
+        loss, g = jax.value_and_grad(actor_loss_fn)(s.actor, s)
+        actor, actor_opt = adam_step(actor_tx, s.actor, s.actor_opt, g)
+        s = s.replace(
+            actor=actor,
+            actor_opt=actor_opt,
+            actor_target=polyak(s.actor_target, actor, tau),
+            critic_target=polyak(s.critic_target, s.critic, tau),
+        )
+        return s, loss
+
+    def skip(s: TD3Agent):
+        return s, jnp.asarray(jnp.nan, jnp.float32)
+
+    return jax.lax.cond(agent.step % policy_delay == 0, delayed, skip, agent)
+
+
 class TD3:
     name = "td3"
     policy_kind = "deterministic"
@@ -66,69 +106,43 @@ class TD3:
         a = jnp.zeros((1, self.act_dim))
         actor = self.actor_net.init(k_actor, x)
         critic = self.critic_net.init(k_critic, x, a)
-        return TD3Agent(
-            actor=actor,
-            actor_target=copy_tree(actor),
-            actor_opt=self.actor_tx.init(actor),
-            critic=critic,
-            critic_target=copy_tree(critic),
-            critic_opt=self.critic_tx.init(critic),
-            key=key,
-            step=jnp.zeros((), jnp.int32),
-        )
+        return fresh_agent(self.actor_tx, self.critic_tx, actor, critic, key)
 
-    def actor_params(self, state: TD3Agent) -> list[Any]:
-        return [state.actor]
+    def actor_params(self, agent: TD3Agent) -> list[Any]:
+        return [agent.actor]
 
-    def critic_target(self, state: TD3Agent, batch: Batch, key: jax.Array) -> jax.Array:
+    def critic_target(self, agent: TD3Agent, batch: Batch, key: jax.Array) -> jax.Array:
         """``y`` with target-policy smoothing: ``a' = clip(mu'(s') + clip(eps), -1, 1)``."""
         c = self.td3
         next_x = self.input.select(batch, next_=True)
-        mu = self.actor_net.apply(state.actor_target, next_x)
+        mu = self.actor_net.apply(agent.actor_target, next_x)
         noise = jnp.clip(
             c.target_noise * jax.random.normal(key, mu.shape), -c.noise_clip, c.noise_clip
         )
         next_a = jnp.clip(mu + noise, -1.0, 1.0)
-        next_q = self.critic_net.apply(state.critic_target, next_x, next_a)
+        next_q = self.critic_net.apply(agent.critic_target, next_x, next_a)
         return jax.lax.stop_gradient(td_target(batch.reward, batch.terminated, self.gamma, next_q))
 
-    def _gradient_step(self, state: TD3Agent, batch: Batch):
-        key, k_target = jax.random.split(state.key)
+    def _gradient_step(self, agent: TD3Agent, batch: Batch):
+        key, k_target = jax.random.split(agent.key)
         x = self.input.select(batch)
-        y = self.critic_target(state, batch, k_target)
+        y = self.critic_target(agent, batch, k_target)
 
         def critic_loss_fn(params):
             q = self.critic_net.apply(params, x, batch.action)
             return critic_mse(q, y), q
 
-        (critic_loss, q), grads = jax.value_and_grad(critic_loss_fn, has_aux=True)(state.critic)
-        critic, critic_opt = adam_step(self.critic_tx, state.critic, state.critic_opt, grads)
-        state = state.replace(critic=critic, critic_opt=critic_opt, key=key, step=state.step + 1)
+        (critic_loss, q), grads = jax.value_and_grad(critic_loss_fn, has_aux=True)(agent.critic)
+        critic, critic_opt = adam_step(self.critic_tx, agent.critic, agent.critic_opt, grads)
+        agent = agent.replace(critic=critic, critic_opt=critic_opt, key=key, step=agent.step + 1)
 
-        def delayed(s: TD3Agent):
-            def actor_loss_fn(params):
-                q1 = first_q(self.critic_net, s.critic, x, self.actor_net.apply(params, x))
-                return -jnp.mean(q1)
+        def actor_loss_fn(params, s: TD3Agent):
+            return -jnp.mean(first_q(self.critic_net, s.critic, x, self.actor_net.apply(params, x)))
 
-            loss, g = jax.value_and_grad(actor_loss_fn)(s.actor)
-            actor, actor_opt = adam_step(self.actor_tx, s.actor, s.actor_opt, g)
-            s = s.replace(
-                actor=actor,
-                actor_opt=actor_opt,
-                actor_target=polyak(s.actor_target, actor, self.tau),
-                critic_target=polyak(s.critic_target, s.critic, self.tau),
-            )
-            return s, loss
-
-        def skip(s: TD3Agent):
-            return s, jnp.asarray(jnp.nan, jnp.float32)
-
-        # The counter was incremented above: step 1 is the first critic update, so the
-        # actor moves on critic updates 2, 4, ... for policy_delay 2 (as Spinning Up's j % 2).
-        state, actor_loss = jax.lax.cond(
-            state.step % self.td3.policy_delay == 0, delayed, skip, state
+        agent, actor_loss = delayed_actor_step(
+            agent, self.td3.policy_delay, actor_loss_fn, self.actor_tx, self.tau
         )
-        return state, {"critic_loss": critic_loss, "actor_loss": actor_loss, "q_mean": jnp.mean(q)}
+        return agent, {"critic_loss": critic_loss, "actor_loss": actor_loss, "q_mean": jnp.mean(q)}
 
-    def _update(self, state: TD3Agent, batches: Batch):
-        return scan_gradient_steps(self._gradient_step, state, batches)
+    def _update(self, agent: TD3Agent, batches: Batch):
+        return scan_gradient_steps(self._gradient_step, agent, batches)
