@@ -6,7 +6,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import guidedrl  # noqa: F401
-from guidedrl.envs import POMDP_IDS, HistoryObservation, PrivilegedState, mask_dims
+from guidedrl.envs import POMDP_IDS, HistoryObservation, POMDPEnv, PrivilegedState, mask_dims
 
 # 0-based zeroed indices, straight from shared/spec/pomdp-tasks.md.
 EXPECTED = {
@@ -18,7 +18,7 @@ EXPECTED = {
 }
 
 
-def test_all_ten_ids_registered():
+def test_all_ten_pomdp_ids_registered():
     assert len(POMDP_IDS) == 10
     for task in EXPECTED:
         for v in ("v4", "v5"):
@@ -59,6 +59,32 @@ def test_exact_mask_and_privileged_state(task, version):
 def test_check_env_passes(env_id):
     check_env(gym.make(env_id).unwrapped, skip_render_check=True)
     check_env(gym.make(env_id), skip_render_check=True)
+
+
+@pytest.mark.parametrize("env_id", ["guidedrl/POMDP-Hopper-v4", "guidedrl/POMDP-Walker2d-v5"])
+def test_unwrapped_is_the_partially_observable_task(env_id):
+    """Gymnasium's advice is check_env(env.unwrapped): that must check the masked task."""
+    task = env_id.split("-")[1]
+    env = gym.make(env_id, obs_noise_std=0.0)
+    inner = env.unwrapped
+    assert isinstance(inner, POMDPEnv) and inner.spec.id == env_id
+    assert inner.masked == tuple(EXPECTED[task])
+    assert np.all(inner.observation_space.high[EXPECTED[task]] == 0)
+    obs, info = inner.reset(seed=1)
+    assert np.all(obs[EXPECTED[task]] == 0) and np.any(info["state"][EXPECTED[task]] != 0)
+    obs, _, _, _, info = inner.step(inner.action_space.sample())
+    assert np.all(obs[EXPECTED[task]] == 0) and "state" in info
+    # the wrapped and the unwrapped env observe the same
+    a, _ = env.reset(seed=4)
+    b, _ = inner.reset(seed=4)
+    np.testing.assert_array_equal(a, b)
+
+
+def test_vector_env_batches_the_privileged_state():
+    envs = gym.make_vec("guidedrl/POMDP-Hopper-v4", num_envs=2)
+    obs, info = envs.reset(seed=0)
+    assert obs.shape == (2, 11) and info["state"].shape == (2, 11)
+    assert np.all(obs[:, EXPECTED["Hopper"]] == 0)
 
 
 def test_time_limit_is_the_tasks():
@@ -155,3 +181,25 @@ def test_history_without_actions():
     env = HistoryObservation(gym.make("Pendulum-v1"), history=2, actions=False)
     h, _ = env.reset(seed=0)
     assert h.shape == (2 * 4 + 3,)
+
+
+def test_own_v4_ids_make_no_deprecation_warning_but_gymnasium_is_left_alone():
+    """-v4 is the recommended version: making our ids (and -v4 tasks through guidedrl)
+    is silent, while Gymnasium's own notice for a user's gym.make("Hopper-v4") stays."""
+    import subprocess
+    import sys
+
+    def run(code):
+        return subprocess.run(
+            [sys.executable, "-W", "default", "-c", f"import gymnasium as gym, guidedrl; {code}"],
+            capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+
+    r = run(
+        "gym.make('guidedrl/POMDP-Hopper-v4').reset(seed=0); "
+        "guidedrl.envs.make('Walker2d-v4').reset(seed=0); "
+        "from guidedrl.config import TrainConfig; TrainConfig(env='Swimmer-v4')"
+    )
+    assert r.returncode == 0 and "Warning" not in r.stderr, r.stderr
+    r = run("gym.make('Hopper-v4')")
+    assert r.returncode == 0 and "Hopper-v4 is out of date" in r.stderr

@@ -14,7 +14,6 @@ This package must not import JAX: the CLI sets XLA's thread flags after parsing.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -92,16 +91,12 @@ def _choice(name: str, value: Any, choices: tuple[str, ...]) -> None:
 
 
 def check_env_id(env_id: str) -> None:
-    """Raise :class:`ConfigError` for an id Gymnasium does not know, suggesting close ones."""
-    import gymnasium as gym
+    """Raise :class:`ConfigError` for an id that is unknown or cannot be made here (e.g.
+    the mujoco-py ``-v3`` tasks), suggesting close ids that can: see
+    :func:`guidedrl.envs.check_id`."""
+    from guidedrl.envs import check_id
 
-    import guidedrl  # noqa: F401  (registers our ids)
-
-    if env_id in gym.registry:
-        return
-    close = difflib.get_close_matches(env_id, list(gym.registry), n=3, cutoff=0.5)
-    hint = f"; did you mean {', '.join(close)}?" if close else ""
-    raise ConfigError(f"unknown environment id {env_id!r}{hint}")
+    check_id(env_id)
 
 
 @dataclass(frozen=True)

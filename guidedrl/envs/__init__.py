@@ -2,13 +2,30 @@
 occluded pedestrian-crossing driving task (:mod:`guidedrl.envs.driving`).
 
 Importing :mod:`guidedrl` registers every id in :data:`POMDP_IDS` and
-:data:`~guidedrl.envs.driving.DRIVING_IDS`.
+:data:`~guidedrl.envs.driving.DRIVING_IDS`. :func:`make` is the one place guidedrl
+calls ``gymnasium.make``; :func:`check_id` and :func:`suggest` tell a user whether an
+id can be made here and which ids they may have meant.
 """
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import re
+import warnings
 
 import gymnasium as gym
 
 from guidedrl.envs.driving.register import DRIVING_IDS, register_driving_tasks
-from guidedrl.envs.pomdp import LAYOUTS, POMDP_IDS, make_pomdp, mask_dims, register_pomdp_tasks
+from guidedrl.envs.ids import VERSIONS, close_ids, parse_id
+from guidedrl.envs.pomdp import (
+    LAYOUTS,
+    POMDP_IDS,
+    POMDPEnv,
+    make_pomdp,
+    mask_dims,
+    register_pomdp_tasks,
+)
 from guidedrl.envs.wrappers import (
     HistoryObservation,
     MaskObservation,
@@ -16,14 +33,95 @@ from guidedrl.envs.wrappers import (
     ObservationNoise,
     PrivilegedState,
 )
+from guidedrl.errors import ConfigError
 
 register_pomdp_tasks()
 register_driving_tasks()
 
+SUGGESTIONS = 3  # ids offered for a wrong one
+
+
+@contextlib.contextmanager
+def quiet_versions(env_id: str):
+    """Silence Gymnasium's "out of date, consider v5" notice while making ``env_id`` if
+    it is one of the MuJoCo tasks guidedrl masks at ``-v4``: the version it recommends
+    (the original's observation layout), so the notice would only bury real messages.
+    Every other warning, and every other id, is left alone."""
+    task, _, version = parse_id(env_id)
+    if task not in LAYOUTS or version != VERSIONS[0]:
+        yield
+        return
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", r".*is out of date", DeprecationWarning)
+        yield
+
+
+def _reason(e: BaseException) -> str:
+    text = re.sub(r"\x1b\[[0-9;]*m", "", str(e)).strip()  # Gymnasium colours some messages
+    first = text.splitlines()[0].rstrip(".") if text else ""
+    return f"{type(e).__name__}: {first}" if first else type(e).__name__
+
+
+def _hint(env_id: str) -> str:
+    close = suggest(env_id)
+    return f"; did you mean {', '.join(close)}?" if close else ""
+
 
 def make(env_id: str, **kwargs) -> gym.Env:
-    """``gymnasium.make(env_id, **kwargs)``: the one place guidedrl makes an environment."""
-    return gym.make(env_id, **kwargs)
+    """``gymnasium.make(env_id, **kwargs)``: the one place guidedrl makes an environment.
+
+    An unknown id, or any failure of ``gymnasium.make`` (a task whose dependencies are
+    missing here, such as the mujoco-py ``-v2``/``-v3`` tasks, or a bad keyword), raises
+    :class:`~guidedrl.errors.ConfigError` with one line naming the id and the cause and
+    suggesting ids that can be made here.
+    """
+    if env_id not in gym.registry:
+        raise ConfigError(f"unknown environment id {env_id!r}{_hint(env_id)}")
+    try:
+        with quiet_versions(env_id):
+            return gym.make(env_id, **kwargs)
+    except ConfigError:
+        raise
+    except Exception as e:
+        if kwargs and _problem(env_id) is None:  # the id is fine; its arguments are not
+            args = ", ".join(f"{k}={v!r}" for k, v in kwargs.items())
+            raise ConfigError(f"cannot make {env_id!r} with {args} ({_reason(e)})") from e
+        raise ConfigError(f"cannot make {env_id!r} here ({_reason(e)}){_hint(env_id)}") from e
+
+
+@functools.cache
+def _problem(env_id: str) -> str | None:
+    """Why ``env_id`` cannot be made here, or None; found by making it once (cached)."""
+    if env_id not in gym.registry:
+        return "unknown"
+    try:
+        with quiet_versions(env_id), warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # a probe's warnings are not the user's
+            gym.make(env_id).close()
+    except Exception as e:
+        return _reason(e)
+    return None
+
+
+def suggest(env_id: str, n: int = SUGGESTIONS) -> list[str]:
+    """Up to ``n`` registered ids close to ``env_id`` that can be made here, best first."""
+    out = []
+    for candidate in close_ids(env_id, list(gym.registry)):
+        if _problem(candidate) is None:
+            out.append(candidate)
+            if len(out) == n:
+                break
+    return out
+
+
+def check_id(env_id: str) -> None:
+    """Raise :class:`~guidedrl.errors.ConfigError` unless ``env_id`` is registered and can
+    be made here (checked once per id and process); the message suggests close ids."""
+    problem = _problem(env_id)
+    if problem == "unknown":
+        raise ConfigError(f"unknown environment id {env_id!r}{_hint(env_id)}")
+    if problem is not None:
+        raise ConfigError(f"cannot make {env_id!r} here ({problem}){_hint(env_id)}")
 
 
 __all__ = [
@@ -34,8 +132,12 @@ __all__ = [
     "MaskObservation",
     "ObservationDropout",
     "ObservationNoise",
+    "POMDPEnv",
     "PrivilegedState",
+    "check_id",
     "make",
     "make_pomdp",
     "mask_dims",
+    "quiet_versions",
+    "suggest",
 ]
