@@ -7,19 +7,29 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from guidedrl.config import GuidedSACConfig
 from guidedrl.envs.ids import parse_id
 from guidedrl.errors import GuidedRLError
-from guidedrl.experiments.report import iqm_ci, make_report
+from guidedrl.experiments.report import default_out, iqm_ci, make_report
 
 
-def write_run(run_dir: Path, env, algo, seed, returns, steps=None, budget=None, history=None):
-    """A run directory as train() leaves it, with the given evaluation means."""
+def write_run(
+    run_dir: Path, env, algo, seed, returns, steps=None, budget=None, history=None, full=None
+):
+    """A run directory with the given evaluation means. Its config.json has the keys the
+    report groups by, or, with ``full`` (a dict of TrainConfig fields, possibly empty),
+    the whole resolved config as train() writes it."""
     steps = steps or [100 * (i + 1) for i in range(len(returns))]
     run_dir.mkdir(parents=True)
     if history is None:
         history = 4 if algo == "guided-sac" else 0
     cfg = {"algo": algo, "env": env, "steps": budget or steps[-1], "seed": seed}
-    (run_dir / "config.json").write_text(json.dumps({**cfg, "history": history}))
+    cfg["history"] = history
+    if full is not None:
+        from guidedrl.config import TrainConfig
+
+        cfg = {"guidedrl_version": "0.2.0", **TrainConfig(**cfg, **full).to_dict()}
+    (run_dir / "config.json").write_text(json.dumps(cfg))
     with open(run_dir / "progress.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["step", "episodes", "eval_return_mean", "steps_per_second"])
@@ -96,27 +106,113 @@ def test_report_numbers_are_exact(study_dir, tmp_path):
     assert (tmp_path / "report" / "curves.png").read_bytes()[:4] == b"\x89PNG"
 
 
-def test_reference_numbers_only_at_the_original_budget(tmp_path):
+def test_reference_numbers_only_for_the_original_protocol(tmp_path):
+    """The original's numbers stand only beside cells of its protocol: -v4, 1M steps,
+    10 seeds, its history and every other setting at the spec's (default) value."""
     pomdp, steps = "guidedrl/POMDP-Hopper-v4", [500_000, 1_000_000]
-    for seed in (0, 1):
-        write_run(tmp_path / "r" / "Hopper-partial" / "sac" / f"seed{seed}", pomdp, "sac", seed,
-                  [1000, 1400 + seed], steps)  # fmt: skip
-        write_run(tmp_path / "r" / "Hopper-partial" / "sac-h4" / f"seed{seed}", pomdp, "sac",
-                  seed, [1000, 1500], steps, history=4)  # fmt: skip
-    write_run(tmp_path / "r" / "Swimmer-partial" / "sac" / "seed0", "guidedrl/POMDP-Swimmer-v5",
-              "sac", 0, [20, 30], steps)  # fmt: skip
-    make_report([tmp_path / "r"], tmp_path / "rep")
+    root = tmp_path / "r"
+
+    def cell(name, algo, seeds=10, env=pomdp, task="Hopper-partial", **kw):
+        for seed in range(seeds):
+            write_run(root / task / name / f"seed{seed}", env, algo, seed,
+                      [1000, 1400 + seed], steps, **kw)  # fmt: skip
+
+    cell("sac", "sac", full={})
+    cell("td3", "td3", seeds=2, full={})  # 2 of the original's 10 seeds
+    cell("sac-h4", "sac", history=4, full={})  # the original's sac had no history
+    cell("sac-small", "sac", full={"hidden_sizes": (64,)})
+    cell("guided-no-imitation", "guided-sac", full={"guided": GuidedSACConfig(imitation="none")})
+    cell("guided-sac", "guided-sac")  # a fixture's config.json: most keys missing
+    cell("sac", "sac", env="guidedrl/POMDP-Swimmer-v5", task="Swimmer-partial", full={})
+    make_report([root], tmp_path / "rep")
     rows = {
         (r["task"], r["algorithm"]): r for r in csv.DictReader(open(tmp_path / "rep/table.csv"))
     }
     assert float(rows[("Hopper", "sac")]["reference_mean"]) == 1444.73
     assert float(rows[("Hopper", "sac")]["reference_std"]) == 21.0
-    # the original's sac had no history; and -v5 returns are not comparable
-    assert rows[("Hopper", "sac-h4")]["reference_mean"] == ""
+    for off in ("td3", "sac-h4", "sac-small", "guided-no-imitation", "guided-sac"):
+        assert rows[("Hopper", off)]["reference_mean"] == "", off
     assert rows[("Swimmer", "sac")]["reference_mean"] == ""
     md = (tmp_path / "rep" / "table.md").read_text()
     assert "original (−v2, 1M steps)" in md and "| 1444.73 ± 21.00 |" in md
     assert "-v5` tasks change dynamics" in md
+    # every cell left without the original's numbers says why
+    assert "Hopper (v4) partial td3 at 1,000,000 steps: 2 seeds (the original: 10)" in md
+    assert "sac-h4 at 1,000,000 steps: history 4 (the original: 0)" in md
+    assert "sac-small at 1,000,000 steps: hidden_sizes [64] (the original: [256, 256])" in md
+    assert "guided-no-imitation at 1,000,000 steps: guided.imitation none (the original: mse)" in md
+    assert "partial guided-sac at 1,000,000 steps: config.json has no " in md
+    assert "Swimmer (v5) partial sac at 1,000,000 steps: task version v5" in md
+
+
+def test_report_says_how_many_runs_it_read_from_where(study_dir, tmp_path):
+    (study_dir / "status.json").write_text("{}")  # what a study leaves in its output
+    write_run(tmp_path / "loose" / "a", "Pendulum-v1", "td3", 0, [-900, -300])
+    write_run(tmp_path / "loose" / "b", "Pendulum-v1", "td3", 1, [-700, -500])
+    logged, warned = [], []
+    make_report(
+        [study_dir, tmp_path / "loose"], tmp_path / "rep", log=logged.append, warn=warned.append
+    )
+    assert logged[0] == "read 14 runs from 2 places:"
+    assert logged[1].endswith("loose (directory): 2 runs; versions v1; budget 200 steps")
+    assert logged[2].endswith(
+        "study (study): 12 runs, 1 not finished; versions v4; budget 300 steps"
+    )
+    assert warned == [
+        "runs of 2 places are reported together; a cell pools runs of several places only "
+        "when their configurations agree"
+    ]
+    md = (tmp_path / "rep" / "table.md").read_text()
+    assert "## Where the runs came from" in md and "loose (directory): 2 runs" in md
+    assert "**Warning:** runs of 2 places" in md
+
+
+def test_report_refuses_to_pool_runs_of_different_studies(tmp_path):
+    pomdp = "guidedrl/POMDP-Hopper-v4"
+    for study, hidden in (("a", (256, 256)), ("b", (16,))):
+        for seed in (0, 1):
+            write_run(tmp_path / study / "Hopper-partial" / "sac" / f"seed{seed}", pomdp, "sac",
+                      seed, [1, 2], full={"hidden_sizes": hidden})  # fmt: skip
+    with pytest.raises(GuidedRLError, match="would pool runs of different configurations") as e:
+        make_report([tmp_path / "a", tmp_path / "b"], tmp_path / "rep")
+    assert "hidden_sizes [256, 256]" in str(e.value) and "[16]" in str(e.value)
+    # the same configuration twice: a repeated seed is not a second seed
+    write_run(tmp_path / "c" / "Hopper-partial" / "sac" / "seed0", pomdp, "sac", 0, [1, 2],
+              full={"hidden_sizes": (16,)})  # fmt: skip
+    with pytest.raises(GuidedRLError, match="has seed 0 twice"):
+        make_report([tmp_path / "b", tmp_path / "c"], tmp_path / "rep")
+    assert not (tmp_path / "rep").exists()
+    make_report([tmp_path / "a"], tmp_path / "rep")  # each on its own is fine
+
+
+def test_report_warns_when_task_versions_mix(tmp_path):
+    write_run(tmp_path / "r" / "Hopper-partial" / "sac" / "seed0", "guidedrl/POMDP-Hopper-v4",
+              "sac", 0, [1, 2])  # fmt: skip
+    write_run(tmp_path / "s" / "Hopper-partial" / "sac" / "seed0", "guidedrl/POMDP-Hopper-v5",
+              "sac", 0, [3, 4])  # fmt: skip
+    warned = []
+    make_report([tmp_path / "r", tmp_path / "s"], tmp_path / "rep", warn=warned.append)
+    assert any(w.startswith("Hopper has runs of versions v4, v5") for w in warned), warned
+    rows = list(csv.DictReader(open(tmp_path / "rep" / "table.csv")))
+    assert sorted(r["version"] for r in rows) == ["v4", "v5"]  # separate rows
+
+
+def test_default_report_directory_is_never_inside_a_searched_one(study_dir, tmp_path, monkeypatch):
+    from guidedrl.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert default_out([study_dir]) == Path("report-study")
+    assert default_out([study_dir, tmp_path / "x"]) == Path("report")
+    assert main(["report", str(study_dir)]) == 0
+    assert (tmp_path / "report-study" / "table.md").is_file()
+    assert not (study_dir / "report").exists()
+    monkeypatch.chdir(study_dir)
+    with pytest.raises(GuidedRLError, match="would be inside .*pass --out"):
+        default_out([study_dir])
+    with pytest.raises(GuidedRLError, match="pass --out"):
+        default_out([tmp_path])  # ./report-<name> lands inside tmp_path too
+    assert main(["report", str(study_dir), "--out", "report"]) == 0  # asked: allowed
+    assert (study_dir / "report" / "table.md").is_file()
 
 
 def test_runs_outside_a_study_layout_are_labelled_by_algo_and_history(tmp_path):

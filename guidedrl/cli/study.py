@@ -72,17 +72,20 @@ def add_parsers(subparsers) -> None:
     p = subparsers.add_parser(
         "report",
         help="tables and learning curves of run directories",
-        description="Search DIRs for run directories (config.json + progress.csv) and "
-        "write table.md, table.csv and curves.png: maximum average and final return "
-        "(mean ± std over seeds), IQM with a 95%-bootstrap CI, guided SAC's gain over "
-        "the best baseline, and the original's numbers at a 1M-step budget.",
+        description="Search DIRs for run directories (config.json + progress.csv), say "
+        "how many runs came from where, and write table.md, table.csv and curves.png: "
+        "maximum average and final return (mean ± std over seeds), IQM with a "
+        "95%-bootstrap CI, guided SAC's gain over the best baseline, and the original's "
+        "numbers beside cells that follow its protocol (-v4, 1M steps, 10 seeds, its "
+        "history and settings). Runs of different configurations are never pooled.",
     )
     p.add_argument("dirs", metavar="DIR", nargs="+", help="study output or run directories")
     p.add_argument(
         "--out",
         default=None,
         metavar="REPORT_DIR",
-        help="where to write the report (default: DIR/report for one DIR, else ./report)",
+        help="where to write the report (default: ./report-<DIR's name> for one DIR, "
+        "./report for several; never inside a DIR unless given here)",
     )
     p.set_defaults(func=cmd_report)
 
@@ -109,11 +112,17 @@ def cmd_study(ns: argparse.Namespace, argv: list[str]) -> int:
 
 
 def cmd_report(ns: argparse.Namespace, argv: list[str]) -> int:
-    from pathlib import Path
+    import sys
 
-    from guidedrl.experiments.report import make_report
+    from guidedrl.experiments.report import default_out, make_report
 
-    out = ns.out or (str(Path(ns.dirs[0]) / "report") if len(ns.dirs) == 1 else "report")
-    for path in make_report(ns.dirs, out):
+    out = ns.out or default_out(ns.dirs)
+    paths = make_report(
+        ns.dirs,
+        out,
+        log=print,
+        warn=lambda w: print(f"guidedrl report: warning: {w}", file=sys.stderr),
+    )
+    for path in paths:
         print(f"wrote {path}")
     return 0

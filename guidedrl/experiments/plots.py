@@ -62,11 +62,34 @@ def plot_panels(grid: list[list[Panel | None]], path: str | Path, *, size=(6.0, 
             ax.grid(alpha=0.3)
             ax.legend(fontsize=8)
     fig.tight_layout()
+    if _fit_titles(fig, axes):
+        fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def _fit_titles(fig, axes) -> bool:
+    """Wrap every title wider than its panel (a long env id would be cut off at the
+    figure's edge); returns whether any was wrapped."""
+    import textwrap
+
+    renderer = fig.canvas.get_renderer()
+    wrapped = False
+    for ax in axes.flat:
+        title = ax.title
+        text, width = title.get_text(), ax.get_window_extent(renderer).width
+        extent = title.get_window_extent(renderer).width
+        if not text or extent <= width:
+            continue
+        longest = max(len(line) for line in text.splitlines())
+        chars = max(10, int(longest * width / extent) - 1)
+        lines = [textwrap.fill(line, chars) for line in text.splitlines()]
+        title.set_text("\n".join(lines))
+        wrapped = True
+    return wrapped
 
 
 def seeds_label(label: str, n: int) -> str:
@@ -84,7 +107,7 @@ def plot_runs(run_dirs: list[str], out: str | Path) -> Path:
     panels = []
     for env, by_label in sorted(groups.items()):
         budget = int(max(r.steps[-1] for runs in by_label.values() for r in runs))
-        panel = Panel(f"{env} — {budget:,} steps")
+        panel = Panel(f"{env}\n{budget:,} steps")
         for label, runs in sorted(by_label.items()):
             n = min(len(r.steps) for r in runs)
             returns = np.stack([r.returns[:n] for r in runs])

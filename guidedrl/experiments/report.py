@@ -19,17 +19,29 @@ Per cell (spec guided-sac.md, "Evaluation protocol"):
 
 Standard deviations are over seeds with ``ddof=0`` (population std).
 The original work's reference numbers (:data:`REFERENCE`, ``-v2`` tasks, 1M steps) are
-printed beside ours only for cells of our ``-v4`` tasks at a budget of exactly
-1,000,000 steps; ``-v5`` returns are not comparable with them.
+printed beside a cell only if it follows the original's protocol (:func:`off_protocol`):
+a ``-v4`` task, exactly 1,000,000 steps, 10 seeds, the original's history (H = 0 for
+the baselines, 4 for guided SAC) and every other setting at the spec's value, which is
+the default. ``-v5`` returns are never comparable with them.
+
+Where the runs came from is part of the report: :func:`collect` groups them by study
+output (a directory with ``status.json``) or by the directory that holds them, and
+refuses to pool into one cell runs whose configurations differ (other than by seed) or
+that repeat a seed, which is what runs of different studies, or test fixtures, found
+under one tree look like. Runs of several places, or of several versions of a task, are
+reported with a warning.
 """
 
 from __future__ import annotations
 
 import csv
+import functools
+import json
 import math
 import re
 import warnings
 from collections import defaultdict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -77,8 +89,9 @@ REFERENCE: dict[tuple[str, str], dict[str, tuple[float, float | None]]] = {
     ("full", "Walker2d"): {"sac": (4470.69, 78.31), "td3": (5857.5, 34.78)},
     ("full", "Swimmer"): {"sac": (45.95, 1.69), "td3": (55.16, 9.36)},
 }
-# The history each reference row was measured with.
+# The history each reference row was measured with, and the seeds of every cell.
 REFERENCE_HISTORY = {"sac": 0, "td3": 0, "guided-sac": 4}
+REFERENCE_SEEDS = 10
 BASELINE_ALGOS = ("sac", "td3")
 GUIDED_ALGO = "guided-sac"
 CONFIDENCE = 0.95
@@ -148,6 +161,7 @@ class Cell:
     best_baseline: str = ""
     gain_pct: float = math.nan
     reference: tuple[float, float | None] | None = None
+    off_protocol: list[str] = field(default_factory=list)  # why no reference is shown
 
     @property
     def algo(self) -> str:
@@ -275,14 +289,62 @@ def build_cells(runs: list[Run]) -> list[Cell]:
                 c.gain_pct = (c.max_avgs.mean() - base) / abs(base) * 100 if base else math.nan
     for c in cells:
         ref = REFERENCE.get((c.observability, c.task), {}).get(c.algo)
-        if (
-            ref is not None
-            and c.budget == REFERENCE_BUDGET
-            and c.version == REFERENCE_VERSION
-            and c.history == REFERENCE_HISTORY[c.algo]
-        ):
+        if ref is None:
+            continue
+        c.off_protocol = off_protocol(c)
+        if not c.off_protocol:
             c.reference = ref
     return cells
+
+
+# Keys of config.json that differ between the runs of one condition, or are not results.
+def _not_compared() -> frozenset[str]:
+    from guidedrl.config import NOT_RESULTS
+
+    return NOT_RESULTS | {"seed", "env", "guidedrl_version"}
+
+
+def _flat(config: dict) -> dict:
+    """``config.json`` as ``{"sac.alpha": 0.2, ...}``, without :func:`_not_compared` keys."""
+    out = {}
+    for k, v in config.items():
+        if k in _not_compared():
+            continue
+        if isinstance(v, dict):
+            out.update({f"{k}.{kk}": vv for kk, vv in v.items()})
+        else:
+            out[k] = v
+    return out
+
+
+@functools.cache
+def _protocol(algo: str) -> dict:
+    """The config of a run of the original protocol (the spec's settings, which are the
+    defaults, at 1M steps with the original's history), as :func:`_flat` gives it."""
+    from guidedrl.config import TrainConfig
+
+    cfg = TrainConfig(algo=algo, steps=REFERENCE_BUDGET, history=REFERENCE_HISTORY[algo])
+    return _flat(json.loads(json.dumps(cfg.to_dict())))
+
+
+def _given(value) -> str:
+    return f"{value:,}" if isinstance(value, int) and not isinstance(value, bool) else str(value)
+
+
+def off_protocol(cell: Cell) -> list[str]:
+    """How ``cell`` departs from the original's protocol (empty: it follows it)."""
+    why = []
+    if cell.version != REFERENCE_VERSION:
+        why.append(f"task version {cell.version or 'none'} (the original's layout: v4)")
+    if len(cell.runs) != REFERENCE_SEEDS:
+        why.append(f"{len(cell.runs)} seeds (the original: {REFERENCE_SEEDS})")
+    config = _flat(cell.runs[0].config)
+    for key, want in _protocol(cell.algo).items():
+        if key not in config:
+            why.append(f"config.json has no {key}")
+        elif config[key] != want:
+            why.append(f"{key} {_given(config[key])} (the original: {_given(want)})")
+    return why
 
 
 def _pm(x: np.ndarray) -> str:
@@ -328,7 +390,8 @@ def write_csv(cells: list[Cell], path: Path) -> Path:
     return path
 
 
-def write_markdown(cells: list[Cell], runs: list[Run], skipped: list[Run], path: Path) -> Path:
+def write_markdown(cells: list[Cell], found: Collection, path: Path) -> Path:
+    runs, skipped = found.complete, found.incomplete
     budgets = sorted({c.budget for c in cells})
     lines = [
         "# Results",
@@ -389,24 +452,35 @@ def write_markdown(cells: list[Cell], runs: list[Run], skipped: list[Run], path:
         lines.append("No task has both a guided-sac and a sac/td3 cell at the same budget.")
 
     lines += ["", "## Reference numbers", ""]
+    protocol = (
+        "the original's protocol: a `-v4` task, 1,000,000 steps, 10 seeds, baselines with "
+        "H = 0 and guided SAC with H = 4, every other setting at the spec's value (the "
+        "default: evaluation every 10,000 steps over 10 episodes, γ 0.99, batch 100, "
+        "[256, 256], ...)"
+    )
     if show_ref:
         lines.append(
             "The column *original* is the original work's maximum average return (mean ± "
-            "std over 10 seeds, 1,000,000 steps, the `-v2` tasks on mujoco-py; baselines "
-            "with H = 0, guided SAC with H = 4), shown only beside our `-v4` cells of the "
-            "same algorithm and history at the same 1,000,000-step budget."
+            "std over 10 seeds, 1,000,000 steps, the `-v2` tasks on mujoco-py), shown only "
+            f"beside cells of the same algorithm that follow {protocol}."
         )
     else:
         lines.append(
-            "The original work's numbers (1,000,000 steps, 10 seeds) are not shown: no "
-            "cell here is a `-v4` run of that budget, and returns at other budgets are "
-            "not comparable with them."
+            "The original work's numbers are not shown: they are shown only beside cells "
+            f"that follow {protocol}, and no cell here does."
         )
+    near = [c for c in cells if c.off_protocol and c.budget == REFERENCE_BUDGET]
+    if near:
+        lines += ["", "Cells at 1,000,000 steps shown without the original's numbers:", ""]
+        lines += [f"- {_cell_name(c)}: {'; '.join(c.off_protocol)}" for c in near]
     if any(c.version == "v5" for c in cells):
         lines.append(
             "`-v5` tasks change dynamics and rewards: their returns are not comparable "
             "with the original's (`-v2`) or with `-v4`."
         )
+    lines += ["", "## Where the runs came from", ""]
+    lines += [f"- {src.describe()}" for src in found.sources]
+    lines += [f"\n**Warning:** {w}." for w in found.warnings]
     if skipped:
         lines += ["", f"## Incomplete runs (left out: {len(skipped)})", ""]
         for r in skipped:
@@ -423,8 +497,11 @@ def plot_curves(cells: list[Cell], path: Path) -> Path:
 
     tasks = sorted({c.task for c in cells}, key=_task_key)
     observabilities = [o for o in ("partial", "full") if any(c.observability == o for c in cells)]
-    labels = sorted({(c.algo, c.algorithm) for c in cells}, key=lambda a: _algo_order(*a))
-    colors = {lab: plt.get_cmap("tab10")(i % 10) for i, (_, lab) in enumerate(labels)}
+    labels = sorted(
+        {(c.algo, c.algorithm, c.version) for c in cells},
+        key=lambda a: (_algo_order(a[0], a[1]), a[2]),
+    )
+    colors = {lab[1:]: plt.get_cmap("tab10")(i % 10) for i, lab in enumerate(labels)}
     grid: list[list[Panel | None]] = []
     for task in tasks:
         row: list[Panel | None] = []
@@ -446,16 +523,113 @@ def plot_curves(cells: list[Cell], path: Path) -> Path:
                 steps = c.runs[0].steps
                 ret = np.stack([np.interp(steps, r.steps, r.returns) for r in c.runs])
                 label = c.algorithm if len(budgets) == 1 else f"{c.algorithm}, {c.budget:,}"
+                label += f" ({c.version})" if "/" in versions else ""
                 label = seeds_label(label, len(c.runs))
-                panel.curves.append(Curve(label, steps, ret, colors[c.algorithm]))
+                panel.curves.append(Curve(label, steps, ret, colors[(c.algorithm, c.version)]))
             row.append(panel)
         grid.append(row)
     return plot_panels(grid, path)
 
 
-def make_report(dirs: list[str | Path], out_dir: str | Path) -> list[Path]:
-    """Write ``table.md``, ``table.csv`` and ``curves.png`` of the runs under ``dirs``
-    into ``out_dir``; returns their paths."""
+STUDY_DEPTH = 3  # a study's runs are OUT/<task>-<observability>/<algorithm>/seed<k>
+MAX_SOURCES_SHOWN = 10
+
+
+def _source(path: Path) -> tuple[Path, bool]:
+    """The study output holding run ``path`` (a directory with ``status.json`` at most
+    :data:`STUDY_DEPTH` levels up), else the directory holding it; and whether it is a
+    study."""
+    for parent in path.parents[:STUDY_DEPTH]:
+        if (parent / "status.json").is_file():
+            return parent, True
+    return path.parent, False
+
+
+@dataclass
+class Source:
+    """Runs found in one place: a study's output directory or a plain directory."""
+
+    path: Path
+    study: bool
+    runs: list[Run] = field(default_factory=list)
+
+    def describe(self) -> str:
+        complete = sum(r.complete for r in self.runs)
+        versions = "/".join(sorted({r.version for r in self.runs if r.version})) or "-"
+        budgets = " / ".join(f"{b:,}" for b in sorted({r.budget for r in self.runs}))
+        left = f", {len(self.runs) - complete} not finished" if complete < len(self.runs) else ""
+        kind = "study" if self.study else "directory"
+        return (
+            f"{_shown(self.path)} ({kind}): {len(self.runs)} run{'s' * (len(self.runs) > 1)}"
+            f"{left}; versions {versions}; budget{'s' * (' / ' in budgets)} {budgets} steps"
+        )
+
+
+@dataclass
+class Collection:
+    """The runs under some directories, where they came from, and what to warn about."""
+
+    runs: list[Run]
+    sources: list[Source]
+    warnings: list[str]
+
+    @property
+    def complete(self) -> list[Run]:
+        return [r for r in self.runs if r.complete]
+
+    @property
+    def incomplete(self) -> list[Run]:
+        return [r for r in self.runs if not r.complete]
+
+    def summary(self) -> list[str]:
+        """``read N runs from M places:`` and one line per place (the first ten)."""
+        n, m = len(self.runs), len(self.sources)
+        lines = [f"read {n} run{'s' * (n > 1)} from {m} place{'s' * (m > 1)}:"]
+        lines += [f"  {src.describe()}" for src in self.sources[:MAX_SOURCES_SHOWN]]
+        if m > MAX_SOURCES_SHOWN:
+            rest = self.sources[MAX_SOURCES_SHOWN:]
+            lines.append(
+                f"  ... and {len(rest)} more places ({sum(len(s.runs) for s in rest)} runs)"
+            )
+        return lines
+
+
+def _mixing_error(cells: list[Cell]) -> str | None:
+    """Why some cell pools runs that are not seeds of one condition, or None."""
+    for c in cells:
+        first = c.runs[0]
+        for r in c.runs[1:]:
+            a, b = _flat(first.config), _flat(r.config)
+            diff = sorted(k for k in a.keys() & b.keys() if a[k] != b[k])
+            if diff:
+                k = diff[0]
+                return (
+                    f"{_cell_name(c)} would pool runs of different configurations: "
+                    f"{_shown(first.path)} has {k} {_given(a[k])}, {_shown(r.path)} has "
+                    f"{_given(b[k])}"
+                    + (f" (and {len(diff) - 1} more)" if len(diff) > 1 else "")
+                    + ". Report each on its own, or name their algorithms apart"
+                )
+        seen: dict[int, Run] = {}
+        for r in c.runs:
+            seed = int(r.config["seed"])
+            if seed in seen:
+                return (
+                    f"{_cell_name(c)} has seed {seed} twice ({_shown(seen[seed].path)} and "
+                    f"{_shown(r.path)}): runs of different studies? Report each on its own"
+                )
+            seen[seed] = r
+    return None
+
+
+def _cell_name(c: Cell) -> str:
+    version = f" ({c.version})" if c.version else ""
+    return f"{c.task}{version} {c.observability} {c.algorithm} at {c.budget:,} steps"
+
+
+def collect(dirs: list[str | Path]) -> Collection:
+    """Every run under ``dirs``, grouped by where it came from; warnings for runs of
+    several places or task versions. :class:`GuidedRLError` if there is none."""
     if isinstance(dirs, str | Path):
         dirs = [dirs]
     paths = find_runs(dirs)
@@ -463,17 +637,73 @@ def make_report(dirs: list[str | Path], out_dir: str | Path) -> list[Path]:
         shown = ", ".join(map(str, dirs))
         raise GuidedRLError(f"no run directories (config.json + progress.csv) under {shown}")
     runs = [_read_run(p) for p in paths]
-    complete = [r for r in runs if r.complete]
-    incomplete = [r for r in runs if not r.complete]
+    sources: dict[Path, Source] = {}
+    for r in runs:
+        where, study = _source(r.path)
+        sources.setdefault(where, Source(where, study)).runs.append(r)
+    found = Collection(runs, sorted(sources.values(), key=lambda s: str(s.path)), [])
+    if len(found.sources) > 1:
+        found.warnings.append(
+            f"runs of {len(found.sources)} places are reported together; a cell pools runs "
+            "of several places only when their configurations agree"
+        )
+    versions: dict[str, set[str]] = defaultdict(set)
+    for r in runs:
+        versions[r.task].add(r.version)
+    for task, vs in sorted(versions.items(), key=lambda kv: _task_key(kv[0])):
+        if len(vs) > 1:
+            found.warnings.append(
+                f"{task} has runs of versions {', '.join(sorted(vs))}: different tasks whose "
+                "returns are not comparable, kept in separate rows"
+            )
+    return found
+
+
+def default_out(dirs: list[str | Path]) -> Path:
+    """Where ``guidedrl report DIR...`` writes without ``--out``: ``./report-<DIR's name>``
+    for one directory, ``./report`` for several; never inside a scanned directory (then
+    :class:`GuidedRLError` asks for ``--out``)."""
+    resolved = [Path(d).resolve() for d in dirs]
+    out = Path(f"report-{resolved[0].name}" if len(resolved) == 1 else "report")
+    target = out.resolve()
+    for d in resolved:
+        if target == d or d in target.parents:
+            raise GuidedRLError(
+                f"the default report directory {out} would be inside {_shown(d)}, which is "
+                "being searched for runs; pass --out"
+            )
+    return out
+
+
+def make_report(
+    dirs: list[str | Path],
+    out_dir: str | Path,
+    *,
+    log: Callable[[str], None] | None = None,
+    warn: Callable[[str], None] | None = None,
+) -> list[Path]:
+    """Write ``table.md``, ``table.csv`` and ``curves.png`` of the runs under ``dirs``
+    into ``out_dir``; returns their paths. ``log`` receives the lines saying how many runs
+    were read from where, ``warn`` each warning (both also go into ``table.md``)."""
+    found = collect(dirs)
+    for line in found.summary() if log else []:
+        log(line)
+    for w in found.warnings if warn else []:
+        warn(w)
+    complete = found.complete
     if not complete:
         raise GuidedRLError(
-            f"none of the {len(runs)} run directories has reached its budget yet; nothing to report"
+            f"none of the {len(found.runs)} run directories has reached its budget yet; "
+            "nothing to report"
         )
     cells = build_cells(complete)
+    problem = _mixing_error(cells)
+    if problem:
+        raise GuidedRLError(problem)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     return [
-        write_markdown(cells, complete, incomplete, out / "table.md"),
+        write_markdown(cells, found, out / "table.md"),
         write_csv(cells, out / "table.csv"),
         plot_curves(cells, out / "curves.png"),
     ]
