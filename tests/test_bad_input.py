@@ -66,6 +66,15 @@ CLI = [
     (["train", "--resume", "/nonexistent/run"], "/nonexistent/run"),
     (["plot", "/nonexistent/run"], "/nonexistent/run"),
     (["eval-driving", "--policy", "brake-maybe"], "brake-maybe"),
+    # registered, but the mujoco-py tasks cannot be made here: a one-line answer too
+    (["train", "--env", "Hopper-v3"], "cannot make 'Hopper-v3' here (ImportError: The mujoco"),
+    (
+        ["train", "--histroy", "4"],
+        "train: error: unrecognized flag --histroy; did you mean --history",
+    ),
+    (["train", "--batchsize=5"], "did you mean --batch-size"),
+    (["report", ".", "--ot", "x"], "report: error: unrecognized flag --ot; did you mean --out?"),
+    (["eval", "a", "b"], "eval: error: unrecognized arguments: b"),
 ]
 
 
@@ -98,6 +107,32 @@ def test_console_entry_point_exits_non_zero(args, named, tmp_path):
     )
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and named in r.stderr
+
+
+@pytest.mark.parametrize(
+    "typed", ["Hoper-v4", "Hopper-v3", "Hopper", "walker2d-v4", "PedestrianCrossing-v0"]
+)
+def test_suggested_ids_can_be_made(typed, tmp_path):
+    code, err = run_cli(["train", "--env", typed, "--out", str(tmp_path / "x")])
+    assert code == 2 and err.startswith("guidedrl train: error: ") and "did you mean" in err
+    suggested = err.split("did you mean ")[1].rstrip("?").split(", ")
+    assert 1 <= len(suggested) <= 3
+    for env_id in suggested:
+        gym.make(env_id).close()  # every suggestion works here
+    if "opper" in typed:  # the project's own id is offered, the mujoco-py ones are not
+        assert "guidedrl/POMDP-Hopper-v4" in suggested and "Hopper-v3" not in suggested
+        assert suggested[0] == "Hopper-v4"
+
+
+def test_make_failures_are_one_line_errors():
+    from guidedrl.envs import make
+    from guidedrl.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"^cannot make 'Hopper-v2' here \(ImportError: "):
+        make("Hopper-v2")
+    with pytest.raises(ConfigError, match="with mask='vel' .*unknown mask 'vel'") as e:
+        make("guidedrl/POMDP-Hopper-v4", mask="vel")  # the id is fine: no other offered
+    assert "did you mean" not in str(e.value) and "\n" not in str(e.value)
 
 
 ENV = [

@@ -101,7 +101,11 @@ def test_train_eval_plot_smoke(tmp_path, algo):
     assert any((run / "tb").iterdir())
     r = cli("eval", str(run), "--episodes", "2")
     assert r.returncode == 0, r.stderr
-    assert "mean return" in r.stdout
+    assert "mean return" in r.stdout and "reset seeds 12345-12346" in r.stdout
+    # why the number differs from the curve's last point: other episodes
+    last = f"{float(rows[-1]['eval_return_mean']):.2f}"
+    assert f"progress.csv's last evaluation (step 600: {last} ± " in r.stdout
+    assert "ran other episodes" in r.stdout
     r = cli("plot", str(run), "--out", str(tmp_path / "c.png"))
     assert r.returncode == 0 and (tmp_path / "c.png").stat().st_size > 1000
 
@@ -135,3 +139,61 @@ def test_eval_refuses_a_foreign_policy_file(tmp_path):
     r = cli("eval", str(run))
     assert r.returncode != 0 and "Traceback" not in r.stderr
     assert "policy.safetensors" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+def _helps():
+    from guidedrl.cli import build_parser
+
+    parser = build_parser()
+    (sub,) = (a for a in parser._actions if a.dest == "command")
+    return {"guidedrl": parser.format_help()} | {
+        name: p.format_help() for name, p in sub.choices.items()
+    }
+
+
+def test_help_texts_are_plain_whole_sentences():
+    from guidedrl.cli import build_parser
+
+    helps = _helps()
+    assert set(helps) == {"guidedrl", "train", "eval", "plot", "study", "report"} | {
+        "eval-driving",
+        "drive-video",
+    }
+    for name, text in helps.items():
+        assert "``" not in text, name  # no raw reStructuredText
+        assert "(default: None)" not in text, name
+    parser = build_parser()
+    (sub,) = (a for a in parser._actions if a.dest == "command")
+    for p in [parser, *sub.choices.values()]:
+        assert p.description and p.description.rstrip().endswith("."), p.prog  # not cut off
+
+
+def test_flags_without_a_fixed_default_say_what_it_is():
+    from guidedrl.config.reflect import flags
+
+    unset = [f for f in flags().values() if f.default is None]
+    assert {f.name for f in unset} >= {"history", "guide_prob", "gamma", "episodes"}
+    for f in unset:
+        assert "default" in f.help.lower(), f.name
+    text = _helps()["train"]
+    assert "default 0 for sac/td3, 4 for" in text and "(default 0.5)" in text
+
+
+def test_env_help_names_every_kind_of_id():
+    from guidedrl.envs import DRIVING_IDS, LAYOUTS
+
+    text = " ".join(_helps()["train"].split())  # argparse wraps lines
+    for env_id in DRIVING_IDS:
+        assert env_id in text
+    assert "guidedrl/POMDP-<task>-v4|v5" in text and all(t in text for t in LAYOUTS)
+
+
+def test_train_says_how_long_it_takes_and_the_bar_ends_full(small, capsys):
+    from guidedrl.training import train
+
+    train(small(progress=True))
+    err = capsys.readouterr().err
+    first = err.splitlines()[0]
+    assert first.startswith("guidedrl: 300 of 300 steps of sac on guidedrl/POMDP-Hopper-v4")
+    assert "to go: up to 1 min at the 420 steps/s of the reference machine" in first
+    assert "300/300" in err and "200/300" not in err.split("\r")[-1]

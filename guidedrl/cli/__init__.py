@@ -9,6 +9,7 @@ module parses, dispatches and turns errors into one line ``guidedrl <command>: e
 from __future__ import annotations
 
 import argparse
+import difflib
 import sys
 import typing
 
@@ -35,14 +36,37 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    import warnings
+def _subparser(parser: argparse.ArgumentParser, command: str) -> argparse.ArgumentParser:
+    (sub,) = (a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return sub.choices[command]
 
-    # -v4 MuJoCo tasks are our deliberate default (the original's observation layout);
-    # Gymnasium's "out of date" notice on every make() would bury the real messages.
-    warnings.filterwarnings("ignore", message=r".*is out of date", category=DeprecationWarning)
+
+def unrecognized(parser: argparse.ArgumentParser, extras: list[str]) -> str:
+    """The error for arguments ``parser`` does not know, with the closest flag of the
+    same parser suggested for a mistyped one (``--histroy`` -> ``--history``)."""
+    flags = [o for a in parser._actions for o in a.option_strings if o.startswith("--")]
+    for arg in extras:
+        name = arg.split("=", 1)[0]
+        if name.startswith("--"):
+            close = difflib.get_close_matches(name, flags, n=2, cutoff=0.6)
+            hint = f"; did you mean {' or '.join(close)}?" if close else ""
+            return f"unrecognized flag {name}{hint} (see {parser.prog} --help)"
+    return f"unrecognized arguments: {' '.join(extras)}"
+
+
+def parse(argv: list[str]) -> argparse.Namespace:
+    """Parse ``argv``; an unknown or mistyped flag is reported by its subcommand."""
+    parser = build_parser()
+    ns, extras = parser.parse_known_args(argv)
+    if extras:
+        sub = _subparser(parser, ns.command)
+        sub.error(unrecognized(sub, extras))
+    return ns
+
+
+def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    ns = build_parser().parse_args(argv)
+    ns = parse(argv)
     from guidedrl.training.signals import RunInterrupted
 
     try:

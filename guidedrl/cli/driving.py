@@ -104,7 +104,10 @@ def add_parsers(sub) -> None:
     p = sub.add_parser(
         "eval-driving",
         help="evaluate a policy on the 1,000 fixed driving scenarios",
-        description=__doc__.splitlines()[0],
+        description="Run POLICY (a run directory, constant-speed or ttc-brake) on the "
+        "same seeded scenarios of the pedestrian-crossing task and write summary.csv, "
+        "summary.md and episodes.csv: crash %, mean impact speed, near-pass %, success "
+        "% and mean time to goal.",
     )
     p.add_argument("--policy", required=True, help="run directory, constant-speed or ttc-brake")
     p.add_argument("--scenarios", type=int, default=1000, help="scenarios (default: 1000)")

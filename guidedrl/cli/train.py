@@ -38,8 +38,26 @@ def _add_flag(group, f) -> None:
         kwargs["metavar"] = {int: "N", float: "X", str: "STR"}[tp]
     else:
         raise TypeError(f"no CLI mapping for field {f.name}: {tp}")
-    shown = " ".join(map(str, f.default)) if isinstance(f.default, tuple) else f.default
-    group.add_argument(flag(f.name), help=f"{f.help} (default: {shown})", **kwargs)
+    help = f.help + _EXTRA_HELP.get(f.name, lambda: "")()
+    if f.default is not None:  # a None default depends on other flags: the text says how
+        shown = " ".join(map(str, f.default)) if isinstance(f.default, tuple) else f.default
+        help += f" (default: {shown})"
+    group.add_argument(flag(f.name), help=help, **kwargs)
+
+
+def _env_ids() -> str:
+    from guidedrl.envs import LAYOUTS
+    from guidedrl.envs.driving.register import FULL_ID, PARTIAL_ID
+
+    return (
+        f" Partially observable MuJoCo tasks: guidedrl/POMDP-<task>-v4|v5 for "
+        f"{', '.join(LAYOUTS)}; the pedestrian-crossing task: {FULL_ID} (full) and "
+        f"{PARTIAL_ID} (partial)."
+    )
+
+
+# What a flag's help adds to its field's docstring (facts kept where they are stated).
+_EXTRA_HELP = {"env": _env_ids}
 
 
 def add_config_flags(parser: argparse.ArgumentParser) -> None:
@@ -166,13 +184,38 @@ def cmd_eval(ns: argparse.Namespace, argv: list[str]) -> int:
         raise GuidedRLError(f"{run}: cannot tell the environment; pass --env")
     check_env_id(env_id)
     env = make(env_id)
-    result = evaluate(policy, env, [ns.seed + i for i in range(ns.episodes)])
+    seeds = [ns.seed + i for i in range(ns.episodes)]
+    result = evaluate(policy, env, seeds)
+    shown = f"seed {seeds[0]}" if len(seeds) == 1 else f"seeds {seeds[0]}-{seeds[-1]}"
     print(
         f"{env_id}: mean return {result.mean:.2f} ± {np.std(result.returns):.2f} "
         f"over {ns.episodes} episodes (min {result.returns.min():.2f}, "
-        f"max {result.returns.max():.2f})"
+        f"max {result.returns.max():.2f}; reset {shown})"
     )
+    last = _last_evaluation(run)
+    if last:
+        print(
+            f"progress.csv's last evaluation ({last}) ran other episodes (reset seeds drawn "
+            "from the run's seed and step), so its mean differs from this one by their spread"
+        )
     return 0
+
+
+def _last_evaluation(run) -> str | None:
+    """``step 30,000: 8383.12 over 10 episodes`` from ``run``'s progress.csv, if any."""
+    from guidedrl.experiments.runs import read_run
+
+    try:
+        progress = read_run(run).progress
+    except GuidedRLError:
+        return None
+    if not len(progress["step"]):
+        return None
+    row = {k: v[-1] for k, v in progress.items()}
+    text = f"step {int(row['step']):,}: {row['eval_return_mean']:.2f}"
+    if "eval_return_std" in row:
+        text += f" ± {row['eval_return_std']:.2f}"
+    return text
 
 
 def cmd_plot(ns: argparse.Namespace, argv: list[str]) -> int:

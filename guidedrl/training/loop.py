@@ -11,6 +11,7 @@ end. The pieces it calls are in :mod:`guidedrl.training.setup`.
 from __future__ import annotations
 
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -87,16 +88,33 @@ def train(cfg: TrainConfig, *, resume: bool = False) -> Path:
             tr.finish()
     finally:
         if bar is not None:
+            bar.update(s.step - bar.n)  # the last steps since the last multiple of 100
             bar.close()
         tr.close()
     return tr.run
 
 
+# End-to-end env-steps/s of one single-threaded run at the default sizes on the 2-core
+# machine of benchmarks/README.md (HalfCheetah-v4): what the start-of-run estimate uses.
+REFERENCE_RATE = {"sac": 420, "td3": 480, "guided-sac": 250, "asym-sac": 250}
+
+
 def _progress_bar(cfg: TrainConfig, initial: int):
+    """A progress bar (None with ``--no-progress``), after a line saying how long the run
+    will take: a run of the default 1,000,000 steps takes hours."""
     if not cfg.progress:
         return None
     from tqdm import tqdm
 
+    rate = REFERENCE_RATE[cfg.algo]
+    left = (cfg.steps - initial) / rate
+    took = f"{left / 3600:.1f} h" if left >= 3600 else f"{max(1, round(left / 60))} min"
+    print(
+        f"guidedrl: {cfg.steps - initial:,} of {cfg.steps:,} steps of {cfg.algo} on {cfg.env} "
+        f"to go: up to {took} at the {rate} steps/s of the reference machine "
+        "(benchmarks/README.md); the bar shows this machine's rate. --steps sets the budget.",
+        file=sys.stderr,
+    )
     return tqdm(total=cfg.steps, initial=initial, unit="step", dynamic_ncols=True, mininterval=1.0)
 
 

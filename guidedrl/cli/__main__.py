@@ -1,0 +1,5 @@
+import sys
+
+from guidedrl.cli import main
+
+sys.exit(main())
