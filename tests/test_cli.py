@@ -194,6 +194,8 @@ def test_train_says_how_long_it_takes_and_the_bar_ends_full(small, capsys):
     train(small(progress=True))
     err = capsys.readouterr().err
     first = err.splitlines()[0]
-    assert first.startswith("guidedrl: 300 of 300 steps of sac on guidedrl/POMDP-Hopper-v4")
-    assert "to go: up to 1 min at the 420 steps/s of the reference machine" in first
+    assert first.startswith(
+        "guidedrl: training sac on guidedrl/POMDP-Hopper-v4 for 300 steps: under a minute at "
+        "the 420 steps/s of the reference machine"
+    )
     assert "300/300" in err and "200/300" not in err.split("\r")[-1]

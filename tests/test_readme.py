@@ -18,6 +18,17 @@ def test_readme_starts_with_the_two_commands():
     assert "bash scripts/test.sh" in ci
 
 
+def test_readme_counts_the_registered_ids():
+    from guidedrl.envs import DRIVING_IDS, POMDP_IDS
+
+    text = (ROOT / "README.md").read_text()
+    words = {"ten": 10, "eleven": 11, "twelve": 12, "thirteen": 13, "fourteen": 14}
+    (count,) = re.findall(r"Importing `guidedrl` registers (\w+) Gymnasium ids", text)
+    assert words[count] == len(POMDP_IDS) + len(DRIVING_IDS)
+    (pomdp,) = re.findall(r"registers \w+ Gymnasium ids: the (\w+) below", text)
+    assert words[pomdp] == len(POMDP_IDS)
+
+
 def test_quickstart_main_job_runs(tmp_path):
     env = dict(
         os.environ,

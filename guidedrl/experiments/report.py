@@ -588,8 +588,9 @@ class Collection:
         lines += [f"  {src.describe()}" for src in self.sources[:MAX_SOURCES_SHOWN]]
         if m > MAX_SOURCES_SHOWN:
             rest = self.sources[MAX_SOURCES_SHOWN:]
+            k = sum(len(s.runs) for s in rest)
             lines.append(
-                f"  ... and {len(rest)} more places ({sum(len(s.runs) for s in rest)} runs)"
+                f"  ... and {len(rest)} more place{'s' * (len(rest) > 1)} ({k} run{'s' * (k > 1)})"
             )
         return lines
 
@@ -666,10 +667,10 @@ def default_out(dirs: list[str | Path]) -> Path:
     resolved = [Path(d).resolve() for d in dirs]
     out = Path(f"report-{resolved[0].name}" if len(resolved) == 1 else "report")
     target = out.resolve()
-    for d in resolved:
+    for given, d in zip(dirs, resolved, strict=True):
         if target == d or d in target.parents:
             raise GuidedRLError(
-                f"the default report directory {out} would be inside {_shown(d)}, which is "
+                f"the default report directory {out} would be inside {given}, which is "
                 "being searched for runs; pass --out"
             )
     return out

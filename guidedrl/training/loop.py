@@ -106,13 +106,21 @@ def _progress_bar(cfg: TrainConfig, initial: int):
         return None
     from tqdm import tqdm
 
-    rate = REFERENCE_RATE[cfg.algo]
-    left = (cfg.steps - initial) / rate
-    took = f"{left / 3600:.1f} h" if left >= 3600 else f"{max(1, round(left / 60))} min"
+    rate, left = REFERENCE_RATE[cfg.algo], cfg.steps - initial
+    seconds = left / rate
+    took = (
+        "under a minute"
+        if seconds < 60
+        else f"about {seconds / 60:.0f} min"
+        if seconds < 3600
+        else f"about {seconds / 3600:.1f} h"
+    )
+    steps = f"{left:,} steps" + (f" (of {cfg.steps:,})" if initial else "")
+    sooner = f" or fewer (--episodes {cfg.episodes:,} may end it sooner)" if cfg.episodes else ""
     print(
-        f"guidedrl: {cfg.steps - initial:,} of {cfg.steps:,} steps of {cfg.algo} on {cfg.env} "
-        f"to go: up to {took} at the {rate} steps/s of the reference machine "
-        "(benchmarks/README.md); the bar shows this machine's rate. --steps sets the budget.",
+        f"guidedrl: training {cfg.algo} on {cfg.env} for {steps}{sooner}: {took} at the "
+        f"{rate} steps/s of the reference machine (benchmarks/README.md; the bar shows this "
+        "machine's rate); --steps sets the budget",
         file=sys.stderr,
     )
     return tqdm(total=cfg.steps, initial=initial, unit="step", dynamic_ncols=True, mininterval=1.0)
