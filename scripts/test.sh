@@ -11,4 +11,6 @@ pip install -q torch==2.13.0
 pip install -q -e ".[test]"
 ruff check guidedrl tests benchmarks scripts
 ruff format --check guidedrl tests benchmarks scripts
-python -m pytest -q -p no:cacheprovider
+# Every test, the slow learning checks included (a plain `pytest` skips them: see
+# pyproject.toml, which also has pytest list the 15 slowest).
+python -m pytest -q -p no:cacheprovider -m "slow or not slow"

@@ -38,7 +38,7 @@ def cli(*args, cwd=None):
 
 
 def test_help_is_generated_from_docstrings():
-    out = cli("train", "--help").stdout
+    out = _helps()["train"]  # what `guidedrl train --help` prints
     for flag in (
         "--algo",
         "--env",
@@ -60,10 +60,19 @@ def test_help_is_generated_from_docstrings():
     assert "{sac,td3,guided-sac,asym-sac}" in out
 
 
+def run_main(capsys, *args):
+    """``guidedrl ARGS`` in this process (the console script calls the same main; a
+    subprocess would spend most of the test importing JAX)."""
+    code = main(list(args))
+    captured = capsys.readouterr()
+    return subprocess.CompletedProcess(args, code, captured.out, captured.err)
+
+
 @pytest.mark.parametrize("algo", ["sac", "td3"])
-def test_train_eval_plot_smoke(tmp_path, algo):
+def test_train_eval_plot_smoke(tmp_path, algo, capsys):
     run = tmp_path / "run"
-    r = cli(
+    r = run_main(
+        capsys,
         "train",
         "--algo",
         algo,
@@ -99,14 +108,14 @@ def test_train_eval_plot_smoke(tmp_path, algo):
         assert float(rows[-1]["alpha"]) == pytest.approx(0.2)
     assert (run / "policy.safetensors").is_file()
     assert any((run / "tb").iterdir())
-    r = cli("eval", str(run), "--episodes", "2")
+    r = run_main(capsys, "eval", str(run), "--episodes", "2")
     assert r.returncode == 0, r.stderr
     assert "mean return" in r.stdout and "reset seeds 12345-12346" in r.stdout
     # why the number differs from the curve's last point: other episodes
     last = f"{float(rows[-1]['eval_return_mean']):.2f}"
     assert f"progress.csv's last evaluation (step 600: {last} ± " in r.stdout
     assert "ran other episodes" in r.stdout
-    r = cli("plot", str(run), "--out", str(tmp_path / "c.png"))
+    r = run_main(capsys, "plot", str(run), "--out", str(tmp_path / "c.png"))
     assert r.returncode == 0 and (tmp_path / "c.png").stat().st_size > 1000
 
 

@@ -105,6 +105,7 @@ def test_local_study_trains_every_run_and_reports_the_failing_ones(local_study):
     assert (out / "study.toml").read_text() == path.read_text()
 
 
+@pytest.mark.slow  # starts a Ray instance: about a minute
 @pytest.mark.skipif(
     __import__("importlib").util.find_spec("ray") is None, reason="ray is not installed"
 )

@@ -45,13 +45,13 @@ def test_same_seed_same_progress(small, algo, history):
     assert without_timing(a) != without_timing(c)
 
 
-@pytest.mark.slow
 def pendulum(small, name, **fields):
     """Pendulum-v1 at the default network size, learning from step 1,000."""
     base = dict(env="Pendulum-v1", start_steps=2_000, update_after=1_000, hidden_sizes=(256, 256))
     return small(name, **{**base, **fields})
 
 
+@pytest.mark.slow
 def test_sac_learns_pendulum_within_15000_steps(small):
     cfg = pendulum(small, "run", steps=15_000, seed=0, eval_every=5_000, eval_episodes=10)
     run = train(cfg)
