@@ -154,9 +154,9 @@ def test_report_says_how_many_runs_it_read_from_where(study_dir, tmp_path):
         [study_dir, tmp_path / "loose"], tmp_path / "rep", log=logged.append, warn=warned.append
     )
     assert logged[0] == "read 14 runs from 2 places:"
-    assert logged[1].endswith("loose (directory): 2 runs; versions v1; budget 200 steps")
+    assert logged[1].endswith("loose (directory): 2 runs; version v1; budget 200 steps")
     assert logged[2].endswith(
-        "study (study): 12 runs, 1 not finished; versions v4; budget 300 steps"
+        "study (study): 12 runs, 1 not finished; version v4; budget 300 steps"
     )
     assert warned == [
         "runs of 2 places are reported together; a cell pools runs of several places only "

@@ -555,13 +555,14 @@ class Source:
 
     def describe(self) -> str:
         complete = sum(r.complete for r in self.runs)
-        versions = "/".join(sorted({r.version for r in self.runs if r.version})) or "-"
+        found = sorted({r.version for r in self.runs if r.version})
+        versions = f"version{'s' * (len(found) > 1)} {'/'.join(found) or '-'}"
         budgets = " / ".join(f"{b:,}" for b in sorted({r.budget for r in self.runs}))
         left = f", {len(self.runs) - complete} not finished" if complete < len(self.runs) else ""
         kind = "study" if self.study else "directory"
         return (
             f"{_shown(self.path)} ({kind}): {len(self.runs)} run{'s' * (len(self.runs) > 1)}"
-            f"{left}; versions {versions}; budget{'s' * (' / ' in budgets)} {budgets} steps"
+            f"{left}; {versions}; budget{'s' * (' / ' in budgets)} {budgets} steps"
         )
 
 
