@@ -83,7 +83,7 @@ class POMDPEnv(gym.Env):
     :class:`PrivilegedState`, :class:`MaskObservation` and, when asked,
     :class:`ObservationNoise` / :class:`ObservationDropout`; this class only forwards to
     that chain, so it observes exactly what the chain observes. Extra keyword arguments
-    (``render_mode``, ``frame_skip``, ...) go to the Gymnasium task.
+    (``render_mode``, a -v5 task's ``reset_noise_scale``, ...) go to the Gymnasium task.
 
     >>> import gymnasium as gym, guidedrl
     >>> env = gym.make("guidedrl/POMDP-Hopper-v4")
