@@ -78,8 +78,7 @@ def cmd_eval_driving(ns: argparse.Namespace, argv: list[str]) -> int:
 
 
 def cmd_drive_video(ns: argparse.Namespace, argv: list[str]) -> int:
-    import gymnasium as gym
-
+    from guidedrl.envs import make
     from guidedrl.envs.driving import fixed_scenarios, record_gif
 
     if not 0 <= ns.scenario < 1000:
@@ -91,7 +90,7 @@ def cmd_drive_video(ns: argparse.Namespace, argv: list[str]) -> int:
         "full": "guidedrl/PedestrianCrossing-v0",
         "partial": "guidedrl/PedestrianCrossing-PO-v0",
     }[ns.observability]
-    env = gym.make(env_id, render_mode="rgb_array", disable_env_checker=True)
+    env = make(env_id, render_mode="rgb_array", disable_env_checker=True)
     options = fixed_scenarios(1000, ns.seed)[ns.scenario]
     n = record_gif(
         env, ns.out, policy=policy, seed=ns.seed * 1000 + ns.scenario, options=dict(options)
