@@ -106,8 +106,7 @@ def cmd_eval_driving(ns: argparse.Namespace, argv: list[str]) -> int:
 
 
 def cmd_drive_video(ns: argparse.Namespace, argv: list[str]) -> int:
-    import gymnasium as gym
-
+    from guidedrl.envs import make
     from guidedrl.envs.driving import fixed_scenarios, record_gif
 
     if not 0 <= ns.scenario < 1000:
@@ -116,7 +115,7 @@ def cmd_drive_video(ns: argparse.Namespace, argv: list[str]) -> int:
         raise GuidedRLError(f"--out must name a .gif file, got {ns.out!r}")
     _, policy, trained_on = load_driving_policy(ns.policy)
     env_id = driving_id(trained_on, ns.observability, ns.env)
-    env = gym.make(env_id, render_mode="rgb_array", disable_env_checker=True)
+    env = make(env_id, render_mode="rgb_array", disable_env_checker=True)
     options = fixed_scenarios(1000, ns.seed)[ns.scenario]
     n = record_gif(
         env, ns.out, policy=policy, seed=ns.seed * 1000 + ns.scenario, options=dict(options)
@@ -129,7 +128,10 @@ def add_parsers(sub) -> None:
     p = sub.add_parser(
         "eval-driving",
         help="evaluate a policy on the 1,000 fixed driving scenarios",
-        description=__doc__.splitlines()[0],
+        description="Run POLICY (a run directory, constant-speed or ttc-brake) on the "
+        "same seeded scenarios of the pedestrian-crossing task and write summary.csv, "
+        "summary.md and episodes.csv: crash %, mean impact speed, near-pass %, success "
+        "% and mean time to goal.",
     )
     p.add_argument("--policy", required=True, help="run directory, constant-speed or ttc-brake")
     p.add_argument("--scenarios", type=int, default=1000, help="scenarios (default: 1000)")
