@@ -57,7 +57,7 @@ def test_help_is_generated_from_docstrings():
     ):
         assert flag in out
     assert "Minibatch size of each gradient step" in out
-    assert "{sac,td3,guided-sac,asym-sac}" in out
+    assert "{sac,td3,guided-sac,asym-sac,recurrent-sac,recurrent-td3}" in out
 
 
 def run_main(capsys, *args):
@@ -189,10 +189,10 @@ def test_flags_without_a_fixed_default_say_what_it_is():
 
 
 def test_env_help_names_every_kind_of_id():
-    from guidedrl.envs import DRIVING_IDS, LAYOUTS
+    from guidedrl.envs import DRIVING_IDS, LAYOUTS, MEMORY_ID
 
     text = " ".join(_helps()["train"].split())  # argparse wraps lines
-    for env_id in DRIVING_IDS:
+    for env_id in (*DRIVING_IDS, MEMORY_ID):
         assert env_id in text
     assert "guidedrl/POMDP-<task>-v4|v5" in text and all(t in text for t in LAYOUTS)
 

@@ -19,12 +19,16 @@ def test_readme_starts_with_the_two_commands():
 
 
 def test_readme_counts_the_registered_ids():
-    from guidedrl.envs import DRIVING_IDS, POMDP_IDS
+    import gymnasium as gym
+
+    from guidedrl.envs import DRIVING_IDS, MEMORY_ID, POMDP_IDS
 
     text = (ROOT / "README.md").read_text()
-    words = {"ten": 10, "eleven": 11, "twelve": 12, "thirteen": 13, "fourteen": 14}
+    words = {"ten": 10, "twelve": 12, "fourteen": 14, "fifteen": 15, "sixteen": 16}
     (count,) = re.findall(r"Importing `guidedrl` registers (\w+) Gymnasium ids", text)
-    assert words[count] == len(POMDP_IDS) + len(DRIVING_IDS)
+    ours = [i for i in gym.registry if i.startswith("guidedrl/")]
+    assert words[count] == len(POMDP_IDS) + len(DRIVING_IDS) + 1 == len(ours)
+    assert MEMORY_ID in ours
     (pomdp,) = re.findall(r"registers \w+ Gymnasium ids: the (\w+) below", text)
     assert words[pomdp] == len(POMDP_IDS)
 

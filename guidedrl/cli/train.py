@@ -46,13 +46,14 @@ def _add_flag(group, f) -> None:
 
 
 def _env_ids() -> str:
-    from guidedrl.envs import LAYOUTS
-    from guidedrl.envs.driving.register import FULL_ID, PARTIAL_ID
+    from guidedrl.envs import LAYOUTS, MEMORY_ID
+    from guidedrl.envs.driving.register import DRIVING_IDS_V0, DRIVING_IDS_V1
 
     return (
         f" Partially observable MuJoCo tasks: guidedrl/POMDP-<task>-v4|v5 for "
-        f"{', '.join(LAYOUTS)}; the pedestrian-crossing task: {FULL_ID} (full) and "
-        f"{PARTIAL_ID} (partial)."
+        f"{', '.join(LAYOUTS)}; the pedestrian-crossing task: {' and '.join(DRIVING_IDS_V1)} "
+        f"(learnable: full, partial) and {' and '.join(DRIVING_IDS_V0)} (as first built); "
+        f"a memory test: {MEMORY_ID}."
     )
 
 
