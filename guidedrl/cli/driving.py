@@ -124,17 +124,9 @@ def cmd_drive_video(ns: argparse.Namespace, argv: list[str]) -> int:
     return 0
 
 
-def add_parsers(sub) -> None:
-    p = sub.add_parser(
-        "eval-driving",
-        help="evaluate a policy on the 1,000 fixed driving scenarios",
-        description="Run POLICY (a run directory, constant-speed or ttc-brake) on the "
-        "same seeded scenarios of the pedestrian-crossing task and write summary.csv, "
-        "summary.md and episodes.csv: crash %, mean impact speed, near-pass %, success "
-        "% and mean time to goal.",
-    )
+def _add_policy_flags(p) -> None:
+    """The flags that say which policy runs on which task (read by :func:`driving_id`)."""
     p.add_argument("--policy", required=True, help="run directory, constant-speed or ttc-brake")
-    p.add_argument("--scenarios", type=int, default=1000, help="scenarios (default: 1000)")
     p.add_argument("--seed", type=int, default=0, help="scenario seed (default: 0)")
     p.add_argument(
         "--observability",
@@ -146,9 +138,22 @@ def add_parsers(sub) -> None:
     p.add_argument(
         "--env",
         default=None,
-        help="driving id to evaluate on (default: the run's own id; built-in controllers: "
+        help="driving id to run on (default: the run's own id; built-in controllers: "
         "guidedrl/PedestrianCrossing-PO-v0, or its -v0 variant with --observability full)",
     )
+
+
+def add_parsers(sub) -> None:
+    p = sub.add_parser(
+        "eval-driving",
+        help="evaluate a policy on the 1,000 fixed driving scenarios",
+        description="Run POLICY (a run directory, constant-speed or ttc-brake) on the "
+        "same seeded scenarios of the pedestrian-crossing task and write summary.csv, "
+        "summary.md and episodes.csv: crash %, mean impact speed, near-pass %, success "
+        "% and mean time to goal.",
+    )
+    _add_policy_flags(p)
+    p.add_argument("--scenarios", type=int, default=1000, help="scenarios (default: 1000)")
     p.add_argument(
         "--out", default=None, help="directory for summary.csv/.md (default: driving-eval/<policy>)"
     )
@@ -159,15 +164,7 @@ def add_parsers(sub) -> None:
         help="record one driving episode as a GIF",
         description="Record one of the fixed scenarios as a top-down GIF.",
     )
-    p.add_argument("--policy", required=True, help="run directory, constant-speed or ttc-brake")
+    _add_policy_flags(p)
     p.add_argument("--out", required=True, help="output .gif file")
     p.add_argument("--scenario", type=int, default=0, help="index of the fixed scenario")
-    p.add_argument("--seed", type=int, default=0, help="scenario seed (default: 0)")
-    p.add_argument(
-        "--observability",
-        choices=("full", "partial"),
-        default=None,
-        help="fully or partially observable variant (default: as for eval-driving)",
-    )
-    p.add_argument("--env", default=None, help="driving id (default: as for eval-driving)")
     p.set_defaults(func=cmd_drive_video)

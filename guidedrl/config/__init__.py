@@ -52,9 +52,9 @@ NOT_RESULTS = frozenset(
 )
 
 
-# Fields added since 0.2 whose defaults are 0.2's behaviour: a saved config without them
-# means those defaults.
-ADDED_IN_0_3 = {"sac": ("tune_alpha_from",), "": ("recurrent",)}
+# Fields added since 0.2 whose defaults are 0.2's behaviour ("" = TrainConfig's own): a
+# saved config without them means those defaults, and 0.2's fingerprints left them out.
+ADDED_IN_0_3 = {"": ("recurrent",), "sac": ("tune_alpha_from",)}
 
 
 def results_of(saved: dict[str, Any]) -> dict[str, Any]:
@@ -434,9 +434,11 @@ class TrainConfig:
         """Whether a checkpoint with ``fingerprint`` was written by a config with this one's
         results. Checkpoints before 0.3 hashed every field but out, overwrite, progress,
         tensorboard and keep_checkpoints (there was no recurrent section)."""
-        old = NOT_RESULTS - {"checkpoint_every", "threads"} | {"recurrent"}
+        old = NOT_RESULTS - {"checkpoint_every", "threads"} | set(ADDED_IN_0_3[""])
         legacy = {k: v for k, v in self.to_dict().items() if k not in old}
-        legacy["sac"] = {k: v for k, v in legacy["sac"].items() if k not in ADDED_IN_0_3["sac"]}
+        for section, added in ADDED_IN_0_3.items():
+            if section:
+                legacy[section] = {k: v for k, v in legacy[section].items() if k not in added}
         return fingerprint in (self.fingerprint(), _hash(legacy))
 
     @classmethod
