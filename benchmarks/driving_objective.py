@@ -1,6 +1,7 @@
 """The pedestrian-crossing task's objective, measured with scripted policies.
 
-For v0 (``DrivingConfig()``) and v1 (``V1_CONFIG``), fully and partially observable,
+For v0 (``DrivingConfig()``), v1 (``V1_CONFIG``) and v2 (``V2_CONFIG``), fully and
+partially observable,
 prints the mean discounted return (gamma = 0.98 per decision) of each scripted policy on
 the same fixed scenarios, with its success, crash and time-out rates, and the entropy
 stream ``gamma alpha H / (1 - gamma)`` that SAC with a fixed temperature collects whatever
@@ -10,9 +11,9 @@ constant speed and full throttle, and above the entropy stream, in both observab
     python benchmarks/driving_objective.py --scenarios 1000
     python benchmarks/driving_objective.py --scenarios 300 --only v1 --set action_repeat=2
 
-``--set field=value`` (repeatable) changes a field of the v1 config, to try a variant;
-``--metrics`` also prints the full :func:`evaluate_driving` table of ``ttc-brake`` and
-``cautious-ttc`` on v1.
+``--set field=value`` (repeatable) changes a field of the v1 and v2 configs, to try a
+variant; ``--metrics`` also prints the full :func:`evaluate_driving` table of the braking
+controllers on v2.
 """
 
 from __future__ import annotations
@@ -22,13 +23,14 @@ import ast
 import time
 
 from guidedrl.envs.driving import evaluate_driving, fixed_scenarios, summary_markdown
-from guidedrl.envs.driving.env import DISCOUNT, V1_CONFIG, DrivingConfig
+from guidedrl.envs.driving.env import DISCOUNT, V1_CONFIG, V2_CONFIG, DrivingConfig
 from guidedrl.envs.driving.policies import (
     brake_when_seen,
     cautious_ttc,
     constant_speed,
     full_throttle,
     hold_speed,
+    keep_clear,
     ttc_brake,
 )
 
@@ -49,6 +51,8 @@ def scripted_policies(config: DrivingConfig) -> dict:
         "brake when seen": brake_when_seen(),
         "ttc-brake": ttc_brake(),
         "cautious-ttc": cautious_ttc(config=config),
+        "keep-clear": keep_clear(config=config),
+        "cautious keep-clear": keep_clear(zone_kmh=25.0, cruise_kmh=40.0, config=config),
     }
 
 
@@ -73,12 +77,16 @@ def print_objective(name: str, config: DrivingConfig, scenarios: list) -> dict:
         results[observability] = objective(config, scenarios, observability)
         took = time.perf_counter() - start
         print(f"\n### {name}, {observability} ({len(scenarios)} scenarios, {took:.0f} s)\n")
-        print("| policy | discounted return | success % | crash % | time-out % | decisions |")
-        print("|---|---|---|---|---|---|")
+        print(
+            "| policy | discounted return | success % | crash % | near pass % | time-out % "
+            "| decisions |"
+        )
+        print("|---|---|---|---|---|---|---|")
         for policy, s in results[observability].items():
             print(
                 f"| {policy} | {s['mean_discounted_return']:.2f} | {s['success_pct']:.1f} | "
-                f"{s['crash_pct']:.1f} | {s['timeout_pct']:.1f} | {s['mean_decisions']:.1f} |"
+                f"{s['crash_pct']:.1f} | {s['near_pass_pct']:.1f} | {s['timeout_pct']:.1f} | "
+                f"{s['mean_decisions']:.1f} |"
             )
     return results
 
@@ -98,32 +106,36 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--scenarios", type=int, default=1000)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--only", choices=("v0", "v1"), default=None)
+    p.add_argument("--only", choices=("v0", "v1", "v2"), default=None)
     p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE")
     p.add_argument("--metrics", action="store_true")
     ns = p.parse_args(argv)
-    v1 = V1_CONFIG.replace(**_parse_set(ns.set))
+    changes = _parse_set(ns.set)
+    versions = {
+        "v0": DrivingConfig(),
+        "v1": V1_CONFIG.replace(**changes),
+        "v2": V2_CONFIG.replace(**changes),
+    }
     scenarios = fixed_scenarios(ns.scenarios, ns.seed)
     print(f"gamma {DISCOUNT} per decision; fixed alpha {ALPHA}")
     for h in ENTROPIES:
         print(
             f"entropy stream gamma alpha H / (1 - gamma) at H = {h}: {entropy_stream(ALPHA, h):.2f}"
         )
-    if ns.only != "v1":
-        print_objective("v0", DrivingConfig(), scenarios)
-    if ns.only != "v0":
-        changed = {k: v for k, v in vars(v1).items() if getattr(DrivingConfig(), k) != v}
-        print(f"\nv1 = DrivingConfig({', '.join(f'{k}={v!r}' for k, v in changed.items())})")
-        print_objective("v1", v1, scenarios)
+    for name, config in versions.items():
+        if ns.only not in (None, name):
+            continue
+        changed = {k: v for k, v in vars(config).items() if getattr(DrivingConfig(), k) != v}
+        print(f"\n{name} = DrivingConfig({', '.join(f'{k}={v!r}' for k, v in changed.items())})")
+        print_objective(name, config, scenarios)
     if ns.metrics:
+        v2 = versions["v2"]
         table = {}
         for observability in ("full", "partial"):
-            for name, policy in (
-                ("ttc-brake", ttc_brake()),
-                ("cautious-ttc", cautious_ttc(config=v1)),
-            ):
-                _, s = evaluate_driving(policy, scenarios, observability, config=v1)
-                table[f"{name} on v1, {observability}"] = s
+            for name in ("ttc-brake", "cautious-ttc", "keep-clear", "cautious keep-clear"):
+                policy = scripted_policies(v2)[name]
+                _, s = evaluate_driving(policy, scenarios, observability, config=v2)
+                table[f"{name} on v2, {observability}"] = s
         print()
         print(summary_markdown(table))
 

@@ -1,4 +1,4 @@
-"""Driving results on the learnable task (v1): Table 6.1's rows at the original's budget.
+"""Driving results on the learnable task (v2 or v1): Table 6.1's rows at the original's budget.
 
 Trains every run below for 10,000 episodes (the driving ids' preset) with seeds
 0..SEEDS-1, through the study runner: finished runs are skipped and interrupted ones
@@ -8,7 +8,8 @@ evaluates every finished run on the same fixed scenarios on the id it was traine
 std over seeds beside ttc-brake, cautious-ttc and constant-speed on v1 and the original's
 numbers, and the targets of issue 11 with the measured value where one is missed.
 
-    python scripts/driving_results.py --seeds 3 --workers 1 --out results/driving/v1
+    python scripts/driving_results.py --seeds 3 --workers 1 --out results/driving/v2
+    python scripts/driving_results.py --version v1 --seeds 3 --out results/driving/v1
     python scripts/driving_results.py --eval-only        # table from the finished runs
 """
 
@@ -25,14 +26,22 @@ from pathlib import Path
 
 import numpy as np
 
-FULL, PARTIAL = "guidedrl/PedestrianCrossing-v1", "guidedrl/PedestrianCrossing-PO-v1"
-RUNS = {  # name: (algo, env id); SAC-family temperatures are tuned
-    "guided-sac-partial": ("guided-sac", PARTIAL),
-    "guided-sac-full": ("guided-sac", FULL),
-    "sac-partial": ("sac", PARTIAL),
-    "sac-full": ("sac", FULL),
-    "asym-sac-partial": ("asym-sac", PARTIAL),
+VERSIONS = ("v2", "v1")
+RUNS = {  # name: (algo, observability); SAC-family temperatures are tuned
+    "guided-sac-partial": ("guided-sac", "partial"),
+    "guided-sac-full": ("guided-sac", "full"),
+    "sac-partial": ("sac", "partial"),
+    "sac-full": ("sac", "full"),
+    "asym-sac-partial": ("asym-sac", "partial"),
 }
+
+
+def env_id(observability: str, version: str) -> str:
+    """The driving id of ``observability`` in task ``version``."""
+    po = "-PO" if observability == "partial" else ""
+    return f"guidedrl/PedestrianCrossing{po}-{version}"
+
+
 METRICS = (
     ("success_pct", "success %"),
     ("crash_pct", "crash %"),
@@ -50,15 +59,15 @@ ORIGINAL = {  # guided SAC, 1,000 trials (the original work's Table 6.1)
 STEP_CAP = 2_000_000  # the episode budget ends a run long before this
 
 
-def configs(out: Path, seeds: int) -> dict[tuple[str, int], object]:
+def configs(out: Path, seeds: int, version: str) -> dict[tuple[str, int], object]:
     from guidedrl.config import SACConfig, TrainConfig
 
     made = {}
     for seed in range(seeds):  # seed 0 of every row first: Table 6.1 fills in early
-        for name, (algo, env) in RUNS.items():
+        for name, (algo, observability) in RUNS.items():
             made[name, seed] = TrainConfig(
                 algo=algo,
-                env=env,
+                env=env_id(observability, version),
                 steps=STEP_CAP,
                 seed=seed,
                 out=str(out / "runs" / name / f"seed{seed}"),
@@ -78,8 +87,8 @@ def evaluate_run(run: Path, scenarios: list, seed: int) -> dict:
     from guidedrl.cli.driving import load_driving_policy
     from guidedrl.envs.driving import evaluate_driving
 
-    _, actor, env_id = load_driving_policy(str(run))
-    _, summary = evaluate_driving(actor, scenarios, env_id=env_id, seed=seed)
+    _, actor, trained_on = load_driving_policy(str(run))
+    _, summary = evaluate_driving(actor, scenarios, env_id=trained_on, seed=seed)
     cache.parent.mkdir(exist_ok=True)
     cache.write_text(json.dumps({"scenarios": len(scenarios), "seed": seed, "summary": summary}))
     return summary
@@ -106,12 +115,13 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--seeds", type=int, default=3)
     p.add_argument("--scenarios", type=int, default=1000)
     p.add_argument("--workers", type=int, default=1)
-    p.add_argument("--out", default="results/driving/v1")
+    p.add_argument("--version", choices=VERSIONS, default=VERSIONS[0], help="task version")
+    p.add_argument("--out", default=None, help="results folder (default: results/driving/VERSION)")
     p.add_argument("--eval-only", action="store_true", help="skip training; table only")
     p.add_argument("--only", default=None, help="comma-separated run names to train")
     a = p.parse_args(argv)
-    out = Path(a.out)
-    made = configs(out, a.seeds)
+    out = Path(a.out or f"results/driving/{a.version}")
+    made = configs(out, a.seeds, a.version)
     if not a.eval_only:
         from guidedrl.experiments.runner import run_all
 
@@ -128,15 +138,13 @@ def main(argv: list[str] | None = None) -> None:
         ("cautious-ttc", cautious_ttc()),
         ("constant-speed", constant_speed),
     ):
-        for env in (FULL, PARTIAL):
-            _, s = evaluate_driving(policy, scenarios, env_id=env, seed=0)
-            obs = "partial" if env == PARTIAL else "full"
+        for obs in ("full", "partial"):
+            _, s = evaluate_driving(policy, scenarios, env_id=env_id(obs, a.version), seed=0)
             rows.append((ref, obs, 1, {k: fmt([s[k]]) for k, _ in METRICS}))
     times = []
-    for name, (_, env) in RUNS.items():
+    for name, (_, obs) in RUNS.items():
         runs = [Path(made[name, k].run_dir) for k in range(a.seeds)]
         done = [r for r in runs if (r / "policy.safetensors").is_file()]
-        obs = "partial" if env == PARTIAL else "full"
         if not done:
             rows.append(
                 (name, obs, 0, {k: "not run yet" if k == "success_pct" else "" for k, _ in METRICS})
@@ -159,7 +167,7 @@ def main(argv: list[str] | None = None) -> None:
         f"- `{n}`: {t / 60:.0f} min for {e:,} episodes ({st:,} decisions)" for n, t, e, st in times
     ]
     text = [
-        f"# Pedestrian crossing v1: {a.scenarios} fixed test scenarios (seed 0)",
+        f"# Pedestrian crossing {a.version}: {a.scenarios} fixed test scenarios (seed 0)",
         "",
         f"Command: `{command}`  ",
         "Training: 10,000 episodes per run (the original's budget), seeds "

@@ -1,4 +1,4 @@
-"""The options of the learnable task (v1), one test each, and v0's ids left as they were."""
+"""The options of the learnable task (v1, v2), one test each, and v0's ids left as they were."""
 
 import math
 
@@ -20,11 +20,18 @@ from guidedrl.envs.driving.env import (
     OBS_NAMES,
     RELATIVE_OBS_NAMES,
     V1_CONFIG,
+    V2_CONFIG,
     acceleration,
     action_for_acceleration,
     raw_observation,
 )
-from guidedrl.envs.driving.register import DRIVING_IDS_V0, DRIVING_IDS_V1, task_spec
+from guidedrl.envs.driving.policies import keep_clear
+from guidedrl.envs.driving.register import (
+    DRIVING_IDS_V0,
+    DRIVING_IDS_V1,
+    DRIVING_IDS_V2,
+    task_spec,
+)
 
 register_driving_tasks()
 
@@ -33,9 +40,15 @@ BRAKE = np.array([0.0, -1.0], np.float32)
 NEAR0 = {"spawn_side": "near", "spawn_index": 0}
 
 
-def test_four_ids_v0_unchanged_v1_learnable():
-    assert DRIVING_IDS == DRIVING_IDS_V0 + DRIVING_IDS_V1
+def test_six_ids_v0_unchanged_v1_and_v2_learnable():
+    assert DRIVING_IDS == DRIVING_IDS_V0 + DRIVING_IDS_V1 + DRIVING_IDS_V2
     assert DRIVING_IDS_V1 == ("guidedrl/PedestrianCrossing-v1", "guidedrl/PedestrianCrossing-PO-v1")
+    assert DRIVING_IDS_V2 == ("guidedrl/PedestrianCrossing-v2", "guidedrl/PedestrianCrossing-PO-v2")
+    # v2 is v1 with one field changed: everything a v1 policy relies on stays.
+    assert V2_CONFIG == V1_CONFIG.replace(r_near_per_kmh=-1.0)
+    for env_id, observability in zip(DRIVING_IDS_V2, ("full", "partial"), strict=True):
+        assert gym.make(env_id).unwrapped.config == V2_CONFIG
+        assert task_spec(env_id) == (V2_CONFIG, observability)
     for env_id in DRIVING_IDS_V0:
         env = gym.make(env_id)
         assert env.unwrapped.config == DrivingConfig()
@@ -232,6 +245,39 @@ def test_crash_cost_grows_with_impact_speed_and_a_near_miss_is_paid_once():
         else:
             assert sum(rewards) == pytest.approx(expect)
     assert math.isclose(c.r_crash + c.r_crash_per_kmh * 0.0, c.r_crash)
+
+
+def test_v2_near_miss_costs_more_the_faster_the_car_passes_and_less_than_a_crash():
+    c = V2_CONFIG.replace(r_progress=0.0)
+    paid = {}
+    for kmh in (10.0, 30.0):
+        # A pedestrian standing at the near kerb, 1.75 m beside the lane centre: a near
+        # pass at constant speed, no collision.
+        env = PedestrianCrossingEnv(c)
+        opts = {**NEAR0, "ego_speed_kmh": kmh, "distance_m": 20.0, "pedestrian_speed_mps": 2.0}
+        env.reset(seed=0, options=opts | {"pedestrian_behaviour": "stop"})
+        total, info = 0.0, {}
+        for _ in range(100):
+            _, r, term, trunc, info = env.step(KEEP)
+            total += r
+            if info["near_miss"] and env.unwrapped._x > env.unwrapped._px + 5.0 or term:
+                break
+        assert info["near_miss"] and not info["collision"]
+        paid[kmh] = total
+        assert total == pytest.approx(c.r_near + c.r_near_per_kmh * kmh, abs=1e-4)
+        assert total > c.r_crash + c.r_crash_per_kmh * kmh  # a crash always costs more
+    assert paid[30.0] < paid[10.0] < 0.0
+    with pytest.raises(ValueError, match="r_near_per_kmh"):
+        DrivingConfig(r_near_per_kmh=0.5)
+
+
+def test_keep_clear_waits_for_a_crossing_pedestrian_and_edges_past_one_who_stays():
+    scenarios = fixed_scenarios(60)
+    _, ttc = evaluate_driving(ttc_brake(), scenarios, "full", config=V2_CONFIG)
+    _, clear = evaluate_driving(keep_clear(config=V2_CONFIG), scenarios, "full", config=V2_CONFIG)
+    assert clear["near_pass_pct"] < ttc["near_pass_pct"] / 3, (clear, ttc)
+    assert clear["success_pct"] >= 98.0 and clear["timeout_pct"] == 0.0, clear
+    assert clear["mean_discounted_return"] > ttc["mean_discounted_return"]  # v2 prefers it
 
 
 def test_evaluate_driving_replays_a_v1_id_and_ttc_brake_reads_either_layout():

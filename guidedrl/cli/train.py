@@ -47,12 +47,14 @@ def _add_flag(group, f) -> None:
 
 def _env_ids() -> str:
     from guidedrl.envs import LAYOUTS, MEMORY_ID
-    from guidedrl.envs.driving.register import DRIVING_IDS_V0, DRIVING_IDS_V1
+    from guidedrl.envs.driving.register import DRIVING_IDS_V0, DRIVING_IDS_V1, DRIVING_IDS_V2
 
     return (
         f" Partially observable MuJoCo tasks: guidedrl/POMDP-<task>-v4|v5 for "
-        f"{', '.join(LAYOUTS)}; the pedestrian-crossing task: {' and '.join(DRIVING_IDS_V1)} "
-        f"(learnable: full, partial) and {' and '.join(DRIVING_IDS_V0)} (as first built); "
+        f"{', '.join(LAYOUTS)}; the pedestrian-crossing task: {' and '.join(DRIVING_IDS_V2)} "
+        f"(learnable, near misses priced by speed: full, partial), "
+        f"{' and '.join(DRIVING_IDS_V1)} (learnable) and {' and '.join(DRIVING_IDS_V0)} "
+        f"(as first built); "
         f"a memory test: {MEMORY_ID}."
     )
 

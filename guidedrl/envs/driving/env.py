@@ -266,6 +266,11 @@ class DrivingConfig:
     negative."""
     r_crash_per_kmh: float = 0.0
     """Added to ``r_crash`` per km/h of impact speed (<= 0): a harder hit costs more."""
+    r_near_per_kmh: float = 0.0
+    """Added to ``r_near`` per km/h of the car's speed at the end of the step that pays it
+    (<= 0): passing close at speed costs more than edging past a pedestrian who stands at
+    the kerb. With ``r_near_per_kmh >= r_crash_per_kmh`` and ``r_near >= r_crash`` a near
+    miss always costs less than a crash at the same speed."""
     near_miss_once: bool = False
     """Pay ``r_near`` once per episode, at the first step within the near-miss band, rather
     than at every step there (v0), which sums to more than a crash for a car standing
@@ -333,7 +338,7 @@ class DrivingConfig:
                 "must exceed collision_distance_m",
                 self.near_miss_distance_m,
             )
-        for name in ("r_near", "r_crash", "r_offroad", "r_crash_per_kmh"):
+        for name in ("r_near", "r_crash", "r_offroad", "r_crash_per_kmh", "r_near_per_kmh"):
             if getattr(self, name) > 0:
                 _fail(name, "must be <= 0", getattr(self, name))
         for name in ("ego_noise_std", "pedestrian_noise_std"):
@@ -395,6 +400,13 @@ V1_CONFIG = DrivingConfig(
 """The learnable task of ``guidedrl/PedestrianCrossing-v1`` and ``-PO-v1``: every value that
 differs from :class:`DrivingConfig`'s (v0's) default, each chosen by
 ``benchmarks/driving_objective.py`` (see the README's Pedestrian crossing section)."""
+
+
+V2_CONFIG = V1_CONFIG.replace(r_near_per_kmh=-1.0)
+"""``guidedrl/PedestrianCrossing-v2`` and ``-PO-v2``: v1 with a near miss that costs more
+the faster the car passes (``r_near_per_kmh``), so that waiting until a crossing pedestrian
+is clear beats passing close, and slowing where one may be hidden beats braking once it is
+seen (``benchmarks/driving_objective.py``; the README's Pedestrian crossing section)."""
 
 
 def draw_scenario(rng: np.random.Generator, config: DrivingConfig) -> dict[str, Any]:
@@ -764,7 +776,7 @@ class PedestrianCrossingEnv(gym.Env[np.ndarray, np.ndarray]):
         terminated = False
         r_c = c.collision_distance_m
         if r_c <= d_step < c.near_miss_distance_m and not (c.near_miss_once and self._near_paid):
-            reward += c.r_near
+            reward += c.r_near + c.r_near_per_kmh * 3.6 * v1
             self._near_paid = True
         if d_step < r_c:
             # Impact speed: the ego speed at the instant of contact within the step.

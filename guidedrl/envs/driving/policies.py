@@ -149,13 +149,14 @@ def cautious_ttc(
     cruise_kmh: float = 40.0,
     lookahead_m: float = 25.0,
     config: DrivingConfig | None = None,
+    radius_m: float = 1.5,
 ) -> Policy:
     """:func:`ttc_brake` that also slows to ``zone_kmh`` while a spawn gap (a place where a
     hidden pedestrian may step out) lies within ``lookahead_m`` ahead, and cruises at
     ``cruise_kmh`` elsewhere: it acts on where it cannot see, not only on what it sees.
     The gaps are the fixed map's, which a learner can learn from its own position."""
     config = config or DrivingConfig()
-    ttc = ttc_brake(threshold_s=threshold_s)
+    ttc = ttc_brake(threshold_s=threshold_s, radius_m=radius_m)
     gaps = np.array(sorted(SPAWN_X["near"] + SPAWN_X["far"]))
     zone, cruise = zone_kmh / 3.6, cruise_kmh / 3.6
 
@@ -170,4 +171,55 @@ def cautious_ttc(
         return np.array([0.0, _speed_action(float(raw[2]), target, config)], dtype=np.float32)
 
     policy.__name__ = f"cautious_ttc({zone_kmh:g} km/h)"
+    return policy
+
+
+def keep_clear(
+    clear_m: float = 3.2,
+    threshold_s: float = 2.0,
+    patience_s: float = 3.0,
+    pass_kmh: float = 10.0,
+    cruise_kmh: float = 30.0,
+    zone_kmh: float | None = None,
+    config: DrivingConfig | None = None,
+) -> Policy:
+    """:func:`ttc_brake` that keeps ``clear_m`` between centres (beyond the 3 m near-miss
+    band) instead of the 1.5 m collision distance, so that it waits until a crossing
+    pedestrian is clear rather than passing close; after ``patience_s`` at a standstill
+    (a pedestrian who stays at the kerb, which no car can pass 3 m wide) it edges past at
+    ``pass_kmh`` while keeping the collision distance. ``zone_kmh``: also slow to it near
+    the spawn gaps, as :func:`cautious_ttc` does (None: no zones). A scripted reference for
+    the near-pass rate.
+
+    Stateful (it counts decisions at a standstill); it starts afresh whenever the car's
+    position jumps back (a new episode), so one closure serves consecutive episodes."""
+    config = config or DrivingConfig()
+    if zone_kmh is None:
+        wide = ttc_brake(threshold_s=threshold_s, radius_m=clear_m, cruise_kmh=cruise_kmh)
+    else:
+        wide = cautious_ttc(zone_kmh, threshold_s, cruise_kmh, config=config, radius_m=clear_m)
+    tight = ttc_brake(threshold_s=threshold_s, cruise_kmh=0.0)
+    patience = max(1, round(patience_s / (config.dt * config.action_repeat)))
+    state = {"x": math.inf, "still": 0, "passing": False}
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        raw = raw_observation(obs)
+        x, v = float(raw[0]), float(raw[2])
+        if x < state["x"] - 1.0:  # a new episode
+            state.update(still=0, passing=False)
+        state["x"] = x
+        if not state["passing"]:
+            state["still"] = state["still"] + 1 if v < 0.3 else 0
+            state["passing"] = state["still"] >= patience
+            if not state["passing"]:
+                return wide(raw)
+        if raw[9] < 0.5 or raw[4] < x - clear_m:  # passed (or lost sight): drive on
+            state.update(still=0, passing=False)
+            return wide(raw)
+        action = tight(raw)
+        if action[1] < 0.0:
+            return action
+        return np.array([0.0, _speed_action(v, pass_kmh / 3.6, config)], dtype=np.float32)
+
+    policy.__name__ = f"keep_clear({clear_m:g} m)"
     return policy

@@ -1,11 +1,13 @@
 """Gymnasium ids of the pedestrian-crossing task.
 
-``register_driving_tasks()`` registers the four ids (idempotent): ``-v0`` and ``-PO-v0``,
+``register_driving_tasks()`` registers the six ids (idempotent): ``-v0`` and ``-PO-v0``,
 the task as first built (:class:`~guidedrl.envs.driving.env.DrivingConfig`'s defaults,
-the raw 10-entry observation), and ``-v1`` and ``-PO-v1``, the learnable redesign
+the raw 10-entry observation); ``-v1`` and ``-PO-v1``, the learnable redesign
 (:data:`~guidedrl.envs.driving.env.V1_CONFIG`: 0.2 s decisions, lane keeping, the
-ego-relative observation, a reshaped reward). Keyword arguments of ``gymnasium.make`` go
-to :class:`~guidedrl.envs.driving.env.PedestrianCrossingEnv`: single config fields
+ego-relative observation, a reshaped reward); ``-v2`` and ``-PO-v2``, v1 whose near miss
+costs more the faster the car passes (:data:`~guidedrl.envs.driving.env.V2_CONFIG`).
+Keyword arguments of ``gymnasium.make`` go to
+:class:`~guidedrl.envs.driving.env.PedestrianCrossingEnv`: single config fields
 (applied on top of the id's config), ``config=DrivingConfig(...)`` (replaces it whole),
 ``render_mode="rgb_array"``.
 
@@ -20,21 +22,26 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-from guidedrl.envs.driving.env import V1_CONFIG, DrivingConfig
+from guidedrl.envs.driving.env import V1_CONFIG, V2_CONFIG, DrivingConfig
 
 FULL_ID = "guidedrl/PedestrianCrossing-v0"
 PARTIAL_ID = "guidedrl/PedestrianCrossing-PO-v0"
 FULL_ID_V1 = "guidedrl/PedestrianCrossing-v1"
 PARTIAL_ID_V1 = "guidedrl/PedestrianCrossing-PO-v1"
+FULL_ID_V2 = "guidedrl/PedestrianCrossing-v2"
+PARTIAL_ID_V2 = "guidedrl/PedestrianCrossing-PO-v2"
 DRIVING_IDS_V0 = (FULL_ID, PARTIAL_ID)
 DRIVING_IDS_V1 = (FULL_ID_V1, PARTIAL_ID_V1)
-DRIVING_IDS = DRIVING_IDS_V0 + DRIVING_IDS_V1
-"""Every id of the task, v0 then v1, fully observable first in each."""
+DRIVING_IDS_V2 = (FULL_ID_V2, PARTIAL_ID_V2)
+DRIVING_IDS = DRIVING_IDS_V0 + DRIVING_IDS_V1 + DRIVING_IDS_V2
+"""Every id of the task, v0, v1 then v2, fully observable first in each."""
 _TASKS = {
     FULL_ID: (DrivingConfig(), "full"),
     PARTIAL_ID: (DrivingConfig(), "partial"),
     FULL_ID_V1: (V1_CONFIG, "full"),
     PARTIAL_ID_V1: (V1_CONFIG, "partial"),
+    FULL_ID_V2: (V2_CONFIG, "full"),
+    PARTIAL_ID_V2: (V2_CONFIG, "partial"),
 }
 
 
@@ -62,7 +69,7 @@ def register_driving_tasks() -> None:
             continue
         config, observability = _TASKS[env_id]
         kwargs = {"observability": observability}
-        if env_id in DRIVING_IDS_V1:
+        if env_id not in DRIVING_IDS_V0:
             kwargs["config"] = config
         gym.register(
             id=env_id,
