@@ -129,13 +129,17 @@ def main(argv: list[str] | None = None) -> None:
         run_all([c for (name, _), c in made.items() if name in only], a.workers)
 
     from guidedrl.envs.driving import evaluate_driving, fixed_scenarios
-    from guidedrl.envs.driving.policies import cautious_ttc, constant_speed, ttc_brake
+    from guidedrl.envs.driving.policies import cautious_ttc, constant_speed, keep_clear, ttc_brake
+    from guidedrl.envs.driving.register import task_spec
 
     scenarios = fixed_scenarios(a.scenarios, 0)
+    task = task_spec(env_id("full", a.version))[0]  # the action map the controllers use
     rows: list[tuple[str, str, int, dict[str, str]]] = []
     for ref, policy in (
         ("ttc-brake", ttc_brake()),
-        ("cautious-ttc", cautious_ttc()),
+        ("cautious-ttc", cautious_ttc(config=task)),
+        ("keep-clear", keep_clear(config=task)),
+        ("cautious keep-clear", keep_clear(zone_kmh=25.0, cruise_kmh=40.0, config=task)),
         ("constant-speed", constant_speed),
     ):
         for obs in ("full", "partial"):

@@ -24,7 +24,7 @@ def test_readme_counts_the_registered_ids():
     from guidedrl.envs import DRIVING_IDS, MEMORY_ID, POMDP_IDS
 
     text = (ROOT / "README.md").read_text()
-    words = {"ten": 10, "twelve": 12, "fourteen": 14, "fifteen": 15, "sixteen": 16}
+    words = {"ten": 10, "twelve": 12, "fourteen": 14, "fifteen": 15, "sixteen": 16, "seventeen": 17}
     (count,) = re.findall(r"Importing `guidedrl` registers (\w+) Gymnasium ids", text)
     ours = [i for i in gym.registry if i.startswith("guidedrl/")]
     assert words[count] == len(POMDP_IDS) + len(DRIVING_IDS) + 1 == len(ours)
