@@ -1,7 +1,7 @@
-"""SAC learns to drive through the v1 task within a small budget (slow: about a minute).
+"""SAC learns to drive through the v2 task within a small budget (slow: about a minute).
 
 On v0 SAC and guided SAC creep and time out (issue 11: 96.7-99.2 % time-outs after
-100,000 steps). On v1 a pilot run of 5,000 steps (1,000 of them random) already reached
+100,000 steps). On v1 (whose dynamics v2 shares) a pilot run of 5,000 steps already reached
 the goal in 88 % of 300 fixed scenarios with no time-outs; this test asks for less.
 """
 
@@ -12,11 +12,11 @@ from guidedrl.policy import Policy
 
 
 @pytest.mark.slow
-def test_sac_learns_to_move_and_arrive_on_v1(small):
+def test_sac_learns_to_move_and_arrive_on_v2(small):
     from guidedrl.config import SACConfig, TrainConfig
     from guidedrl.training import train
 
-    env_id = "guidedrl/PedestrianCrossing-PO-v1"
+    env_id = "guidedrl/PedestrianCrossing-PO-v2"
     assert TrainConfig(env=env_id).gamma == 0.98  # the task's preset, as for v0
     cfg = small(
         algo="sac",
