@@ -282,6 +282,11 @@ def test_presets_derive_every_run():
     smoke = load_study(STUDIES / "smoke.toml")
     assert len(smoke.runs) == 4 and smoke.budget <= 5_000
 
+    pilot = {r.algorithm: r.config for r in load_study(STUDIES / "temperature.toml").runs}
+    assert {c.sac.tune_alpha_from for c in pilot.values()} == {"start-steps"}
+    assert pilot["guided-alpha-after-random-entropy-3"].sac.target_entropy == -3.0
+    assert pilot["guided-alpha-after-random-alpha-1"].sac.alpha == 1.0
+
 
 def test_overrides_and_defaults(tmp_path):
     text = SMOKE.replace("tensorboard = false", "tensorboard = false\nalpha = 0.1")
