@@ -77,9 +77,9 @@ def configs(out: Path, seeds: int, version: str) -> dict[tuple[str, int], object
     return made
 
 
-def evaluate_run(run: Path, scenarios: list, seed: int) -> dict:
-    """The run's summary on ``scenarios``, cached in ``run/driving-eval/summary.json``."""
-    cache = run / "driving-eval" / "summary.json"
+def evaluate_run(run: Path, scenarios: list, seed: int, suite: str = "summary") -> dict:
+    """The run's summary on ``scenarios``, cached in ``run/driving-eval/SUITE.json``."""
+    cache = run / "driving-eval" / f"{suite}.json"
     if cache.is_file():
         saved = json.loads(cache.read_text())
         if saved.get("scenarios") == len(scenarios) and saved.get("seed") == seed:
@@ -110,29 +110,13 @@ def fmt(values: list[float]) -> str:
     return f"{np.mean(vals):.1f} ± {np.std(vals):.1f}"
 
 
-def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--seeds", type=int, default=3)
-    p.add_argument("--scenarios", type=int, default=1000)
-    p.add_argument("--workers", type=int, default=1)
-    p.add_argument("--version", choices=VERSIONS, default=VERSIONS[0], help="task version")
-    p.add_argument("--out", default=None, help="results folder (default: results/driving/VERSION)")
-    p.add_argument("--eval-only", action="store_true", help="skip training; table only")
-    p.add_argument("--only", default=None, help="comma-separated run names to train")
-    a = p.parse_args(argv)
-    out = Path(a.out or f"results/driving/{a.version}")
-    made = configs(out, a.seeds, a.version)
-    if not a.eval_only:
-        from guidedrl.experiments.runner import run_all
-
-        only = set(a.only.split(",")) if a.only else set(RUNS)
-        run_all([c for (name, _), c in made.items() if name in only], a.workers)
-
-    from guidedrl.envs.driving import evaluate_driving, fixed_scenarios
+def suite_rows(made: dict, a: argparse.Namespace, scenarios: list, suite: str) -> tuple:
+    """Table rows (references, then each learned row over its finished seeds) on
+    ``scenarios``, and the training times of the finished runs."""
+    from guidedrl.envs.driving import evaluate_driving
     from guidedrl.envs.driving.policies import cautious_ttc, constant_speed, keep_clear, ttc_brake
     from guidedrl.envs.driving.register import task_spec
 
-    scenarios = fixed_scenarios(a.scenarios, 0)
     task = task_spec(env_id("full", a.version))[0]  # the action map the controllers use
     rows: list[tuple[str, str, int, dict[str, str]]] = []
     for ref, policy in (
@@ -154,18 +138,55 @@ def main(argv: list[str] | None = None) -> None:
                 (name, obs, 0, {k: "not run yet" if k == "success_pct" else "" for k, _ in METRICS})
             )
             continue
-        sums = [evaluate_run(r, scenarios, 0) for r in done]
+        sums = [evaluate_run(r, scenarios, 0, suite) for r in done]
         rows.append((name, obs, len(done), {k: fmt([s[k] for s in sums]) for k, _ in METRICS}))
         times += [(name, *run_time(r)) for r in done]
+    return rows, times
+
+
+def markdown(rows: list) -> list[str]:
+    head = "| policy | observability | seeds | " + " | ".join(h for _, h in METRICS) + " |"
+    lines = [head, "|" + "---|" * (3 + len(METRICS))]
+    return lines + [
+        f"| {n} | {o} | {s} | " + " | ".join(c[k] for k, _ in METRICS) + " |" for n, o, s, c in rows
+    ]
+
+
+def write_csv(rows: list, path: Path) -> None:
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["policy", "observability", "seeds", *(k for k, _ in METRICS)])
+        for n, o, s, c in rows:
+            w.writerow([n, o, s, *(c[k] for k, _ in METRICS)])
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--seeds", type=int, default=3)
+    p.add_argument("--scenarios", type=int, default=1000)
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--version", choices=VERSIONS, default=VERSIONS[0], help="task version")
+    p.add_argument("--out", default=None, help="results folder (default: results/driving/VERSION)")
+    p.add_argument("--eval-only", action="store_true", help="skip training; table only")
+    p.add_argument("--only", default=None, help="comma-separated run names to train")
+    a = p.parse_args(argv)
+    out = Path(a.out or f"results/driving/{a.version}")
+    made = configs(out, a.seeds, a.version)
+    if not a.eval_only:
+        from guidedrl.experiments.runner import run_all
+
+        only = set(a.only.split(",")) if a.only else set(RUNS)
+        run_all([c for (name, _), c in made.items() if name in only], a.workers)
+
+    from guidedrl.envs.driving import collision_course_scenarios, fixed_scenarios
+
+    rows, times = suite_rows(made, a, fixed_scenarios(a.scenarios, 0), "summary")
     for obs, ref in ORIGINAL.items():
         cells = {k: (f"{ref[k]}" if k in ref else "") for k, _ in METRICS}
         rows.append(("original guided SAC", obs, 10, cells))
+    course, _ = suite_rows(made, a, collision_course_scenarios(), "collision-course")
 
-    head = "| policy | observability | seeds | " + " | ".join(h for _, h in METRICS) + " |"
-    lines = [head, "|" + "---|" * (3 + len(METRICS))]
-    lines += [
-        f"| {n} | {o} | {s} | " + " | ".join(c[k] for k, _ in METRICS) + " |" for n, o, s, c in rows
-    ]
+    lines = markdown(rows)
     command = shlex.join(["python", "scripts/driving_results.py", *(argv or sys.argv[1:])])
     timing = [
         f"- `{n}`: {t / 60:.0f} min for {e:,} episodes ({st:,} decisions)" for n, t, e, st in times
@@ -186,14 +207,21 @@ def main(argv: list[str] | None = None) -> None:
         "",
         *(timing or ["- none finished yet"]),
         "",
+        "## Collision course (`collision_course.csv`)",
+        "",
+        "The 126 AEB-style scenarios of `guidedrl eval-driving --suite collision-course`: a "
+        "pedestrian steps out from behind the parked cars on a collision course (a car "
+        "holding its speed reaches the crossing line when the pedestrian reaches the lane "
+        "centre), car 10–70 km/h, pedestrian 1.4 / 2.5 / 4.0 m/s, both kerbs. Outside the "
+        "training distribution on purpose; the same runs, no retraining.",
+        "",
+        *markdown(course),
+        "",
     ]
     out.mkdir(parents=True, exist_ok=True)
     (out / "table.md").write_text("\n".join(text))
-    with open(out / "table.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["policy", "observability", "seeds", *(k for k, _ in METRICS)])
-        for n, o, s, c in rows:
-            w.writerow([n, o, s, *(c[k] for k, _ in METRICS)])
+    write_csv(rows, out / "table.csv")
+    write_csv(course, out / "collision_course.csv")
     print("\n".join(lines))
 
 

@@ -21,6 +21,19 @@ def test_eval_driving_builtin_writes_csv_and_markdown(tmp_path, capsys):
     assert "ttc-brake" in capsys.readouterr().out
 
 
+def test_eval_driving_runs_the_collision_course_suite_and_a_users_file(tmp_path, capsys):
+    out = tmp_path / "cc"
+    args = ["eval-driving", "--policy", "constant-speed", "--env", "guidedrl/PedestrianCrossing-v2"]
+    assert main([*args, "--suite", "collision-course", "--out", str(out)]) == 0
+    (row,) = csv.DictReader(open(out / "summary.csv"))
+    assert float(row["crash_pct"]) == 100.0  # every one is a collision course at held speed
+    assert "126 collision-course scenarios" in capsys.readouterr().out
+    mine = tmp_path / "mine.json"
+    mine.write_text('[{"ego_speed_kmh": 30, "distance_m": 20, "pedestrian_behaviour": "stop"}]')
+    assert main([*args, "--scenario-file", str(mine), "--out", str(tmp_path / "m")]) == 0
+    assert len(list(csv.DictReader(open(tmp_path / "m" / "episodes.csv")))) == 1
+
+
 @pytest.mark.parametrize(
     "env", ["guidedrl/PedestrianCrossing-PO-v0", "guidedrl/PedestrianCrossing-PO-v1"]
 )
@@ -62,11 +75,20 @@ def test_trained_run_evaluates_and_records_a_gif(tmp_path, small, env, capsys):
             ["drive-video", "--policy", "ttc-brake", "--out", "x.gif", "--scenario", "1000"],
             "--scenario",
         ),
+        (["eval-driving", "--policy", "ttc-brake", "--scenario-file", "no.json"], "no.json"),
+        (["eval-driving", "--policy", "ttc-brake", "--scenario-file", "BAD"], "ego_speed_kmh"),
     ],
 )
-def test_bad_driving_cli_input(args, named):
+def test_bad_driving_cli_input(args, named, tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text('[{"ego_speed_kmh": 600}]')
+    args = [str(bad) if a == "BAD" else a for a in args]
     r = subprocess.run(
-        [sys.executable, "-m", "guidedrl", *args], capture_output=True, text=True, timeout=120
+        [sys.executable, "-m", "guidedrl", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=tmp_path,
     )
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and named in r.stderr

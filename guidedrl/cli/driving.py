@@ -10,6 +10,7 @@ pedestrian's time-to-collision falls under 2 s), which read either observation l
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 from typing import Any
 
@@ -74,10 +75,34 @@ def _positive(name: str, value: int) -> None:
         raise GuidedRLError(f"{name} must be a positive integer, got {value}")
 
 
+SUITES = ("fixed", "collision-course")
+
+
+def _scenarios(ns: argparse.Namespace) -> tuple[list[dict], str]:
+    """The scenarios ``eval-driving`` runs and a phrase that names them."""
+    from guidedrl.envs.driving import collision_course_scenarios, fixed_scenarios
+
+    if ns.scenario_file is not None:
+        try:
+            loaded = json.loads(Path(ns.scenario_file).read_text())
+        except (OSError, ValueError) as e:
+            raise GuidedRLError(f"--scenario-file {ns.scenario_file}: {e}") from e
+        if not (isinstance(loaded, list) and loaded and all(isinstance(d, dict) for d in loaded)):
+            raise GuidedRLError(
+                f"--scenario-file {ns.scenario_file} must hold a non-empty JSON list of "
+                "reset option objects"
+            )
+        return loaded, f"{len(loaded)} scenarios of {ns.scenario_file}"
+    if ns.suite == "collision-course":
+        scenarios = collision_course_scenarios()
+        return scenarios, f"{len(scenarios)} collision-course scenarios"
+    _positive("--scenarios", ns.scenarios)
+    return fixed_scenarios(ns.scenarios, ns.seed), f"{ns.scenarios} scenarios (seed {ns.seed})"
+
+
 def cmd_eval_driving(ns: argparse.Namespace, argv: list[str]) -> int:
     from guidedrl.envs.driving import (
         evaluate_driving,
-        fixed_scenarios,
         summary_markdown,
         write_summary_csv,
         write_summary_markdown,
@@ -85,12 +110,14 @@ def cmd_eval_driving(ns: argparse.Namespace, argv: list[str]) -> int:
     from guidedrl.envs.driving.evaluation import write_episodes_csv
     from guidedrl.envs.driving.register import variant
 
-    _positive("--scenarios", ns.scenarios)
+    scenarios, named = _scenarios(ns)
     name, policy, trained_on = load_driving_policy(ns.policy)
     env_id = driving_id(trained_on, ns.observability, ns.env)
     observability = variant(env_id)[0]
-    scenarios = fixed_scenarios(ns.scenarios, ns.seed)
-    episodes, summary = evaluate_driving(policy, scenarios, env_id=env_id, seed=ns.seed)
+    try:
+        episodes, summary = evaluate_driving(policy, scenarios, env_id=env_id, seed=ns.seed)
+    except ValueError as e:  # a bad option of a user's scenario, named by check_options
+        raise GuidedRLError(str(e)) from e
     out = Path(ns.out) if ns.out else Path("driving-eval") / Path(ns.policy).name
     out.mkdir(parents=True, exist_ok=True)
     table = {f"{name}, {observability}": summary}
@@ -98,10 +125,7 @@ def cmd_eval_driving(ns: argparse.Namespace, argv: list[str]) -> int:
     write_summary_markdown(table, out / "summary.md")
     write_episodes_csv(episodes, out / "episodes.csv")
     print(summary_markdown(table))
-    print(
-        f"{ns.scenarios} scenarios (seed {ns.seed}) on {env_id}; "
-        f"written to {out}/summary.csv, summary.md"
-    )
+    print(f"{named} on {env_id}; written to {out}/summary.csv, summary.md")
     return 0
 
 
@@ -154,6 +178,19 @@ def add_parsers(sub) -> None:
     )
     _add_policy_flags(p)
     p.add_argument("--scenarios", type=int, default=1000, help="scenarios (default: 1000)")
+    p.add_argument(
+        "--suite",
+        choices=SUITES,
+        default=SUITES[0],
+        help="fixed: --scenarios draws of the training distribution (seed --seed); "
+        "collision-course: the 126 AEB-style pedestrians who step out from behind the parked "
+        "cars on a collision course, car speeds 10-70 km/h (default: fixed)",
+    )
+    p.add_argument(
+        "--scenario-file",
+        default=None,
+        help="a JSON list of reset option dicts to run instead of a suite (your own scenarios)",
+    )
     p.add_argument(
         "--out", default=None, help="directory for summary.csv/.md (default: driving-eval/<policy>)"
     )

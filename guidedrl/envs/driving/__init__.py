@@ -23,6 +23,7 @@ from guidedrl.envs.driving.env import (
     PedestrianCrossingEnv,
 )
 from guidedrl.envs.driving.evaluation import (
+    collision_course_scenarios,
     evaluate_driving,
     fixed_scenarios,
     summarise,
@@ -35,6 +36,7 @@ from guidedrl.envs.driving.register import DRIVING_IDS, register_driving_tasks
 from guidedrl.envs.driving.render import record_gif
 
 __all__ = [
+    "collision_course_scenarios",
     "BEHAVIOURS",
     "DISCOUNT",
     "DRIVING_IDS",

@@ -38,6 +38,7 @@ from guidedrl.envs.driving.env import (
     check_options,
     draw_scenario,
 )
+from guidedrl.envs.driving.geometry import EGO_LANE_Y, SPAWN_Y
 
 SUMMARY_COLUMNS = (
     "crash_pct",
@@ -95,6 +96,51 @@ def fixed_scenarios(
     config = config or DrivingConfig()
     rng = np.random.default_rng(np.random.SeedSequence([seed, 0x5CE7]))
     return [draw_scenario(rng, config) for _ in range(n)]
+
+
+COLLISION_COURSE_SPEEDS_KMH = (10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0)
+"""Car speeds of :func:`collision_course_scenarios`: training draws 20–50 km/h."""
+COLLISION_COURSE_PEDESTRIAN_MPS = (1.4, 2.5, 4.0)
+"""Walking, jogging and running pedestrians (training draws 0.5–4 m/s)."""
+
+
+def collision_course_scenarios(
+    speeds_kmh: Sequence[float] = COLLISION_COURSE_SPEEDS_KMH,
+    pedestrian_mps: Sequence[float] = COLLISION_COURSE_PEDESTRIAN_MPS,
+    spawn_indices: Sequence[int] = (0, 2, 4),
+) -> list[dict[str, Any]]:
+    """Pedestrians stepping out from behind the parked cars on a collision course, as in
+    the AEB pedestrian tests: a car that holds its speed arrives at the crossing line
+    exactly when the pedestrian reaches the lane centre.
+
+    One scenario per car speed x pedestrian speed x side (near kerb, far kerb) x spawn
+    gap, ``7 x 3 x 2 x 3 = 126`` by default, each a ``reset`` option dict (behaviour
+    ``cross``: the pedestrian walks from the first step). Speeds reach beyond the
+    training range on purpose; a fast pedestrian from the near kerb is visible for half a
+    second before the lane centre, so only a car that has already slowed past the
+    occluded gap can stop. Deterministic: no draw, so any policy meets the same ones.
+
+    >>> s = collision_course_scenarios()
+    >>> len(s), s[0]["ego_speed_kmh"], s[0]["spawn_side"], round(s[0]["distance_m"], 2)
+    (126, 10.0, 'near', 7.44)
+    """
+    walk = {"near": SPAWN_Y - abs(EGO_LANE_Y), "far": SPAWN_Y + abs(EGO_LANE_Y)}
+    scenarios = []
+    for kmh in speeds_kmh:
+        for mps in pedestrian_mps:
+            for side, metres in walk.items():
+                for index in spawn_indices:
+                    scenarios.append(
+                        {
+                            "ego_speed_kmh": float(kmh),
+                            "pedestrian_speed_mps": float(mps),
+                            "distance_m": kmh / 3.6 * metres / mps,
+                            "spawn_side": side,
+                            "spawn_index": int(index),
+                            "pedestrian_behaviour": "cross",
+                        }
+                    )
+    return scenarios
 
 
 def _episode_seed(seed: int, index: int) -> int:
