@@ -26,6 +26,7 @@ from guidedrl.envs.driving import evaluate_driving, fixed_scenarios, summary_mar
 from guidedrl.envs.driving.env import DISCOUNT, V1_CONFIG, V2_CONFIG, DrivingConfig
 from guidedrl.envs.driving.policies import (
     brake_when_seen,
+    cautious_keep_clear,
     cautious_ttc,
     constant_speed,
     full_throttle,
@@ -52,7 +53,7 @@ def scripted_policies(config: DrivingConfig) -> dict:
         "ttc-brake": ttc_brake(),
         "cautious-ttc": cautious_ttc(config=config),
         "keep-clear": keep_clear(config=config),
-        "cautious keep-clear": keep_clear(zone_kmh=25.0, cruise_kmh=40.0, config=config),
+        "cautious keep-clear": cautious_keep_clear(config),
     }
 
 

@@ -36,12 +36,6 @@ RUNS = {  # name: (algo, observability); SAC-family temperatures are tuned
 }
 
 
-def env_id(observability: str, version: str) -> str:
-    """The driving id of ``observability`` in task ``version``."""
-    po = "-PO" if observability == "partial" else ""
-    return f"guidedrl/PedestrianCrossing{po}-{version}"
-
-
 METRICS = (
     ("success_pct", "success %"),
     ("crash_pct", "crash %"),
@@ -61,13 +55,14 @@ STEP_CAP = 2_000_000  # the episode budget ends a run long before this
 
 def configs(out: Path, seeds: int, version: str) -> dict[tuple[str, int], object]:
     from guidedrl.config import SACConfig, TrainConfig
+    from guidedrl.envs.driving.register import driving_task_id
 
     made = {}
     for seed in range(seeds):  # seed 0 of every row first: Table 6.1 fills in early
         for name, (algo, observability) in RUNS.items():
             made[name, seed] = TrainConfig(
                 algo=algo,
-                env=env_id(observability, version),
+                env=driving_task_id(observability, version),
                 steps=STEP_CAP,
                 seed=seed,
                 out=str(out / "runs" / name / f"seed{seed}"),
@@ -114,20 +109,28 @@ def suite_rows(made: dict, a: argparse.Namespace, scenarios: list, suite: str) -
     """Table rows (references, then each learned row over its finished seeds) on
     ``scenarios``, and the training times of the finished runs."""
     from guidedrl.envs.driving import evaluate_driving
-    from guidedrl.envs.driving.policies import cautious_ttc, constant_speed, keep_clear, ttc_brake
-    from guidedrl.envs.driving.register import task_spec
+    from guidedrl.envs.driving.policies import (
+        cautious_keep_clear,
+        cautious_ttc,
+        constant_speed,
+        keep_clear,
+        ttc_brake,
+    )
+    from guidedrl.envs.driving.register import driving_task_id, task_spec
 
-    task = task_spec(env_id("full", a.version))[0]  # the action map the controllers use
+    task = task_spec(driving_task_id("full", a.version))[0]  # the action map the controllers use
     rows: list[tuple[str, str, int, dict[str, str]]] = []
     for ref, policy in (
         ("ttc-brake", ttc_brake()),
         ("cautious-ttc", cautious_ttc(config=task)),
         ("keep-clear", keep_clear(config=task)),
-        ("cautious keep-clear", keep_clear(zone_kmh=25.0, cruise_kmh=40.0, config=task)),
+        ("cautious keep-clear", cautious_keep_clear(task)),
         ("constant-speed", constant_speed),
     ):
         for obs in ("full", "partial"):
-            _, s = evaluate_driving(policy, scenarios, env_id=env_id(obs, a.version), seed=0)
+            _, s = evaluate_driving(
+                policy, scenarios, env_id=driving_task_id(obs, a.version), seed=0
+            )
             rows.append((ref, obs, 1, {k: fmt([s[k]]) for k, _ in METRICS}))
     times = []
     for name, (_, obs) in RUNS.items():

@@ -30,6 +30,7 @@ from guidedrl.envs.driving.register import (
     DRIVING_IDS_V0,
     DRIVING_IDS_V1,
     DRIVING_IDS_V2,
+    driving_task_id,
     task_spec,
 )
 
@@ -66,6 +67,12 @@ def test_six_ids_v0_unchanged_v1_and_v2_learnable():
     assert env.unwrapped.config == V1_CONFIG.replace(r_crash=-70.0)
     with pytest.raises(ValueError, match="not a driving id"):
         task_spec("guidedrl/PedestrianCrossing-v9")
+    # One lookup from (observability, version) to the id, for scripts and the CLI alike.
+    versions = {"v0": DRIVING_IDS_V0, "v1": DRIVING_IDS_V1, "v2": DRIVING_IDS_V2}
+    for version, ids in versions.items():
+        assert tuple(driving_task_id(o, version) for o in ("full", "partial")) == ids
+    with pytest.raises(ValueError, match="'v9'"):
+        driving_task_id("partial", "v9")
 
 
 def test_action_repeat_holds_the_action_and_sums_the_rewards():

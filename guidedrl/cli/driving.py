@@ -52,7 +52,7 @@ def driving_id(trained_on: str | None, observability: str | None, env: str | Non
     """The id to evaluate on: ``--env``, else the trained id in ``--observability``'s
     variant, else (a built-in controller) the v0 id of ``--observability``."""
     from guidedrl.envs.driving import DRIVING_IDS
-    from guidedrl.envs.driving.register import variant
+    from guidedrl.envs.driving.register import driving_task_id, variant
 
     if env is not None:
         if env not in DRIVING_IDS:
@@ -66,8 +66,7 @@ def driving_id(trained_on: str | None, observability: str | None, env: str | Non
     base = trained_on or DRIVING_IDS[1]
     if observability is None:
         return base
-    version = variant(base)[1]
-    return next(i for i in DRIVING_IDS if variant(i) == (observability, version))
+    return driving_task_id(observability, variant(base)[1])
 
 
 def _positive(name: str, value: int) -> None:

@@ -223,3 +223,10 @@ def keep_clear(
 
     policy.__name__ = f"keep_clear({clear_m:g} m)"
     return policy
+
+
+def cautious_keep_clear(config: DrivingConfig | None = None) -> Policy:
+    """The partially observable scripted reference of ``results/driving/v2``: :func:`keep_clear`
+    that slows to 25 km/h near the spawn gaps and cruises at 40 km/h elsewhere (the v2
+    objective's best scripted policy under occlusion, ``results/driving/v2/objective.md``)."""
+    return keep_clear(zone_kmh=25.0, cruise_kmh=40.0, config=config)

@@ -55,6 +55,16 @@ def variant(env_id: str) -> tuple[str, str]:
     return observability, version
 
 
+def driving_task_id(observability: str, version: str) -> str:
+    """The id of ``observability`` (``full`` or ``partial``) in task ``version``
+    (``v0``, ``v1``, ``v2``); ValueError naming the known pairs."""
+    for env_id in DRIVING_IDS:
+        if variant(env_id) == (observability, version):
+            return env_id
+    known = sorted({variant(i) for i in DRIVING_IDS})
+    raise ValueError(f"no driving id is {observability!r} in {version!r}; known: {known}")
+
+
 def task_spec(env_id: str) -> tuple[DrivingConfig, str]:
     """``(config, observability)`` of a driving id; ValueError naming the known ids."""
     if env_id not in _TASKS:
