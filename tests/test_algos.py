@@ -163,3 +163,28 @@ def test_temperature_can_wait_for_the_end_of_random_actions():
     assert float(jnp.exp(st.log_alpha)) == pytest.approx(0.2, rel=1e-6)
     st, _ = sac.update(st, tiny_batch(np.random.default_rng(1), lead=(20,)))  # 20-39
     assert float(jnp.exp(st.log_alpha)) < 0.2 * 0.9
+
+
+def test_target_entropy_scale_sets_the_same_target_for_every_tuned_algorithm():
+    """--target-entropy-scale k: target -k dim(A) nats for SAC, asymmetric, guided and
+    recurrent SAC alike; --target-entropy stays absolute, and the two do not mix."""
+    from guidedrl.algos.guided_sac import GuidedSAC
+    from guidedrl.algos.recurrent_sac import RecurrentSAC
+    from guidedrl.algos.sac import AsymmetricSAC
+    from guidedrl.config import ConfigError, GuidedSACConfig, RecurrentConfig
+
+    settings = Settings(hidden_sizes=(8,))
+    for act_dim in (1, 6):
+        for sac in (SACConfig(target_entropy_scale=0.5), SACConfig(target_entropy=-0.5 * act_dim)):
+            made = (
+                SAC(settings, sac, act_dim),
+                AsymmetricSAC(settings, sac, act_dim),
+                GuidedSAC(settings, sac, GuidedSACConfig(), act_dim),
+                RecurrentSAC(settings, sac, RecurrentConfig(), act_dim),
+            )
+            assert [a.core.target_entropy for a in made] == [-0.5 * act_dim] * 4
+        assert SAC(settings, SACConfig(), act_dim).core.target_entropy == -act_dim
+    with pytest.raises(ConfigError, match="not both"):
+        SACConfig(target_entropy=-3.0, target_entropy_scale=0.5)
+    with pytest.raises(ConfigError, match="--target-entropy-scale must be a positive number"):
+        SACConfig(target_entropy_scale=0.0)

@@ -49,8 +49,7 @@ class SoftCore:
         self.actor_tx = optax.adam(settings.actor_lr)
         self.critic_tx = optax.adam(settings.critic_lr)
         self.alpha_tx = optax.adam(sac.alpha_lr)
-        te = sac.target_entropy
-        self.target_entropy = float(-act_dim if te is None else te)
+        self.target_entropy = sac.target_entropy_for(act_dim)
         self.tune_from = tune_from  # gradient steps before the temperature starts to move
 
     def init_actor(self, key: jax.Array, width: int):

@@ -137,7 +137,10 @@ class SACConfig:
     alpha_lr: float = 1e-3
     """Adam learning rate of log(alpha) when tuning."""
     target_entropy: float | None = None
-    """Target entropy for tuning; default -dim(A)."""
+    """Target entropy for tuning, in nats; default -dim(A) x --target-entropy-scale."""
+    target_entropy_scale: float = 1.0
+    """The default target entropy per action dimension, in units of -1 nat: 1.0 is
+    Haarnoja et al.'s -dim(A), 0.5 is -dim(A)/2, whatever the task's action size."""
     tune_alpha_from: Literal["update-after", "start-steps"] = "update-after"
     """When a tuned temperature starts to move: with the first update (as published), or
     once --start-steps' uniform-random actions end (their entropy is not the policy's)."""
@@ -148,6 +151,18 @@ class SACConfig:
         _choice("tune_alpha_from", self.tune_alpha_from, ("update-after", "start-steps"))
         if self.target_entropy is not None and not math.isfinite(self.target_entropy):
             raise ConfigError(f"--target-entropy must be finite, got {self.target_entropy!r}")
+        _positive("target_entropy_scale", self.target_entropy_scale)
+        if self.target_entropy is not None and self.target_entropy_scale != 1.0:
+            raise ConfigError(
+                f"give --target-entropy ({self.target_entropy}) or --target-entropy-scale "
+                f"({self.target_entropy_scale}), not both"
+            )
+
+    def target_entropy_for(self, act_dim: int) -> float:
+        """The target entropy in nats for an action of ``act_dim`` dimensions."""
+        if self.target_entropy is not None:
+            return float(self.target_entropy)
+        return -self.target_entropy_scale * act_dim
 
 
 @dataclass(frozen=True)
@@ -176,7 +191,8 @@ class GuidedSACConfig:
     """Guided SAC: a guide on (h_t, s_t) and a control actor on h_t share one twin critic.
 
     Both temperatures are always tuned; their initial value, learning rate and target
-    entropy are the SAC section's --alpha, --alpha-lr and --target-entropy.
+    entropy are the SAC section's --alpha, --alpha-lr and --target-entropy (or
+    --target-entropy-scale).
     """
 
     critic_input: Literal["history+state", "state", "history"] = "history+state"
