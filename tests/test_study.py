@@ -278,6 +278,10 @@ def test_presets_derive_every_run():
     assert ablations["guided-critic-state"].guided.critic_input == "state"
     assert ablations["guided-imitation-normalize"].guided.imitation_normalize is True
     assert ablations["asym-sac"].algo == "asym-sac"
+    # The -dim(A)/2 target, for guided SAC and for SAC at the same temperature.
+    for name in ("guided-target-half", "sac-tuned-alpha-target-half"):
+        assert ablations[name].sac.target_entropy_scale == 0.5
+    assert ablations["sac-tuned-alpha-target-half"].sac.tune_alpha is True
 
     smoke = load_study(STUDIES / "smoke.toml")
     assert len(smoke.runs) == 4 and smoke.budget <= 5_000
