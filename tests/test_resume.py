@@ -229,3 +229,19 @@ def test_checkpoints_of_0_2_are_recognised_by_their_fingerprint():
     guided = TrainConfig(algo="guided-sac", sac=SACConfig(tune_alpha=True), threads=2)
     assert guided.same_results_as("4480772aa99351eb")
     assert not TrainConfig(env="Pendulum-v1", seed=1).same_results_as("b2e5ab454d660a87")
+
+
+def test_fields_added_since_0_4_leave_older_fingerprints_alone():
+    """A field added later (ADDED_SINCE_0_4) is left out of the fingerprint at its
+    default, so 0.4.0's checkpoints still resume (fingerprints computed by guidedrl
+    0.4.0), and setting it makes another run."""
+    from guidedrl.config import SACConfig, TrainConfig
+
+    assert TrainConfig(env="Pendulum-v1").same_results_as("41d9cb87b48dfdac")
+    recurrent = TrainConfig(algo="recurrent-sac", env="Pendulum-v1", sac=SACConfig(tune_alpha=True))
+    assert recurrent.same_results_as("8508a20f181aa7b1")
+    sac = SACConfig(tune_alpha=True, tune_alpha_from="start-steps")
+    guided = TrainConfig(algo="guided-sac", sac=sac)
+    assert guided.same_results_as("6074e684e2d50a73")
+    half = TrainConfig(algo="guided-sac", sac=SACConfig(target_entropy_scale=0.5))
+    assert half.fingerprint() != TrainConfig(algo="guided-sac").fingerprint()

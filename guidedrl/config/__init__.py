@@ -56,6 +56,11 @@ NOT_RESULTS = frozenset(
 # saved config without them means those defaults, and 0.2's fingerprints left them out.
 ADDED_IN_0_3 = {"": ("recurrent",), "sac": ("tune_alpha_from",)}
 
+# Fields added since 0.4.0, by section: the fingerprint leaves each out while it holds its
+# default (the behaviour from before it existed), so that older checkpoints still resume
+# and only a run that sets it differently is a different run. Add every new field here.
+ADDED_SINCE_0_4 = {"sac": ("target_entropy_scale",)}
+
 
 def results_of(saved: dict[str, Any]) -> dict[str, Any]:
     """The result-shaping part of a config dict (a ``config.json`` or ``to_dict()``):
@@ -443,15 +448,30 @@ class TrainConfig:
         return results_of(self.to_dict())
 
     def fingerprint(self) -> str:
-        """Hash of :meth:`results_dict`."""
-        return _hash(self.results_dict())
+        """Hash of :meth:`results_dict`, less the :data:`ADDED_SINCE_0_4` fields at their
+        defaults."""
+        return _hash(self._without_later_defaults(self.results_dict()))
+
+    def _without_later_defaults(self, d: dict[str, Any]) -> dict[str, Any]:
+        """``d`` without the :data:`ADDED_SINCE_0_4` fields that hold their defaults."""
+        d = dict(d)
+        for section, added in ADDED_SINCE_0_4.items():
+            if section in d:
+                default = type(getattr(self, section))()
+                d[section] = {
+                    k: v
+                    for k, v in d[section].items()
+                    if not (k in added and v == getattr(default, k))
+                }
+        return d
 
     def same_results_as(self, fingerprint: str) -> bool:
         """Whether a checkpoint with ``fingerprint`` was written by a config with this one's
         results. Checkpoints before 0.3 hashed every field but out, overwrite, progress,
         tensorboard and keep_checkpoints (there was no recurrent section)."""
         old = NOT_RESULTS - {"checkpoint_every", "threads"} | set(ADDED_IN_0_3[""])
-        legacy = {k: v for k, v in self.to_dict().items() if k not in old}
+        every = self._without_later_defaults(self.to_dict())
+        legacy = {k: v for k, v in every.items() if k not in old}
         for section, added in ADDED_IN_0_3.items():
             if section:
                 legacy[section] = {k: v for k, v in legacy[section].items() if k not in added}
