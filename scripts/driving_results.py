@@ -5,10 +5,12 @@ Trains every run below for 10,000 episodes (the driving ids' preset) with seeds
 resume from their last checkpoint, so the set completes over several sittings. Then
 evaluates every finished run on the same fixed scenarios on the id it was trained on
 (cached in RUN/driving-eval/), and writes ``OUT/table.md`` and ``OUT/table.csv``: mean ±
-std over seeds beside ttc-brake, cautious-ttc and constant-speed on v1 and the original's
-numbers, and the targets of issue 11 with the measured value where one is missed.
+std over seeds beside the scripted references (ttc-brake, cautious-ttc, keep-clear,
+cautious keep-clear, constant-speed) on the same version and the original's numbers; and
+``OUT/collision_course.csv`` (and a second table in ``table.md``), the same runs on
+``guidedrl eval-driving --suite collision-course``. Exits 1 if a run failed.
 
-    python scripts/driving_results.py --seeds 3 --workers 1 --out results/driving/v2
+    python scripts/driving_results.py --seeds 3 --workers 2 --out results/driving/v2
     python scripts/driving_results.py --version v1 --seeds 3 --out results/driving/v1
     python scripts/driving_results.py --eval-only        # table from the finished runs
 """
@@ -173,13 +175,26 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--eval-only", action="store_true", help="skip training; table only")
     p.add_argument("--only", default=None, help="comma-separated run names to train")
     a = p.parse_args(argv)
+    for flag, value in (
+        ("--seeds", a.seeds),
+        ("--scenarios", a.scenarios),
+        ("--workers", a.workers),
+    ):
+        if value < 1:
+            p.error(f"{flag} must be >= 1, got {value}")
+    only = set(a.only.split(",")) if a.only else set(RUNS)
+    if only - set(RUNS):
+        p.error(
+            f"--only: unknown run {', '.join(sorted(only - set(RUNS)))}; known: {', '.join(RUNS)}"
+        )
     out = Path(a.out or f"results/driving/{a.version}")
     made = configs(out, a.seeds, a.version)
+    failed = {}
     if not a.eval_only:
         from guidedrl.experiments.runner import run_all
 
-        only = set(a.only.split(",")) if a.only else set(RUNS)
-        run_all([c for (name, _), c in made.items() if name in only], a.workers)
+        status = run_all([c for (name, _), c in made.items() if name in only], a.workers)
+        failed = {run: s for run, s in status.items() if s.startswith("failed")}
 
     from guidedrl.envs.driving import collision_course_scenarios, fixed_scenarios
 
@@ -212,7 +227,8 @@ def main(argv: list[str] | None = None) -> None:
         "",
         "## Collision course (`collision_course.csv`)",
         "",
-        "The 126 AEB-style scenarios of `guidedrl eval-driving --suite collision-course`: a "
+        f"The {len(collision_course_scenarios())} AEB-style scenarios of "
+        "`guidedrl eval-driving --suite collision-course`: a "
         "pedestrian steps out from behind the parked cars on a collision course (a car "
         "holding its speed reaches the crossing line when the pedestrian reaches the lane "
         "centre), car 10–70 km/h, pedestrian 1.4 / 2.5 / 4.0 m/s, both kerbs. Outside the "
@@ -226,6 +242,10 @@ def main(argv: list[str] | None = None) -> None:
     write_csv(rows, out / "table.csv")
     write_csv(course, out / "collision_course.csv")
     print("\n".join(lines))
+    for run, s in failed.items():
+        print(f"{run}: {s}", file=sys.stderr)
+    if failed:
+        sys.exit(f"{len(failed)} run(s) failed; the table holds the finished ones")
 
 
 if __name__ == "__main__":

@@ -188,3 +188,10 @@ def test_target_entropy_scale_sets_the_same_target_for_every_tuned_algorithm():
         SACConfig(target_entropy=-3.0, target_entropy_scale=0.5)
     with pytest.raises(ConfigError, match="--target-entropy-scale must be a positive number"):
         SACConfig(target_entropy_scale=0.0)
+    # A fixed temperature has no target: the flag would be read by nothing.
+    from guidedrl.config import TrainConfig
+
+    for algo in ("sac", "asym-sac"):
+        with pytest.raises(ConfigError, match="need --tune-alpha"):
+            TrainConfig(algo=algo, sac=SACConfig(target_entropy_scale=0.5))
+    TrainConfig(algo="sac", sac=SACConfig(tune_alpha=True, target_entropy_scale=0.5))

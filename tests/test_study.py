@@ -127,6 +127,17 @@ def test_ray_backend_without_ray_says_how_to_install_it(tmp_path, monkeypatch):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.parametrize("workers", [0, -2])
+def test_a_study_without_workers_is_refused_not_left_waiting(tmp_path, workers):
+    with pytest.raises(GuidedRLError, match=f"--workers must be a positive integer, got {workers}"):
+        run_study(write_study(tmp_path, SMOKE), out=tmp_path / "out", workers=workers)
+    assert not (tmp_path / "out").exists()
+    from guidedrl.experiments.runner import run_all  # scripts call the runner directly
+
+    with pytest.raises(ConfigError, match="--workers must be a positive integer"):
+        run_all([], workers)
+
+
 def test_killed_study_reruns_only_the_missing_runs(tmp_path):
     path = write_study(tmp_path, SMOKE.replace('\n[algorithms.td3]\nalgo = "td3"\n', ""))
     out = tmp_path / "out"
@@ -279,9 +290,13 @@ def test_presets_derive_every_run():
     assert ablations["guided-imitation-normalize"].guided.imitation_normalize is True
     assert ablations["asym-sac"].algo == "asym-sac"
     # The -dim(A)/2 target, for guided SAC and for SAC at the same temperature.
-    for name in ("guided-target-half", "sac-tuned-alpha-target-half"):
-        assert ablations[name].sac.target_entropy_scale == 0.5
-    assert ablations["sac-tuned-alpha-target-half"].sac.tune_alpha is True
+    for name in (
+        "guided-alpha-after-random-target-half",
+        "sac-tuned-alpha-after-random-target-half",
+    ):
+        sac = ablations[name].sac
+        assert (sac.target_entropy_scale, sac.tune_alpha_from) == (0.5, "start-steps")
+    assert ablations["sac-tuned-alpha-after-random-target-half"].sac.tune_alpha is True
 
     smoke = load_study(STUDIES / "smoke.toml")
     assert len(smoke.runs) == 4 and smoke.budget <= 5_000

@@ -394,6 +394,16 @@ class TrainConfig:
             raise ConfigError(
                 f"--algo {self.algo} reads observations; --policy-input state is not allowed"
             )
+        sac = self.sac
+        if (
+            (sac.target_entropy is not None or sac.target_entropy_scale != 1.0)
+            and self.algo in ("sac", "asym-sac")
+            and not sac.tune_alpha
+        ):
+            raise ConfigError(
+                f"--algo {self.algo} keeps alpha fixed at {sac.alpha}; --target-entropy and "
+                "--target-entropy-scale need --tune-alpha"
+            )
         if self.policy_input == "state" and self.history > 0:
             raise ConfigError(
                 f"--history {self.history} needs --policy-input observation "

@@ -38,7 +38,7 @@ from multiprocessing.connection import wait
 from pathlib import Path
 
 from guidedrl.config import TrainConfig, results_of
-from guidedrl.errors import GuidedRLError
+from guidedrl.errors import ConfigError, GuidedRLError
 
 BACKENDS = ("local", "ray")
 _MAX_STATUS = 4000  # characters of a failure's traceback kept in its status
@@ -306,6 +306,12 @@ class _Monitor:
         self.bar.close()
 
 
+def check_workers(workers: object) -> None:
+    """ConfigError unless ``workers`` (runs at a time) is a positive integer."""
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers <= 0:
+        raise ConfigError(f"--workers must be a positive integer, got {workers!r}")
+
+
 def run_all(
     configs: list[TrainConfig],
     workers: int = 2,
@@ -319,6 +325,7 @@ def run_all(
     ``done``, ``skipped (finished)`` or ``failed: <reason>``."""
     if backend not in BACKENDS:
         raise GuidedRLError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
+    check_workers(workers)
     status = {c.run_dir: "skipped (finished)" for c in configs if is_finished(c)}
     todo = [c for c in configs if not is_finished(c)]
     where = f"{workers} local workers" if backend == "local" else "Ray"

@@ -94,12 +94,11 @@ def run_study(
     this or an earlier call of a study into OUT ran, with its status) and, when
     ``command`` is given, the command line appended to ``commands.txt``.
     """
-    from guidedrl.experiments.runner import BACKENDS, require_ray, run_all
+    from guidedrl.experiments.runner import BACKENDS, check_workers, require_ray, run_all
 
     if backend not in BACKENDS:
         raise ConfigError(f"--backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers <= 0:
-        raise ConfigError(f"--workers must be a positive integer, got {workers!r}")
+    check_workers(workers)
     if address is not None and backend != "ray":
         raise ConfigError("--address needs --backend ray")
     if backend == "ray":
