@@ -21,7 +21,9 @@ def test_eval_driving_builtin_writes_csv_and_markdown(tmp_path, capsys):
     assert "ttc-brake" in capsys.readouterr().out
 
 
-def test_eval_driving_runs_the_collision_course_suite_and_a_users_file(tmp_path, capsys):
+def test_eval_driving_runs_the_collision_course_suite_and_a_users_file(
+    tmp_path, capsys, monkeypatch
+):
     out = tmp_path / "cc"
     args = ["eval-driving", "--policy", "constant-speed", "--env", "guidedrl/PedestrianCrossing-v2"]
     assert main([*args, "--suite", "collision-course", "--out", str(out)]) == 0
@@ -32,6 +34,12 @@ def test_eval_driving_runs_the_collision_course_suite_and_a_users_file(tmp_path,
     mine.write_text('[{"ego_speed_kmh": 30, "distance_m": 20, "pedestrian_behaviour": "stop"}]')
     assert main([*args, "--scenario-file", str(mine), "--out", str(tmp_path / "m")]) == 0
     assert len(list(csv.DictReader(open(tmp_path / "m" / "episodes.csv")))) == 1
+    # Without --out, each set of scenarios has a folder of its own: none overwrites another.
+    monkeypatch.chdir(tmp_path)
+    for extra in (["--scenarios", "5"], ["--suite", "collision-course"], ["--scenario-file", mine]):
+        assert main([*args, *map(str, extra)]) == 0
+    made = sorted(p.name for p in (tmp_path / "driving-eval").iterdir())
+    assert made == ["constant-speed", "constant-speed-collision-course", "constant-speed-mine"]
 
 
 @pytest.mark.parametrize(
@@ -77,6 +85,44 @@ def test_trained_run_evaluates_and_records_a_gif(tmp_path, small, env, capsys):
         ),
         (["eval-driving", "--policy", "ttc-brake", "--scenario-file", "no.json"], "no.json"),
         (["eval-driving", "--policy", "ttc-brake", "--scenario-file", "BAD"], "ego_speed_kmh"),
+        (["eval-driving", "--policy", "ttc-brake", "--seed", "-1"], "--seed"),
+        (["drive-video", "--policy", "ttc-brake", "--out", "x.gif", "--seed", "-3"], "--seed"),
+        (
+            [
+                "eval-driving",
+                "--policy",
+                "ttc-brake",
+                "--suite",
+                "collision-course",
+                "--scenarios",
+                "9",
+            ],
+            "--scenarios 9",
+        ),
+        (
+            [
+                "eval-driving",
+                "--policy",
+                "ttc-brake",
+                "--suite",
+                "collision-course",
+                "--scenario-file",
+                "BAD",
+            ],
+            "not both",
+        ),
+        (
+            [
+                "eval-driving",
+                "--policy",
+                "ttc-brake",
+                "--observability",
+                "full",
+                "--env",
+                "guidedrl/PedestrianCrossing-PO-v2",
+            ],
+            "partially observable",
+        ),
     ],
 )
 def test_bad_driving_cli_input(args, named, tmp_path):

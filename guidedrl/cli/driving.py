@@ -57,6 +57,11 @@ def driving_id(trained_on: str | None, observability: str | None, env: str | Non
     if env is not None:
         if env not in DRIVING_IDS:
             raise GuidedRLError(f"--env {env!r} is not a driving id ({', '.join(DRIVING_IDS)})")
+        if observability is not None and variant(env)[0] != observability:
+            raise GuidedRLError(
+                f"--env {env} is {variant(env)[0]}ly observable, not --observability "
+                f"{observability}"
+            )
         if trained_on is not None and variant(env)[1] != variant(trained_on)[1]:
             raise GuidedRLError(
                 f"--env {env} is another version than the policy's {trained_on} "
@@ -77,11 +82,23 @@ def _positive(name: str, value: int) -> None:
 SUITES = ("fixed", "collision-course")
 
 
+def _check_seed(seed: int) -> None:
+    if seed < 0:
+        raise GuidedRLError(f"--seed must be an integer >= 0, got {seed}")
+
+
 def _scenarios(ns: argparse.Namespace) -> tuple[list[dict], str]:
     """The scenarios ``eval-driving`` runs and a phrase that names them."""
     from guidedrl.envs.driving import collision_course_scenarios, fixed_scenarios
 
+    if ns.scenarios is not None and (ns.scenario_file is not None or ns.suite != "fixed"):
+        given = f"--scenario-file {ns.scenario_file}" if ns.scenario_file else f"--suite {ns.suite}"
+        raise GuidedRLError(f"--scenarios {ns.scenarios} counts fixed draws; {given} has its own")
     if ns.scenario_file is not None:
+        if ns.suite != "fixed":
+            raise GuidedRLError(
+                f"give --suite {ns.suite} or --scenario-file {ns.scenario_file}, not both"
+            )
         try:
             loaded = json.loads(Path(ns.scenario_file).read_text())
         except (OSError, ValueError) as e:
@@ -95,8 +112,21 @@ def _scenarios(ns: argparse.Namespace) -> tuple[list[dict], str]:
     if ns.suite == "collision-course":
         scenarios = collision_course_scenarios()
         return scenarios, f"{len(scenarios)} collision-course scenarios"
-    _positive("--scenarios", ns.scenarios)
-    return fixed_scenarios(ns.scenarios, ns.seed), f"{ns.scenarios} scenarios (seed {ns.seed})"
+    n = 1000 if ns.scenarios is None else ns.scenarios
+    _positive("--scenarios", n)
+    return fixed_scenarios(n, ns.seed), f"{n} scenarios (seed {ns.seed})"
+
+
+def _default_out(ns: argparse.Namespace) -> Path:
+    """``driving-eval/<policy>`` for the fixed draws; a suite or a file of scenarios gets
+    its own folder beside it (``<policy>-collision-course``, ``<policy>-<file stem>``),
+    so that one evaluation does not overwrite another."""
+    name = Path(ns.policy).name
+    if ns.scenario_file is not None:
+        name += f"-{Path(ns.scenario_file).stem}"
+    elif ns.suite != "fixed":
+        name += f"-{ns.suite}"
+    return Path("driving-eval") / name
 
 
 def cmd_eval_driving(ns: argparse.Namespace, argv: list[str]) -> int:
@@ -109,6 +139,7 @@ def cmd_eval_driving(ns: argparse.Namespace, argv: list[str]) -> int:
     from guidedrl.envs.driving.evaluation import write_episodes_csv
     from guidedrl.envs.driving.register import variant
 
+    _check_seed(ns.seed)
     scenarios, named = _scenarios(ns)
     name, policy, trained_on = load_driving_policy(ns.policy)
     env_id = driving_id(trained_on, ns.observability, ns.env)
@@ -117,7 +148,7 @@ def cmd_eval_driving(ns: argparse.Namespace, argv: list[str]) -> int:
         episodes, summary = evaluate_driving(policy, scenarios, env_id=env_id, seed=ns.seed)
     except ValueError as e:  # a bad option of a user's scenario, named by check_options
         raise GuidedRLError(str(e)) from e
-    out = Path(ns.out) if ns.out else Path("driving-eval") / Path(ns.policy).name
+    out = Path(ns.out) if ns.out else _default_out(ns)
     out.mkdir(parents=True, exist_ok=True)
     table = {f"{name}, {observability}": summary}
     write_summary_csv(table, out / "summary.csv")
@@ -132,6 +163,7 @@ def cmd_drive_video(ns: argparse.Namespace, argv: list[str]) -> int:
     from guidedrl.envs import make
     from guidedrl.envs.driving import fixed_scenarios, record_gif
 
+    _check_seed(ns.seed)
     if not 0 <= ns.scenario < 1000:
         raise GuidedRLError(f"--scenario must be in [0, 1000), got {ns.scenario}")
     if not ns.out.endswith(".gif"):
@@ -169,14 +201,20 @@ def _add_policy_flags(p) -> None:
 def add_parsers(sub) -> None:
     p = sub.add_parser(
         "eval-driving",
-        help="evaluate a policy on the 1,000 fixed driving scenarios",
+        help="evaluate a policy on fixed driving scenarios (1,000 draws, a suite or yours)",
         description="Run POLICY (a run directory, constant-speed or ttc-brake) on the "
-        "same seeded scenarios of the pedestrian-crossing task and write summary.csv, "
+        "same seeded scenarios of the pedestrian-crossing task (or a suite, or a file of "
+        "your own) and write summary.csv, "
         "summary.md and episodes.csv: crash %, mean impact speed, near-pass %, success "
         "% and mean time to goal.",
     )
     _add_policy_flags(p)
-    p.add_argument("--scenarios", type=int, default=1000, help="scenarios (default: 1000)")
+    p.add_argument(
+        "--scenarios",
+        type=int,
+        default=None,
+        help="fixed draws of the training distribution, with --suite fixed (default: 1000)",
+    )
     p.add_argument(
         "--suite",
         choices=SUITES,
@@ -191,7 +229,10 @@ def add_parsers(sub) -> None:
         help="a JSON list of reset option dicts to run instead of a suite (your own scenarios)",
     )
     p.add_argument(
-        "--out", default=None, help="directory for summary.csv/.md (default: driving-eval/<policy>)"
+        "--out",
+        default=None,
+        help="directory for summary.csv, summary.md and episodes.csv (default: "
+        "driving-eval/<policy>, or driving-eval/<policy>-<suite or file stem>)",
     )
     p.set_defaults(func=cmd_eval_driving)
 
