@@ -26,13 +26,10 @@ from guidedrl.envs.driving import evaluate_driving, fixed_scenarios, summary_mar
 from guidedrl.envs.driving.env import DISCOUNT, V1_CONFIG, V2_CONFIG, DrivingConfig
 from guidedrl.envs.driving.policies import (
     brake_when_seen,
-    cautious_keep_clear,
-    cautious_ttc,
     constant_speed,
     full_throttle,
     hold_speed,
-    keep_clear,
-    ttc_brake,
+    reference_policies,
 )
 
 ALPHA = 0.2
@@ -50,10 +47,7 @@ def scripted_policies(config: DrivingConfig) -> dict:
         "constant speed": constant_speed,
         "full throttle": full_throttle,
         "brake when seen": brake_when_seen(),
-        "ttc-brake": ttc_brake(),
-        "cautious-ttc": cautious_ttc(config=config),
-        "keep-clear": keep_clear(config=config),
-        "cautious keep-clear": cautious_keep_clear(config),
+        **reference_policies(config),
     }
 
 

@@ -111,24 +111,12 @@ def suite_rows(made: dict, a: argparse.Namespace, scenarios: list, suite: str) -
     """Table rows (references, then each learned row over its finished seeds) on
     ``scenarios``, and the training times of the finished runs."""
     from guidedrl.envs.driving import evaluate_driving
-    from guidedrl.envs.driving.policies import (
-        cautious_keep_clear,
-        cautious_ttc,
-        constant_speed,
-        keep_clear,
-        ttc_brake,
-    )
+    from guidedrl.envs.driving.policies import constant_speed, reference_policies
     from guidedrl.envs.driving.register import driving_task_id, task_spec
 
     task = task_spec(driving_task_id("full", a.version))[0]  # the action map the controllers use
     rows: list[tuple[str, str, int, dict[str, str]]] = []
-    for ref, policy in (
-        ("ttc-brake", ttc_brake()),
-        ("cautious-ttc", cautious_ttc(config=task)),
-        ("keep-clear", keep_clear(config=task)),
-        ("cautious keep-clear", cautious_keep_clear(task)),
-        ("constant-speed", constant_speed),
-    ):
+    for ref, policy in (*reference_policies(task).items(), ("constant-speed", constant_speed)):
         for obs in ("full", "partial"):
             _, s = evaluate_driving(
                 policy, scenarios, env_id=driving_task_id(obs, a.version), seed=0

@@ -230,3 +230,15 @@ def cautious_keep_clear(config: DrivingConfig | None = None) -> Policy:
     that slows to 25 km/h near the spawn gaps and cruises at 40 km/h elsewhere (the v2
     objective's best scripted policy under occlusion, ``results/driving/v2/objective.md``)."""
     return keep_clear(zone_kmh=25.0, cruise_kmh=40.0, config=config)
+
+
+def reference_policies(config: DrivingConfig | None = None) -> dict[str, Policy]:
+    """The scripted references that brake, by the names the result tables use: TTC
+    braking, with zones near the gaps, keeping 3.2 m, and both; ``config``'s action map
+    (fresh closures: :func:`keep_clear` keeps state across an episode)."""
+    return {
+        "ttc-brake": ttc_brake(),
+        "cautious-ttc": cautious_ttc(config=config),
+        "keep-clear": keep_clear(config=config),
+        "cautious keep-clear": cautious_keep_clear(config),
+    }
