@@ -137,6 +137,38 @@ def suite_rows(made: dict, a: argparse.Namespace, scenarios: list, suite: str) -
     return rows, times
 
 
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % Wilson score interval of a proportion ``k / n``, in percent."""
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return 100 * max(0.0, centre - half), 100 * min(1.0, centre + half)
+
+
+def pooled_lines(made: dict, a: argparse.Namespace, scenarios: list, suite: str) -> list[str]:
+    """Crashes and successes of each learned row pooled over its finished seeds, with 95 %
+    Wilson intervals: whether two rows' crash rates differ by more than chance."""
+    lines = [
+        "| run | seeds | episodes | crashes | crash % (95 % CI) | successes "
+        "| success % (95 % CI) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name in RUNS:
+        done = [Path(made[name, k].run_dir) for k in range(a.seeds)]
+        done = [r for r in done if (r / "policy.safetensors").is_file()]
+        if not done:
+            continue
+        sums = [evaluate_run(r, scenarios, 0, suite) for r in done]
+        n = len(scenarios) * len(done)
+        cells = [name, str(len(done)), f"{n:,}"]
+        for key in ("crash_pct", "success_pct"):
+            k = round(sum(s[key] for s in sums) * len(scenarios) / 100)
+            lo, hi = wilson(k, n)
+            cells += [str(k), f"{100 * k / n:.2f} ({lo:.2f}–{hi:.2f})"]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
 def markdown(rows: list) -> list[str]:
     head = "| policy | observability | seeds | " + " | ".join(h for _, h in METRICS) + " |"
     lines = [head, "|" + "---|" * (3 + len(METRICS))]
@@ -208,6 +240,11 @@ def main(argv: list[str] | None = None) -> None:
         "controllers are deterministic given the scenarios.",
         "",
         *lines,
+        "",
+        "Pooled over seeds (every episode of every finished seed; intervals that do not "
+        "overlap mark a difference beyond chance, overlapping ones do not rule one out):",
+        "",
+        *pooled_lines(made, a, fixed_scenarios(a.scenarios, 0), "summary"),
         "",
         "Training time of each finished run:",
         "",
