@@ -21,6 +21,25 @@ def test_eval_driving_builtin_writes_csv_and_markdown(tmp_path, capsys):
     assert "ttc-brake" in capsys.readouterr().out
 
 
+@pytest.mark.parametrize(
+    "builtin,table", [("keep-clear", "keep-clear"), ("cautious-keep-clear", "cautious keep-clear")]
+)
+def test_keep_clear_builtins_are_the_result_tables_references(tmp_path, builtin, table):
+    """The CLI's controllers are made for the id's action map, as driving_results.py's are."""
+    from guidedrl.envs.driving import evaluate_driving, fixed_scenarios
+    from guidedrl.envs.driving.env import V2_CONFIG
+    from guidedrl.envs.driving.policies import reference_policies
+
+    env = "guidedrl/PedestrianCrossing-PO-v2"
+    args = ["eval-driving", "--policy", builtin, "--env", env, "--scenarios", "40"]
+    assert main([*args, "--out", str(tmp_path)]) == 0
+    (row,) = csv.DictReader(open(tmp_path / "summary.csv"))
+    scenarios = fixed_scenarios(40, 0)
+    _, want = evaluate_driving(reference_policies(V2_CONFIG)[table], scenarios, env_id=env)
+    assert float(row["success_pct"]) == pytest.approx(want["success_pct"])
+    assert float(row["mean_time_to_goal_s"]) == pytest.approx(want["mean_time_to_goal_s"], abs=0.01)
+
+
 def test_eval_driving_runs_the_collision_course_suite_and_a_users_file(
     tmp_path, capsys, monkeypatch
 ):

@@ -3,8 +3,10 @@
 ``POLICY`` is a run directory (its deployed control actor, acting on observations and
 its own history or recurrent state only, on the id it was trained on: that id fixes the
 decision interval and observation encoding) or a built-in reference controller:
-``constant-speed`` (never brakes) or ``ttc-brake`` (brakes at the limit when the visible
-pedestrian's time-to-collision falls under 2 s), which read either observation layout.
+``constant-speed`` (never brakes), ``ttc-brake`` (brakes at the limit when the visible
+pedestrian's time-to-collision falls under 2 s), ``keep-clear`` (TTC braking that keeps
+3.2 m, beyond the near-miss band) or ``cautious-keep-clear`` (that, slowing near the
+gaps where a pedestrian may be hidden); all read either observation layout.
 """
 
 from __future__ import annotations
@@ -17,18 +19,23 @@ from typing import Any
 from guidedrl.errors import GuidedRLError
 from guidedrl.inputs import Source
 
-BUILTIN = ("constant-speed", "ttc-brake")
+BUILTIN = ("constant-speed", "ttc-brake", "keep-clear", "cautious-keep-clear")
+_REFERENCE = {"ttc-brake": "ttc-brake", "keep-clear": "keep-clear"}
+_REFERENCE["cautious-keep-clear"] = "cautious keep-clear"  # its name in the result tables
 
 
-def load_driving_policy(spec: str) -> tuple[str, Any, str | None]:
-    """``(name, callable, env id)`` for a built-in name (id None: any) or a run directory
-    (the id it was trained on, whose decision interval and observation it needs)."""
-    from guidedrl.envs.driving import DRIVING_IDS, constant_speed, ttc_brake
+def load_driving_policy(spec: str, config: Any = None) -> tuple[str, Any, str | None]:
+    """``(name, callable, env id)`` for a built-in name (id None: any; ``config``, a
+    :class:`~guidedrl.envs.driving.env.DrivingConfig`, gives the keep-clear controllers
+    the task's action map) or a run directory (the id it was trained on, whose decision
+    interval and observation it needs)."""
+    from guidedrl.envs.driving import DRIVING_IDS, constant_speed
+    from guidedrl.envs.driving.policies import reference_policies
 
     if spec == "constant-speed":
         return spec, constant_speed, None
-    if spec == "ttc-brake":
-        return spec, ttc_brake(), None
+    if spec in BUILTIN:
+        return spec, reference_policies(config)[_REFERENCE[spec]], None
     run = Path(spec)
     if not run.is_dir():
         raise GuidedRLError(
@@ -72,6 +79,18 @@ def driving_id(trained_on: str | None, observability: str | None, env: str | Non
     if observability is None:
         return base
     return driving_task_id(observability, variant(base)[1])
+
+
+def _policy_and_id(ns: argparse.Namespace) -> tuple[str, Any, str]:
+    """``(name, policy, env id)`` of ``--policy`` on the id it runs on; a built-in
+    controller is made for that id's action map."""
+    from guidedrl.envs.driving.register import task_spec
+
+    name, policy, trained_on = load_driving_policy(ns.policy)
+    env_id = driving_id(trained_on, ns.observability, ns.env)
+    if trained_on is None:
+        name, policy, _ = load_driving_policy(ns.policy, task_spec(env_id)[0])
+    return name, policy, env_id
 
 
 def _positive(name: str, value: int) -> None:
@@ -141,8 +160,7 @@ def cmd_eval_driving(ns: argparse.Namespace, argv: list[str]) -> int:
 
     _check_seed(ns.seed)
     scenarios, named = _scenarios(ns)
-    name, policy, trained_on = load_driving_policy(ns.policy)
-    env_id = driving_id(trained_on, ns.observability, ns.env)
+    name, policy, env_id = _policy_and_id(ns)
     observability = variant(env_id)[0]
     try:
         episodes, summary = evaluate_driving(policy, scenarios, env_id=env_id, seed=ns.seed)
@@ -168,8 +186,7 @@ def cmd_drive_video(ns: argparse.Namespace, argv: list[str]) -> int:
         raise GuidedRLError(f"--scenario must be in [0, 1000), got {ns.scenario}")
     if not ns.out.endswith(".gif"):
         raise GuidedRLError(f"--out must name a .gif file, got {ns.out!r}")
-    _, policy, trained_on = load_driving_policy(ns.policy)
-    env_id = driving_id(trained_on, ns.observability, ns.env)
+    _, policy, env_id = _policy_and_id(ns)
     env = make(env_id, render_mode="rgb_array", disable_env_checker=True)
     options = fixed_scenarios(1000, ns.seed)[ns.scenario]
     n = record_gif(
@@ -181,7 +198,7 @@ def cmd_drive_video(ns: argparse.Namespace, argv: list[str]) -> int:
 
 def _add_policy_flags(p) -> None:
     """The flags that say which policy runs on which task (read by :func:`driving_id`)."""
-    p.add_argument("--policy", required=True, help="run directory, constant-speed or ttc-brake")
+    p.add_argument("--policy", required=True, help=f"run directory, or one of {', '.join(BUILTIN)}")
     p.add_argument("--seed", type=int, default=0, help="scenario seed (default: 0)")
     p.add_argument(
         "--observability",
@@ -202,7 +219,7 @@ def add_parsers(sub) -> None:
     p = sub.add_parser(
         "eval-driving",
         help="evaluate a policy on fixed driving scenarios (1,000 draws, a suite or yours)",
-        description="Run POLICY (a run directory, constant-speed or ttc-brake) on the "
+        description="Run POLICY (a run directory or a built-in controller) on the "
         "same seeded scenarios of the pedestrian-crossing task (or a suite, or a file of "
         "your own) and write summary.csv, "
         "summary.md and episodes.csv: crash %, mean impact speed, near-pass %, success "
