@@ -91,6 +91,81 @@ def evaluate_run(run: Path, scenarios: list, seed: int, suite: str = "summary") 
     return summary
 
 
+def hidden_speeds(policy, env_id: str, scenarios: list) -> dict[str, float]:
+    """Mean speed (km/h) of ``policy`` at its decisions while the pedestrian is not seen:
+    with a spawn gap less than 25 m ahead (where a hidden pedestrian may step out) and
+    with none; their difference is how much it slows for what it cannot see."""
+    from guidedrl.envs.driving import evaluate_driving
+    from guidedrl.envs.driving.env import raw_observation
+    from guidedrl.envs.driving.policies import near_gap
+
+    seen = {True: [], False: []}
+
+    class Probe:  # the policy, recording what it is given
+        def reset(self):
+            getattr(policy, "reset", lambda: None)()
+
+        def __call__(self, obs):
+            raw = raw_observation(obs)
+            if raw[9] < 0.5:
+                seen[near_gap(float(raw[0]))].append(3.6 * float(raw[2]))
+            return policy(obs)
+
+    if hasattr(policy, "observe_reward"):
+        Probe.observe_reward = lambda self, r: policy.observe_reward(r)
+    evaluate_driving(Probe(), scenarios, env_id=env_id, seed=0)
+    gap, open_road = float(np.mean(seen[True])), float(np.mean(seen[False]))
+    return {"gap_kmh": gap, "open_kmh": open_road, "slowdown_kmh": open_road - gap}
+
+
+def cached_hidden_speeds(run: Path, scenarios: list) -> dict[str, float]:
+    """:func:`hidden_speeds` of a run, cached in ``run/driving-eval/hidden-speeds.json``."""
+    cache = run / "driving-eval" / "hidden-speeds.json"
+    if cache.is_file():
+        saved = json.loads(cache.read_text())
+        if saved.get("scenarios") == len(scenarios):
+            return saved["speeds"]
+    from guidedrl.cli.driving import load_driving_policy
+
+    _, actor, trained_on = load_driving_policy(str(run))
+    speeds = hidden_speeds(actor, trained_on, scenarios)
+    cache.parent.mkdir(exist_ok=True)
+    cache.write_text(json.dumps({"scenarios": len(scenarios), "seed": 0, "speeds": speeds}))
+    return speeds
+
+
+SPEEDS = (
+    ("gap_kmh", "hidden, gap < 25 m ahead: km/h"),
+    ("open_kmh", "hidden, no gap ahead: km/h"),
+    ("slowdown_kmh", "slows near gaps by km/h"),
+)
+
+
+def speed_lines(made: dict, a: argparse.Namespace, scenarios: list) -> list[str]:
+    """The partially observable rows' speeds while the pedestrian is hidden, references
+    first: does a policy slow where it cannot see?"""
+    from guidedrl.envs.driving.policies import reference_policies
+    from guidedrl.envs.driving.register import driving_task_id, task_spec
+
+    env_id = driving_task_id("partial", a.version)
+    lines = [
+        "| policy | seeds | " + " | ".join(h for _, h in SPEEDS) + " |",
+        "|---|---|" + "---|" * len(SPEEDS),
+    ]
+    for ref, policy in reference_policies(task_spec(env_id)[0]).items():
+        sp = hidden_speeds(policy, env_id, scenarios)
+        lines.append(f"| {ref} | 1 | " + " | ".join(fmt([sp[k]]) for k, _ in SPEEDS) + " |")
+    for name, (_, obs) in RUNS.items():
+        done = [Path(made[name, k].run_dir) for k in range(a.seeds)]
+        done = [r for r in done if (r / "policy.safetensors").is_file()]
+        if obs != "partial" or not done:
+            continue
+        sps = [cached_hidden_speeds(r, scenarios) for r in done]
+        cells = " | ".join(fmt([sp[k] for sp in sps]) for k, _ in SPEEDS)
+        lines.append(f"| {name} | {len(done)} | {cells} |")
+    return lines
+
+
 def run_time(run: Path) -> tuple[float, int, int]:
     """(training seconds, episodes, steps) from the run's last progress row."""
     with open(run / "progress.csv", newline="") as f:
@@ -249,6 +324,14 @@ def main(argv: list[str] | None = None) -> None:
         "Training time of each finished run:",
         "",
         *(timing or ["- none finished yet"]),
+        "",
+        "## Slowing where the pedestrian may be hidden (partially observable)",
+        "",
+        "Mean speed at the decisions of the same scenarios while the pedestrian is not "
+        "seen, with a spawn gap between the parked cars less than 25 m ahead and with none: "
+        "only a car that has slowed past an occluded gap can stop for a late pedestrian.",
+        "",
+        *speed_lines(made, a, fixed_scenarios(a.scenarios, 0)),
         "",
         "## Collision course (`collision_course.csv`)",
         "",

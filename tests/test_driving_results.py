@@ -31,3 +31,18 @@ def test_bad_flags_are_refused_before_any_training(args, named, capsys):
     with pytest.raises(SystemExit) as e:
         main(args)
     assert e.value.code == 2 and named in capsys.readouterr().err
+
+
+def test_hidden_speeds_tell_a_controller_that_slows_near_the_gaps_from_one_that_does_not():
+    from driving_results import hidden_speeds
+
+    from guidedrl.envs.driving import fixed_scenarios
+    from guidedrl.envs.driving.env import V2_CONFIG
+    from guidedrl.envs.driving.policies import reference_policies
+
+    refs, scenarios = reference_policies(V2_CONFIG), fixed_scenarios(40, 0)
+    env = "guidedrl/PedestrianCrossing-PO-v2"
+    cautious = hidden_speeds(refs["cautious keep-clear"], env, scenarios)
+    plain = hidden_speeds(refs["keep-clear"], env, scenarios)
+    assert cautious["gap_kmh"] < 27.0 and cautious["slowdown_kmh"] > 5.0, cautious
+    assert abs(plain["slowdown_kmh"]) < 2.0, plain

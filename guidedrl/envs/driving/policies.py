@@ -143,6 +143,18 @@ def brake_when_seen(cruise_kmh: float = 30.0) -> Policy:
     return policy
 
 
+GAPS_X = np.array(sorted(SPAWN_X["near"] + SPAWN_X["far"]))
+"""The x of the ten spawn gaps between the parked cars, where a hidden pedestrian may
+step out."""
+
+
+def near_gap(x: float, lookahead_m: float = 25.0) -> bool:
+    """Whether a car at ``x`` has a spawn gap less than ``lookahead_m`` ahead (or is still
+    beside one, up to 2 m past it)."""
+    ahead = GAPS_X - x
+    return bool(np.any((ahead > -2.0) & (ahead < lookahead_m)))
+
+
 def cautious_ttc(
     zone_kmh: float = 25.0,
     threshold_s: float = 2.0,
@@ -157,7 +169,6 @@ def cautious_ttc(
     The gaps are the fixed map's, which a learner can learn from its own position."""
     config = config or DrivingConfig()
     ttc = ttc_brake(threshold_s=threshold_s, radius_m=radius_m)
-    gaps = np.array(sorted(SPAWN_X["near"] + SPAWN_X["far"]))
     zone, cruise = zone_kmh / 3.6, cruise_kmh / 3.6
 
     def policy(obs: np.ndarray) -> np.ndarray:
@@ -165,9 +176,7 @@ def cautious_ttc(
         braking = ttc(raw)
         if braking[1] < 0.0:
             return braking
-        ahead = gaps - float(raw[0])
-        near_gap = bool(np.any((ahead > -2.0) & (ahead < lookahead_m)))
-        target = zone if near_gap else cruise
+        target = zone if near_gap(float(raw[0]), lookahead_m) else cruise
         return np.array([0.0, _speed_action(float(raw[2]), target, config)], dtype=np.float32)
 
     policy.__name__ = f"cautious_ttc({zone_kmh:g} km/h)"
