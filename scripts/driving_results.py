@@ -74,21 +74,38 @@ def configs(out: Path, seeds: int, version: str) -> dict[tuple[str, int], object
     return made
 
 
-def evaluate_run(run: Path, scenarios: list, seed: int, suite: str = "summary") -> dict:
-    """The run's summary on ``scenarios``, cached in ``run/driving-eval/SUITE.json``."""
-    cache = run / "driving-eval" / f"{suite}.json"
+def cached(run: Path, name: str, key: str, scenarios: list, seed: int, compute) -> dict:
+    """``compute(actor, env id)`` of the run's deployed actor on the id it was trained on,
+    cached under ``key`` in ``run/driving-eval/NAME.json`` for these scenarios and seed."""
+    cache = run / "driving-eval" / f"{name}.json"
     if cache.is_file():
         saved = json.loads(cache.read_text())
         if saved.get("scenarios") == len(scenarios) and saved.get("seed") == seed:
-            return saved["summary"]
+            return saved[key]
     from guidedrl.cli.driving import load_driving_policy
-    from guidedrl.envs.driving import evaluate_driving
 
     _, actor, trained_on = load_driving_policy(str(run))
-    _, summary = evaluate_driving(actor, scenarios, env_id=trained_on, seed=seed)
+    value = compute(actor, trained_on)
     cache.parent.mkdir(exist_ok=True)
-    cache.write_text(json.dumps({"scenarios": len(scenarios), "seed": seed, "summary": summary}))
-    return summary
+    cache.write_text(json.dumps({"scenarios": len(scenarios), "seed": seed, key: value}))
+    return value
+
+
+def evaluate_run(run: Path, scenarios: list, seed: int, suite: str = "summary") -> dict:
+    """The run's summary on ``scenarios``, cached in ``run/driving-eval/SUITE.json``."""
+    from guidedrl.envs.driving import evaluate_driving
+
+    def summary(actor, env_id):
+        return evaluate_driving(actor, scenarios, env_id=env_id, seed=seed)[1]
+
+    return cached(run, suite, "summary", scenarios, seed, summary)
+
+
+def finished_runs(made: dict, name: str, seeds: int) -> list[Path]:
+    """The run directories of row ``name`` whose training has finished."""
+    from guidedrl.experiments.runner import is_finished
+
+    return [Path(made[name, k].run_dir) for k in range(seeds) if is_finished(made[name, k])]
 
 
 def hidden_speeds(policy, env_id: str, scenarios: list) -> dict[str, float]:
@@ -120,18 +137,11 @@ def hidden_speeds(policy, env_id: str, scenarios: list) -> dict[str, float]:
 
 def cached_hidden_speeds(run: Path, scenarios: list) -> dict[str, float]:
     """:func:`hidden_speeds` of a run, cached in ``run/driving-eval/hidden-speeds.json``."""
-    cache = run / "driving-eval" / "hidden-speeds.json"
-    if cache.is_file():
-        saved = json.loads(cache.read_text())
-        if saved.get("scenarios") == len(scenarios):
-            return saved["speeds"]
-    from guidedrl.cli.driving import load_driving_policy
 
-    _, actor, trained_on = load_driving_policy(str(run))
-    speeds = hidden_speeds(actor, trained_on, scenarios)
-    cache.parent.mkdir(exist_ok=True)
-    cache.write_text(json.dumps({"scenarios": len(scenarios), "seed": 0, "speeds": speeds}))
-    return speeds
+    def speeds(actor, env_id):
+        return hidden_speeds(actor, env_id, scenarios)
+
+    return cached(run, "hidden-speeds", "speeds", scenarios, 0, speeds)
 
 
 SPEEDS = (
@@ -156,8 +166,7 @@ def speed_lines(made: dict, a: argparse.Namespace, scenarios: list) -> list[str]
         sp = hidden_speeds(policy, env_id, scenarios)
         lines.append(f"| {ref} | 1 | " + " | ".join(fmt([sp[k]]) for k, _ in SPEEDS) + " |")
     for name, (_, obs) in RUNS.items():
-        done = [Path(made[name, k].run_dir) for k in range(a.seeds)]
-        done = [r for r in done if (r / "policy.safetensors").is_file()]
+        done = finished_runs(made, name, a.seeds)
         if obs != "partial" or not done:
             continue
         sps = [cached_hidden_speeds(r, scenarios) for r in done]
@@ -199,8 +208,7 @@ def suite_rows(made: dict, a: argparse.Namespace, scenarios: list, suite: str) -
             rows.append((ref, obs, 1, {k: fmt([s[k]]) for k, _ in METRICS}))
     times = []
     for name, (_, obs) in RUNS.items():
-        runs = [Path(made[name, k].run_dir) for k in range(a.seeds)]
-        done = [r for r in runs if (r / "policy.safetensors").is_file()]
+        done = finished_runs(made, name, a.seeds)
         if not done:
             rows.append(
                 (name, obs, 0, {k: "not run yet" if k == "success_pct" else "" for k, _ in METRICS})
@@ -229,8 +237,7 @@ def pooled_lines(made: dict, a: argparse.Namespace, scenarios: list, suite: str)
         "|---|---|---|---|---|---|---|",
     ]
     for name in RUNS:
-        done = [Path(made[name, k].run_dir) for k in range(a.seeds)]
-        done = [r for r in done if (r / "policy.safetensors").is_file()]
+        done = finished_runs(made, name, a.seeds)
         if not done:
             continue
         sums = [evaluate_run(r, scenarios, 0, suite) for r in done]
@@ -293,7 +300,8 @@ def main(argv: list[str] | None = None) -> None:
 
     from guidedrl.envs.driving import collision_course_scenarios, fixed_scenarios
 
-    rows, times = suite_rows(made, a, fixed_scenarios(a.scenarios, 0), "summary")
+    fixed = fixed_scenarios(a.scenarios, 0)
+    rows, times = suite_rows(made, a, fixed, "summary")
     for obs, ref in ORIGINAL.items():
         cells = {k: (f"{ref[k]}" if k in ref else "") for k, _ in METRICS}
         rows.append(("original guided SAC", obs, 10, cells))
@@ -319,7 +327,7 @@ def main(argv: list[str] | None = None) -> None:
         "Pooled over seeds (every episode of every finished seed; intervals that do not "
         "overlap mark a difference beyond chance, overlapping ones do not rule one out):",
         "",
-        *pooled_lines(made, a, fixed_scenarios(a.scenarios, 0), "summary"),
+        *pooled_lines(made, a, fixed, "summary"),
         "",
         "Training time of each finished run:",
         "",
@@ -331,7 +339,7 @@ def main(argv: list[str] | None = None) -> None:
         "seen, with a spawn gap between the parked cars less than 25 m ahead and with none: "
         "only a car that has slowed past an occluded gap can stop for a late pedestrian.",
         "",
-        *speed_lines(made, a, fixed_scenarios(a.scenarios, 0)),
+        *speed_lines(made, a, fixed),
         "",
         "## Collision course (`collision_course.csv`)",
         "",

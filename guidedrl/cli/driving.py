@@ -20,8 +20,12 @@ from guidedrl.errors import GuidedRLError
 from guidedrl.inputs import Source
 
 BUILTIN = ("constant-speed", "ttc-brake", "keep-clear", "cautious-keep-clear")
-_REFERENCE = {"ttc-brake": "ttc-brake", "keep-clear": "keep-clear"}
-_REFERENCE["cautious-keep-clear"] = "cautious keep-clear"  # its name in the result tables
+# Built-in name -> its name in policies.reference_policies (and the result tables).
+_REFERENCE = {
+    "ttc-brake": "ttc-brake",
+    "keep-clear": "keep-clear",
+    "cautious-keep-clear": "cautious keep-clear",
+}
 
 
 def load_driving_policy(spec: str, config: Any = None) -> tuple[str, Any, str | None]:
@@ -86,11 +90,12 @@ def _policy_and_id(ns: argparse.Namespace) -> tuple[str, Any, str]:
     controller is made for that id's action map."""
     from guidedrl.envs.driving.register import task_spec
 
-    name, policy, trained_on = load_driving_policy(ns.policy)
-    env_id = driving_id(trained_on, ns.observability, ns.env)
-    if trained_on is None:
+    if ns.policy in BUILTIN:  # any id: made once the id is known
+        env_id = driving_id(None, ns.observability, ns.env)
         name, policy, _ = load_driving_policy(ns.policy, task_spec(env_id)[0])
-    return name, policy, env_id
+        return name, policy, env_id
+    name, policy, trained_on = load_driving_policy(ns.policy)
+    return name, policy, driving_id(trained_on, ns.observability, ns.env)
 
 
 def _positive(name: str, value: int) -> None:
