@@ -17,3 +17,14 @@ class ConfigError(GuidedRLError, ValueError):
 
 class PolicyFileError(GuidedRLError):
     """A policy or checkpoint file is missing, foreign, truncated or inconsistent."""
+
+
+def check_count(flag: str, value: object, *, minimum: int = 1) -> None:
+    """ConfigError unless ``value`` is an integer (not a bool) >= ``minimum`` (1 or 0).
+
+    The one wording of every count a user passes (``--seeds``, ``--workers``,
+    ``--episodes``, ``--start-steps``, ...): ``"--seeds must be a positive integer,
+    got 0"``."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        kind = "a positive integer" if minimum == 1 else f"an integer >= {minimum}"
+        raise ConfigError(f"{flag} must be {kind}, got {value!r}")

@@ -16,7 +16,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from guidedrl.errors import GuidedRLError
+from guidedrl.errors import GuidedRLError, check_count
 from guidedrl.inputs import Source
 
 BUILTIN = ("constant-speed", "ttc-brake", "keep-clear", "cautious-keep-clear")
@@ -98,17 +98,7 @@ def _policy_and_id(ns: argparse.Namespace) -> tuple[str, Any, str]:
     return name, policy, driving_id(trained_on, ns.observability, ns.env)
 
 
-def _positive(name: str, value: int) -> None:
-    if value <= 0:
-        raise GuidedRLError(f"{name} must be a positive integer, got {value}")
-
-
 SUITES = ("fixed", "collision-course")
-
-
-def _check_seed(seed: int) -> None:
-    if seed < 0:
-        raise GuidedRLError(f"--seed must be an integer >= 0, got {seed}")
 
 
 def _scenarios(ns: argparse.Namespace) -> tuple[list[dict], str]:
@@ -137,7 +127,7 @@ def _scenarios(ns: argparse.Namespace) -> tuple[list[dict], str]:
         scenarios = collision_course_scenarios()
         return scenarios, f"{len(scenarios)} collision-course scenarios"
     n = 1000 if ns.scenarios is None else ns.scenarios
-    _positive("--scenarios", n)
+    check_count("--scenarios", n)
     return fixed_scenarios(n, ns.seed), f"{n} scenarios (seed {ns.seed})"
 
 
@@ -163,7 +153,7 @@ def cmd_eval_driving(ns: argparse.Namespace, argv: list[str]) -> int:
     from guidedrl.envs.driving.evaluation import write_episodes_csv
     from guidedrl.envs.driving.register import variant
 
-    _check_seed(ns.seed)
+    check_count("--seed", ns.seed, minimum=0)
     scenarios, named = _scenarios(ns)
     name, policy, env_id = _policy_and_id(ns)
     observability = variant(env_id)[0]
@@ -186,7 +176,7 @@ def cmd_drive_video(ns: argparse.Namespace, argv: list[str]) -> int:
     from guidedrl.envs import make
     from guidedrl.envs.driving import fixed_scenarios, record_gif
 
-    _check_seed(ns.seed)
+    check_count("--seed", ns.seed, minimum=0)
     if not 0 <= ns.scenario < 1000:
         raise GuidedRLError(f"--scenario must be in [0, 1000), got {ns.scenario}")
     if not ns.out.endswith(".gif"):

@@ -11,7 +11,7 @@ import argparse
 import typing
 from typing import Any, Literal
 
-from guidedrl.errors import GuidedRLError
+from guidedrl.errors import GuidedRLError, check_count
 
 
 def flag(name: str) -> str:
@@ -174,8 +174,7 @@ def cmd_eval(ns: argparse.Namespace, argv: list[str]) -> int:
     from guidedrl.policy import Policy
     from guidedrl.training.evaluation import evaluate
 
-    if ns.episodes <= 0:
-        raise GuidedRLError(f"--episodes must be a positive integer, got {ns.episodes}")
+    check_count("--episodes", ns.episodes)
     run = Path(ns.run_dir)
     if not run.is_dir():
         raise GuidedRLError(f"run directory not found: {run}")

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from guidedrl.config.tasks import task_episodes, task_gamma
-from guidedrl.errors import ConfigError
+from guidedrl.errors import ConfigError, check_count
 
 ALGOS = ("sac", "td3", "guided-sac", "asym-sac", "recurrent-sac", "recurrent-td3")
 # Algorithms whose training reads the privileged state info["state"].
@@ -90,13 +90,18 @@ def misplaced_section(algo: str, section: str) -> str | None:
     return f"applies to --algo {' or '.join(users)}, not --algo {algo}"
 
 
+def _flag(name: str) -> str:
+    """The CLI flag of a config field: ``start_steps`` -> ``--start-steps``."""
+    return "--" + name.replace("_", "-")
+
+
 def _positive(name: str, value: float) -> None:
     if (
         isinstance(value, bool)
         or not isinstance(value, int | float)
         or not (math.isfinite(value) and value > 0)
     ):
-        raise ConfigError(f"--{name.replace('_', '-')} must be a positive number, got {value!r}")
+        raise ConfigError(f"{_flag(name)} must be a positive number, got {value!r}")
 
 
 def _non_negative(name: str, value: float) -> None:
@@ -105,21 +110,19 @@ def _non_negative(name: str, value: float) -> None:
         or not isinstance(value, int | float)
         or not (math.isfinite(value) and value >= 0)
     ):
-        raise ConfigError(f"--{name.replace('_', '-')} must be >= 0, got {value!r}")
+        raise ConfigError(f"{_flag(name)} must be >= 0, got {value!r}")
 
 
 def _unit_interval(name: str, value: float, *, open_low: bool = False) -> None:
     ok = isinstance(value, int | float) and math.isfinite(value) and 0.0 <= value <= 1.0
     if not ok or (open_low and value == 0.0):
         side = "(0, 1]" if open_low else "[0, 1]"
-        raise ConfigError(f"--{name.replace('_', '-')} must be in {side}, got {value!r}")
+        raise ConfigError(f"{_flag(name)} must be in {side}, got {value!r}")
 
 
 def _choice(name: str, value: Any, choices: tuple[str, ...]) -> None:
     if value not in choices:
-        raise ConfigError(
-            f"--{name.replace('_', '-')} must be one of {', '.join(choices)}, got {value!r}"
-        )
+        raise ConfigError(f"{_flag(name)} must be one of {', '.join(choices)}, got {value!r}")
 
 
 def check_env_id(env_id: str) -> None:
@@ -266,11 +269,7 @@ class RecurrentConfig:
     def __post_init__(self) -> None:
         _choice("rnn", self.rnn, ("gru", "lstm"))
         for name in ("rnn_hidden", "embed_dim", "seq_len", "seq_batch"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
-                raise ConfigError(
-                    f"--{name.replace('_', '-')} must be a positive integer, got {value!r}"
-                )
+            check_count(_flag(name), getattr(self, name))
         if self.embed_dim < 2:
             raise ConfigError(
                 f"--embed-dim must be >= 2 (the others are half), got {self.embed_dim}"
@@ -371,20 +370,12 @@ class TrainConfig:
             "eval_episodes",
             "threads",
         ):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
-                raise ConfigError(
-                    f"--{name.replace('_', '-')} must be a positive integer, got {value!r}"
-                )
+            check_count(_flag(name), getattr(self, name))
         for name in ("start_steps", "update_after", "checkpoint_every"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                flag = "--" + name.replace("_", "-")
-                raise ConfigError(f"{flag} must be an integer >= 0, got {value!r}")
+            check_count(_flag(name), getattr(self, name), minimum=0)
         if not isinstance(self.seed, int) or not 0 <= self.seed < 2**31:
             raise ConfigError(f"--seed must be an integer in [0, 2^31), got {self.seed!r}")
-        if not isinstance(self.history, int) or self.history < 0:
-            raise ConfigError(f"--history must be an integer >= 0, got {self.history!r}")
+        check_count("--history", self.history, minimum=0)
         if self.algo in RECURRENT_ALGOS and self.history > 0:
             raise ConfigError(
                 f"--algo {self.algo} remembers through its recurrent encoder; "
@@ -411,12 +402,8 @@ class TrainConfig:
             )
         if self.episodes is None:  # the task's preset (the driving task: 10,000)
             object.__setattr__(self, "episodes", task_episodes(self.env))
-        if self.episodes is not None and (
-            isinstance(self.episodes, bool)
-            or not isinstance(self.episodes, int)
-            or self.episodes <= 0
-        ):
-            raise ConfigError(f"--episodes must be a positive integer, got {self.episodes!r}")
+        if self.episodes is not None:
+            check_count("--episodes", self.episodes)
         if self.gamma is None:
             object.__setattr__(self, "gamma", task_gamma(self.env))
         _unit_interval("gamma", self.gamma)
@@ -429,12 +416,8 @@ class TrainConfig:
             raise ConfigError(
                 f"--hidden-sizes must be one or more positive integers, got {self.hidden_sizes!r}"
             )
-        if self.max_episode_steps is not None and (
-            not isinstance(self.max_episode_steps, int) or self.max_episode_steps <= 0
-        ):
-            raise ConfigError(
-                f"--max-episode-steps must be a positive integer, got {self.max_episode_steps!r}"
-            )
+        if self.max_episode_steps is not None:
+            check_count("--max-episode-steps", self.max_episode_steps)
         if self.batch_size > self.buffer_size:
             raise ConfigError(
                 f"--batch-size {self.batch_size} exceeds --buffer-size {self.buffer_size}"

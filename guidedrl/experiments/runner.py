@@ -38,7 +38,7 @@ from multiprocessing.connection import wait
 from pathlib import Path
 
 from guidedrl.config import TrainConfig, results_of
-from guidedrl.errors import ConfigError, GuidedRLError
+from guidedrl.errors import GuidedRLError, check_count
 
 BACKENDS = ("local", "ray")
 _MAX_STATUS = 4000  # characters of a failure's traceback kept in its status
@@ -308,8 +308,7 @@ class _Monitor:
 
 def check_workers(workers: object) -> None:
     """ConfigError unless ``workers`` (runs at a time) is a positive integer."""
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers <= 0:
-        raise ConfigError(f"--workers must be a positive integer, got {workers!r}")
+    check_count("--workers", workers)
 
 
 def run_all(

@@ -66,7 +66,7 @@ from guidedrl.config import (
 )
 from guidedrl.config.reflect import sections
 from guidedrl.envs.ids import OBSERVABILITIES, VERSIONS, task_id
-from guidedrl.errors import ConfigError
+from guidedrl.errors import ConfigError, check_count
 from guidedrl.experiments.toml_keys import Where
 
 STUDY_KEYS = (
@@ -350,15 +350,13 @@ def load_study(
             ("seeds",), f"expected a count or a list of distinct seeds >= 0, got {seed_list!r}"
         )
     if seeds is not None:
-        if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds <= 0:
-            raise ConfigError(f"--seeds must be a positive integer, got {seeds!r}")
+        check_count("--seeds", seeds)
         if seeds > len(seed_list):
             raise ConfigError(f"--seeds {seeds}: {path} has only {len(seed_list)} seeds")
         seed_list = seed_list[:seeds]
 
     if budget is not None:
-        if isinstance(budget, bool) or not isinstance(budget, int) or budget <= 0:
-            raise ConfigError(f"--budget must be a positive integer, got {budget!r}")
+        check_count("--budget", budget)
     elif "budget" in data:
         budget = _positive_int(where, ("budget",), data["budget"])
     else:
