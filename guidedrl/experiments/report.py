@@ -250,7 +250,7 @@ def _task_key(task: str) -> tuple:
 
 
 def _algo_order(algo: str, algorithm: str) -> tuple:
-    order = ("sac", "td3", "asym-sac", "guided-sac")
+    order = ("sac", "td3", "asym-sac", "recurrent-sac", "recurrent-td3", "guided-sac")
     return (order.index(algo) if algo in order else len(order), algorithm)
 
 
