@@ -100,8 +100,9 @@ def test_local_study_trains_every_run_and_reports_the_failing_ones(local_study):
         assert cfg["seed"] == int(run[-1])
         assert cfg["history"] == (2 if run.startswith("sac-h2") else 0)
         assert [r["step"] for r in progress_rows(run_dir)] == ["300", "600"]
+    # status.json names the runs relative to OUT: it is committed with the results
     status = json.loads((out / "status.json").read_text())
-    assert status == summary.status
+    assert status == {str(Path(k).relative_to(out)): v for k, v in summary.status.items()}
     assert (out / "study.toml").read_text() == path.read_text()
 
 
@@ -177,7 +178,10 @@ def test_killed_study_reruns_only_the_missing_runs(tmp_path):
     # The CLI call left its command line; the status file covers both runs.
     cli = shlex.join(["guidedrl", "study", str(path), "--out", str(out), "--workers", "1"])
     assert (out / "commands.txt").read_text() == cli + "\n"
-    assert json.loads((out / "status.json").read_text()) == summary.status
+    assert json.loads((out / "status.json").read_text()) == {
+        f"{CELL}/sac-h2/seed0": "skipped (finished)",
+        f"{CELL}/sac-h2/seed1": "done",
+    }
 
 
 @pytest.mark.parametrize("changed", ["checkpoint_every", "threads"])

@@ -128,9 +128,21 @@ def run_study(
         earlier = json.loads(status_file.read_text())
     except (OSError, ValueError):
         earlier = {}
-    merged = {**(earlier if isinstance(earlier, dict) else {}), **summary.status}
+    merged = {
+        _under(study.out, k): v
+        for k, v in {**(earlier if isinstance(earlier, dict) else {}), **summary.status}.items()
+    }
     status_file.write_text(json.dumps(merged, indent=2, sort_keys=True) + "\n")
     return summary
+
+
+def _under(out: Path, run_dir: str | Path) -> str:
+    """``run_dir`` relative to the study's OUT when under it (``status.json`` is committed
+    with results: no machine paths in it), else as given."""
+    try:
+        return str(Path(run_dir).resolve().relative_to(Path(out).resolve()))
+    except ValueError:
+        return str(run_dir)
 
 
 __all__ = ["StudySummary", "check_finished_runs", "load_study", "run_study"]
