@@ -5,6 +5,7 @@ without stopping the others; bad files are rejected before any run directory exi
 import csv
 import json
 import os
+import re
 import shlex
 import signal
 import subprocess
@@ -370,3 +371,35 @@ def test_finished_run_from_an_older_version_is_recognised(tmp_path):
     saved["history"] = 3
     (run_dir / "config.json").write_text(json.dumps(saved))
     assert config_differences(cfg) == ["history 3 -> 2"]
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("script", ["pomdp_study.sh", "fair_study.sh"])
+def test_study_scripts_name_what_their_study_files_have(script):
+    """Every ``studies/X.toml ... --algorithms A,B --tasks T`` call of the results scripts
+    loads: a renamed algorithm or task would otherwise surface hours into a study."""
+    text = (ROOT / "scripts" / script).read_text().replace("\\\n", " ")
+    calls = [line for line in text.splitlines() if re.match(r"\s*(guidedrl )?study studies/", line)]
+    assert calls, f"{script} runs no study"
+    for line in calls:
+        words = line.split()
+        path = next(w for w in words if w.startswith("studies/"))
+
+        def flag(name, words=words):
+            if name not in words:
+                return None
+            value = words[words.index(name) + 1]
+            return None if value.startswith('"$') else value.split(",")
+
+        tasks = ["HalfCheetah", "Walker2d"] if flag("--tasks") is None else flag("--tasks")
+        study = load_study(
+            ROOT / path,
+            budget=1000,
+            seeds=1,
+            tasks=tasks,
+            algorithms=flag("--algorithms"),
+            observability=flag("--observability"),
+        )
+        assert study.runs, line
