@@ -11,11 +11,8 @@ import argparse
 import typing
 from typing import Any, Literal
 
+from guidedrl.config import flag
 from guidedrl.errors import GuidedRLError, check_count
-
-
-def flag(name: str) -> str:
-    return "--" + name.replace("_", "-")
 
 
 def _add_flag(group, f) -> None:

@@ -90,7 +90,7 @@ def misplaced_section(algo: str, section: str) -> str | None:
     return f"applies to --algo {' or '.join(users)}, not --algo {algo}"
 
 
-def _flag(name: str) -> str:
+def flag(name: str) -> str:
     """The CLI flag of a config field: ``start_steps`` -> ``--start-steps``."""
     return "--" + name.replace("_", "-")
 
@@ -101,7 +101,7 @@ def _positive(name: str, value: float) -> None:
         or not isinstance(value, int | float)
         or not (math.isfinite(value) and value > 0)
     ):
-        raise ConfigError(f"{_flag(name)} must be a positive number, got {value!r}")
+        raise ConfigError(f"{flag(name)} must be a positive number, got {value!r}")
 
 
 def _non_negative(name: str, value: float) -> None:
@@ -110,19 +110,19 @@ def _non_negative(name: str, value: float) -> None:
         or not isinstance(value, int | float)
         or not (math.isfinite(value) and value >= 0)
     ):
-        raise ConfigError(f"{_flag(name)} must be >= 0, got {value!r}")
+        raise ConfigError(f"{flag(name)} must be >= 0, got {value!r}")
 
 
 def _unit_interval(name: str, value: float, *, open_low: bool = False) -> None:
     ok = isinstance(value, int | float) and math.isfinite(value) and 0.0 <= value <= 1.0
     if not ok or (open_low and value == 0.0):
         side = "(0, 1]" if open_low else "[0, 1]"
-        raise ConfigError(f"{_flag(name)} must be in {side}, got {value!r}")
+        raise ConfigError(f"{flag(name)} must be in {side}, got {value!r}")
 
 
 def _choice(name: str, value: Any, choices: tuple[str, ...]) -> None:
     if value not in choices:
-        raise ConfigError(f"{_flag(name)} must be one of {', '.join(choices)}, got {value!r}")
+        raise ConfigError(f"{flag(name)} must be one of {', '.join(choices)}, got {value!r}")
 
 
 def check_env_id(env_id: str) -> None:
@@ -269,7 +269,7 @@ class RecurrentConfig:
     def __post_init__(self) -> None:
         _choice("rnn", self.rnn, ("gru", "lstm"))
         for name in ("rnn_hidden", "embed_dim", "seq_len", "seq_batch"):
-            check_count(_flag(name), getattr(self, name))
+            check_count(flag(name), getattr(self, name))
         if self.embed_dim < 2:
             raise ConfigError(
                 f"--embed-dim must be >= 2 (the others are half), got {self.embed_dim}"
@@ -370,9 +370,9 @@ class TrainConfig:
             "eval_episodes",
             "threads",
         ):
-            check_count(_flag(name), getattr(self, name))
+            check_count(flag(name), getattr(self, name))
         for name in ("start_steps", "update_after", "checkpoint_every"):
-            check_count(_flag(name), getattr(self, name), minimum=0)
+            check_count(flag(name), getattr(self, name), minimum=0)
         if not isinstance(self.seed, int) or not 0 <= self.seed < 2**31:
             raise ConfigError(f"--seed must be an integer in [0, 2^31), got {self.seed!r}")
         check_count("--history", self.history, minimum=0)
