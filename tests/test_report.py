@@ -167,6 +167,28 @@ def test_report_says_how_many_runs_it_read_from_where(study_dir, tmp_path):
     assert "**Warning:** runs of 2 places" in md
 
 
+def test_a_study_inside_the_reported_study_is_left_out_unless_named(study_dir, tmp_path):
+    (study_dir / "status.json").write_text("{}")
+    pilot = study_dir / "pilots" / "alpha"  # a pilot study kept beside the runs it decided
+    (pilot / "status.json").parent.mkdir(parents=True)
+    (pilot / "status.json").write_text("{}")
+    write_run(pilot / "Hopper-partial" / "sac-alpha-1" / "seed0", "guidedrl/POMDP-Hopper-v4",
+              "sac-alpha-1", 0, [1, 2, 3], budget=300)  # fmt: skip
+    logged = []
+    make_report([study_dir], tmp_path / "rep", log=logged.append)
+    assert logged[0] == "read 12 runs from 1 place:"
+    assert logged[-1].endswith(
+        "pilots/alpha: 1 run of a study inside the study reported (name it to report it too)"
+    )
+    rows = read_table(tmp_path / "rep" / "table.csv")
+    assert ("partial", "sac-alpha-1") not in rows and ("partial", "sac") in rows
+    logged = []
+    make_report([study_dir, pilot], tmp_path / "rep2", log=logged.append)
+    assert logged[0] == "read 13 runs from 2 places:"
+    assert ("partial", "sac-alpha-1") in read_table(tmp_path / "rep2" / "table.csv")
+    make_report([pilot], tmp_path / "rep3")  # on its own, as its README's command does
+
+
 def test_report_refuses_to_pool_runs_of_different_studies(tmp_path):
     pomdp = "guidedrl/POMDP-Hopper-v4"
     for study, hidden in (("a", (256, 256)), ("b", (16,))):

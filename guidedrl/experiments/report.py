@@ -573,6 +573,7 @@ class Collection:
     runs: list[Run]
     sources: list[Source]
     warnings: list[str]
+    nested: dict[Path, int] = field(default_factory=dict)  # left-out study -> its runs
 
     @property
     def complete(self) -> list[Run]:
@@ -592,6 +593,11 @@ class Collection:
             k = sum(len(s.runs) for s in rest)
             lines.append(
                 f"  ... and {len(rest)} more place{'s' * (len(rest) > 1)} ({k} run{'s' * (k > 1)})"
+            )
+        for where, k in self.nested.items():
+            lines.append(
+                f"  left out {_shown(where)}: {k} run{'s' * (k > 1)} of a study inside the "
+                "study reported (name it to report it too)"
             )
         return lines
 
@@ -638,12 +644,27 @@ def collect(dirs: list[str | Path]) -> Collection:
     if not paths:
         shown = ", ".join(map(str, dirs))
         raise GuidedRLError(f"no run directories (config.json + progress.csv) under {shown}")
-    runs = [_read_run(p) for p in paths]
+    named = [Path(d).resolve() for d in dirs]
+    studies = [d for d in named if (d / "status.json").is_file()]
+    runs: list[Run] = []
     sources: dict[Path, Source] = {}
-    for r in runs:
-        where, study = _source(r.path)
+    nested: dict[Path, int] = defaultdict(int)
+    for p in paths:
+        where, study = _source(p)
+        # A study kept inside another (a pilot under results/pomdp/pilots/) is a study of
+        # its own: reported when named, not mixed into the rows of the study around it.
+        if study and where not in named and any(s in where.parents for s in studies):
+            nested[where] += 1
+            continue
+        r = _read_run(p)
+        runs.append(r)
         sources.setdefault(where, Source(where, study)).runs.append(r)
-    found = Collection(runs, sorted(sources.values(), key=lambda s: str(s.path)), [])
+    if not runs:
+        raise GuidedRLError(
+            f"the runs under {', '.join(map(str, dirs))} all belong to studies inside it "
+            f"({', '.join(map(_shown, nested))}); name one of those to report it"
+        )
+    found = Collection(runs, sorted(sources.values(), key=lambda s: str(s.path)), [], dict(nested))
     if len(found.sources) > 1:
         found.warnings.append(
             f"runs of {len(found.sources)} places are reported together; a cell pools runs "
