@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from guidedrl.config import GuidedSACConfig
+from guidedrl.config import GuidedSACConfig, SACConfig
 from guidedrl.envs.ids import parse_id
 from guidedrl.errors import GuidedRLError
 from guidedrl.experiments.report import default_out, iqm_ci, make_report
@@ -187,6 +187,44 @@ def test_a_study_inside_the_reported_study_is_left_out_unless_named(study_dir, t
     assert logged[0] == "read 13 runs from 2 places:"
     assert ("partial", "sac-alpha-1") in read_table(tmp_path / "rep2" / "table.csv")
     make_report([pilot], tmp_path / "rep3")  # on its own, as its README's command does
+
+
+def test_guided_sac_is_also_compared_with_the_sac_row_of_its_own_temperature(tmp_path):
+    pomdp, cell = "guidedrl/POMDP-Hopper-v4", tmp_path / "s" / "Hopper-partial"
+    half = {"tune_alpha_from": "start-steps", "target_entropy_scale": 0.5}
+    rows = {  # algorithm: (algo, history, sac section, max-avg returns of seeds 0 and 1)
+        "sac": ("sac", 0, {}, (9, 9)),  # fixed α = 0.2: the best baseline
+        "sac-tuned-alpha": ("sac", 0, {"tune_alpha": True}, (4, 6)),
+        "sac-h4-tuned-alpha": ("sac", 4, {"tune_alpha": True}, (2, 2)),
+        "sac-target-half": ("sac", 0, {"tune_alpha": True, **half}, (8, 8)),
+        "guided-sac": ("guided-sac", 4, {}, (6, 6)),
+        "guided-target-half": ("guided-sac", 4, half, (6, 6)),
+        "guided-alpha-1": ("guided-sac", 4, {"alpha": 1.0}, (7, 7)),
+    }
+    for name, (algo, history, sac, returns) in rows.items():
+        for seed, r in enumerate(returns):
+            write_run(cell / name / f"seed{seed}", pomdp, algo, seed, [0, r], history=history,
+                      full={"sac": SACConfig(**sac)})  # fmt: skip
+    (tmp_path / "s" / "status.json").write_text("{}")
+    make_report([tmp_path / "s"], tmp_path / "rep")
+    table = read_table(tmp_path / "rep" / "table.csv")
+    g = table[("partial", "guided-sac")]
+    assert (g["best_baseline"], float(g["gain_pct"])) == ("sac", pytest.approx(-100 / 3))
+    # tuned from 0.2 toward -dim(A) from update-after: the best of H = 0 (5) and H = 4 (2)
+    assert g["same_temperature_baseline"] == "sac-tuned-alpha"
+    assert float(g["same_temperature_gain_pct"]) == pytest.approx(20.0)
+    h = table[("partial", "guided-target-half")]
+    assert h["same_temperature_baseline"] == "sac-target-half"
+    assert float(h["same_temperature_gain_pct"]) == pytest.approx(-25.0)
+    a = table[("partial", "guided-alpha-1")]  # no sac row starts from α = 1
+    assert a["same_temperature_baseline"] == "" and a["same_temperature_gain_pct"] == ""
+    md = (tmp_path / "rep" / "table.md").read_text()
+    assert (
+        "| Hopper | partial | 200 | guided-sac | tuned from α 0.2 (lr 0.001) toward −dim(A), "
+        "from update-after | 6.00 | sac-tuned-alpha | 5.00 | +20.0% |"
+    ) in md
+    assert "toward −0.5·dim(A), from start-steps | 6.00 | sac-target-half | 8.00 | -25.0% |" in md
+    assert "guided-alpha-1 | tuned" not in md
 
 
 def test_report_refuses_to_pool_runs_of_different_studies(tmp_path):

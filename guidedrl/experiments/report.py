@@ -15,7 +15,11 @@ Per cell (spec guided-sac.md, "Evaluation protocol"):
   50 %, ``scipy.stats.trim_mean(x, 0.25)`` as in rliable) with a 95 % percentile
   bootstrap CI, strata resampled separately (Agarwal et al. 2021); a cell is one stratum;
 - *Δ*: guided SAC's gain over the best baseline (sac or td3, any flags) of the same task,
-  observability and budget: (guided − best) / |best| of the maximum average return, in %.
+  observability and budget: (guided − best) / |best| of the maximum average return, in %;
+- *Δ at the same temperature*: the same gain over the best sac row (any history) whose
+  entropy temperature is treated as guided SAC's is (:func:`temperature`: fixed at the
+  same α, or tuned from the same α, learning rate, target and start), so that a gain is
+  not a temperature effect.
 
 Standard deviations are over seeds with ``ddof=0`` (population std).
 The original work's reference numbers (:data:`REFERENCE`, ``-v2`` tasks, 1M steps) are
@@ -35,6 +39,7 @@ reported with a warning.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import functools
 import json
 import math
@@ -94,6 +99,8 @@ REFERENCE_HISTORY = {"sac": 0, "td3": 0, "guided-sac": 4}
 REFERENCE_SEEDS = 10
 BASELINE_ALGOS = ("sac", "td3")
 GUIDED_ALGO = "guided-sac"
+SAME_TEMPERATURE_ALGOS = ("sac",)
+ALWAYS_TUNED = ("guided-sac", "recurrent-sac")  # no --tune-alpha: their α is always tuned
 CONFIDENCE = 0.95
 N_RESAMPLES = 10_000
 TASK_ORDER = ("HalfCheetah", "Hopper", "InvertedDoublePendulum", "Walker2d", "Swimmer")
@@ -117,6 +124,8 @@ CSV_COLUMNS = (
     "iqm_final_ci_high",
     "best_baseline",
     "gain_pct",
+    "same_temperature_baseline",
+    "same_temperature_gain_pct",
     "reference_mean",
     "reference_std",
 )
@@ -160,6 +169,8 @@ class Cell:
     runs: list[Run] = field(default_factory=list)
     best_baseline: str = ""
     gain_pct: float = math.nan
+    same_temperature_baseline: str = ""
+    same_temperature_gain_pct: float = math.nan
     reference: tuple[float, float | None] | None = None
     off_protocol: list[str] = field(default_factory=list)  # why no reference is shown
 
@@ -185,6 +196,26 @@ class Cell:
 
     def iqm_ci(self) -> tuple[float, float, float]:
         return iqm_ci([self.finals])
+
+    @property
+    def temperature(self) -> tuple:
+        return temperature(self.runs[0].config)
+
+
+def temperature(config: dict) -> tuple:
+    """How a run's entropy temperature is set: ``("fixed", α)`` or ``("tuned", α0, α
+    learning rate, target entropy, its scale, when tuning starts)``, with the defaults of
+    :class:`~guidedrl.config.SACConfig` for keys an older ``config.json`` lacks; ``()``
+    for an algorithm without one (TD3)."""
+    from guidedrl.config import SACConfig
+
+    if config.get("algo") not in ALWAYS_TUNED + ("sac", "asym-sac"):
+        return ()
+    sac = {**dataclasses.asdict(SACConfig()), **config.get("sac", {})}
+    if not (config["algo"] in ALWAYS_TUNED or sac["tune_alpha"]):
+        return ("fixed", sac["alpha"])
+    keys = ("alpha", "alpha_lr", "target_entropy", "target_entropy_scale", "tune_alpha_from")
+    return ("tuned", *(sac[k] for k in keys))
 
 
 def iqm(x: np.ndarray, axis: int = -1) -> np.ndarray:
@@ -258,6 +289,12 @@ def _algo_key(cell: Cell) -> tuple:
     return _algo_order(cell.algo, cell.algorithm)
 
 
+def _gain(c: Cell, base: Cell) -> float:
+    """(c − base) / |base| of the mean maximum average return, in %."""
+    b = float(base.max_avgs.mean())
+    return (float(c.max_avgs.mean()) - b) / abs(b) * 100 if b else math.nan
+
+
 def build_cells(runs: list[Run]) -> list[Cell]:
     """Group complete runs into cells; compute Δ and attach reference numbers."""
     groups: dict[tuple, Cell] = {}
@@ -282,11 +319,19 @@ def build_cells(runs: list[Run]) -> list[Cell]:
         if not baselines:
             continue
         best = max(baselines, key=lambda c: c.max_avgs.mean())
-        base = float(best.max_avgs.mean())
         for c in group:
             if c.algo == GUIDED_ALGO:
                 c.best_baseline = best.algorithm
-                c.gain_pct = (c.max_avgs.mean() - base) / abs(base) * 100 if base else math.nan
+                c.gain_pct = _gain(c, best)
+                same = [
+                    b
+                    for b in group
+                    if b.algo in SAME_TEMPERATURE_ALGOS and b.temperature == c.temperature
+                ]
+                if same:
+                    match = max(same, key=lambda b: b.max_avgs.mean())
+                    c.same_temperature_baseline = match.algorithm
+                    c.same_temperature_gain_pct = _gain(c, match)
     for c in cells:
         ref = REFERENCE.get((c.observability, c.task), {}).get(c.algo)
         if ref is None:
@@ -383,11 +428,31 @@ def write_csv(cells: list[Cell], path: Path) -> Path:
                 hi,
                 c.best_baseline,
                 float(c.gain_pct),
+                c.same_temperature_baseline,
+                float(c.same_temperature_gain_pct),
                 ref_mean,
                 ref_std,
             )
             w.writerow([_csv_value(v) for v in row])
     return path
+
+
+def _temperature_text(t: tuple) -> str:
+    if t[0] == "fixed":
+        return f"fixed α {t[1]:g}"
+    _, alpha, lr, target, scale, start = t
+    aim = (
+        f"{target:g}" if target is not None else ("−dim(A)" if scale == 1 else f"−{scale:g}·dim(A)")
+    )
+    return f"tuned from α {alpha:g} (lr {lr:g}) toward {aim}, from {start}"
+
+
+def _cis(a: Cell, b: Cell) -> str:
+    """``apart`` or ``overlap``: the final-return IQM CIs of two cells; ``—`` without one."""
+    (_, lo_a, hi_a), (_, lo_b, hi_b) = a.iqm_ci(), b.iqm_ci()
+    if any(math.isnan(x) for x in (lo_a, hi_a, lo_b, hi_b)):
+        return "—"
+    return "apart" if hi_a < lo_b or hi_b < lo_a else "overlap"
 
 
 def write_markdown(cells: list[Cell], found: Collection, path: Path) -> Path:
@@ -450,6 +515,27 @@ def write_markdown(cells: list[Cell], found: Collection, path: Path) -> Path:
             )
     else:
         lines.append("No task has both a guided-sac and a sac/td3 cell at the same budget.")
+    matched = [c for c in gains if c.same_temperature_baseline]
+    if matched:
+        lines += [
+            "",
+            "At the same temperature: Δ against the best sac row (any history) whose "
+            "entropy temperature is fixed at the same α or tuned the same way (initial α, "
+            "its learning rate, target entropy, when tuning starts), so that the gain is not "
+            "a temperature effect. CIs: whether the final-return IQM CIs overlap.",
+            "",
+            "| task | obs. | budget | guided | temperature | max. avg. | sac at the same "
+            "temperature | max. avg. | Δ | CIs |",
+            "|---|---|---:|---|---|---:|---|---:|---:|---|",
+        ]
+        for c in matched:
+            b = index[(c.task, c.observability, c.version, c.budget, c.same_temperature_baseline)]
+            lines.append(
+                f"| {c.task} | {c.observability} | {c.budget:,} | {c.algorithm} | "
+                f"{_temperature_text(c.temperature)} | {c.max_avgs.mean():.2f} | "
+                f"{b.algorithm} | {b.max_avgs.mean():.2f} | "
+                f"{c.same_temperature_gain_pct:+.1f}% | {_cis(c, b)} |"
+            )
 
     lines += ["", "## Reference numbers", ""]
     protocol = (
