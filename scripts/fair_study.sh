@@ -6,7 +6,8 @@
 #   - sac-tuned-alpha, sac-h4-tuned-alpha: SAC (H = 0, H = 4) with guided SAC's temperature
 #   - guided-alpha-after-random-target-half and sac-tuned-alpha-after-random-target-half:
 #     the temperature pilot's best schedule (results/pomdp/pilots/temperature), for both
-#   - asym-sac, guided-imitation-normalize, and (HalfCheetah) guided-critic-state
+#   - asym-sac (fixed α) and asym-sac-tuned-alpha (guided SAC's temperature: guided SAC
+#     less its guide), guided-imitation-normalize, and (HalfCheetah) guided-critic-state
 # Task by task, cheapest comparison first; finished runs are skipped and interrupted ones
 # resumed, so rerunning this script picks up where it stopped.
 #   bash scripts/fair_study.sh [BUDGET] [SEEDS] [OUT]   (defaults: 100000 5 results/pomdp)
@@ -28,6 +29,7 @@ for task in ${tasks//,/ }; do
     --algorithms sac-tuned-alpha,guided-alpha-after-random-target-half,sac-tuned-alpha-after-random-target-half,asym-sac,guided-imitation-normalize \
     || status=1
   study studies/ablations.toml --tasks "$task" --algorithms sac-h4,sac-h4-tuned-alpha || status=1
+  study studies/ablations.toml --tasks "$task" --algorithms asym-sac-tuned-alpha || status=1
   if [ "$task" = HalfCheetah ]; then
     study studies/ablations.toml --tasks "$task" --algorithms guided-critic-state || status=1
   fi
