@@ -33,6 +33,8 @@ SECTIONS = {
     "recurrent-sac": ("sac", "recurrent"),
     "recurrent-td3": ("td3", "recurrent"),
 }
+# Algorithms with a sac section whose temperature is always tuned (no --tune-alpha).
+ALWAYS_TUNED = ("guided-sac", "recurrent-sac")
 # Algorithms whose memory is a recurrent encoder (they take no --history).
 RECURRENT_ALGOS = ("recurrent-sac", "recurrent-td3")
 # TrainConfig fields that do not change a run's results: where and how they are shown,
@@ -388,7 +390,8 @@ class TrainConfig:
         sac = self.sac
         if (
             (sac.target_entropy is not None or sac.target_entropy_scale != 1.0)
-            and self.algo in ("sac", "asym-sac")
+            and "sac" in SECTIONS[self.algo]
+            and self.algo not in ALWAYS_TUNED
             and not sac.tune_alpha
         ):
             raise ConfigError(

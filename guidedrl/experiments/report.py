@@ -100,7 +100,6 @@ REFERENCE_SEEDS = 10
 BASELINE_ALGOS = ("sac", "td3")
 GUIDED_ALGO = "guided-sac"
 SAME_TEMPERATURE_ALGOS = ("sac",)
-ALWAYS_TUNED = ("guided-sac", "recurrent-sac")  # no --tune-alpha: their α is always tuned
 CONFIDENCE = 0.95
 N_RESAMPLES = 10_000
 TASK_ORDER = ("HalfCheetah", "Hopper", "InvertedDoublePendulum", "Walker2d", "Swimmer")
@@ -207,9 +206,9 @@ def temperature(config: dict) -> tuple:
     learning rate, target entropy, its scale, when tuning starts)``, with the defaults of
     :class:`~guidedrl.config.SACConfig` for keys an older ``config.json`` lacks; ``()``
     for an algorithm without one (TD3)."""
-    from guidedrl.config import SACConfig
+    from guidedrl.config import ALWAYS_TUNED, SECTIONS, SACConfig
 
-    if config.get("algo") not in ALWAYS_TUNED + ("sac", "asym-sac"):
+    if "sac" not in SECTIONS.get(config.get("algo"), ()):
         return ()
     sac = {**dataclasses.asdict(SACConfig()), **config.get("sac", {})}
     if not (config["algo"] in ALWAYS_TUNED or sac["tune_alpha"]):
