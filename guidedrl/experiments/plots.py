@@ -20,6 +20,7 @@ class Curve:
     steps: np.ndarray
     returns: np.ndarray  # (seeds, len(steps))
     color: object = None
+    linestyle: str = "-"
 
 
 @dataclass
@@ -38,29 +39,51 @@ def pyplot():
     return plt
 
 
+LEGEND_INSIDE_MAX = 4  # a panel with more curves puts its legend beside the axes
+LINESTYLES = ("-", "--", ":", "-.")
+
+
+def line_styles(keys: list) -> dict:
+    """A distinct (colour, line style) per key, in order: the ten ``tab10`` colours solid,
+    then dashed, dotted and dash-dotted (40 before a pair repeats)."""
+    cmap = pyplot().get_cmap("tab10")
+    return {k: (cmap(i % 10), LINESTYLES[(i // 10) % len(LINESTYLES)]) for i, k in enumerate(keys)}
+
+
 def plot_panels(grid: list[list[Panel | None]], path: str | Path, *, size=(6.0, 4.0)) -> Path:
-    """Rows × columns of panels (None leaves a cell empty); one PNG at ``path``."""
+    """Rows × columns of panels (None leaves a cell empty; a row of a single panel spans
+    the figure's width); one PNG at ``path``. A panel with more than
+    :data:`LEGEND_INSIDE_MAX` curves has its legend beside the axes, not over the curves."""
     plt = pyplot()
 
     rows, cols = len(grid), max(len(r) for r in grid)
-    fig, axes = plt.subplots(rows, cols, figsize=(size[0] * cols, size[1] * rows), squeeze=False)
+    outside = any(p is not None and len(p.curves) > LEGEND_INSIDE_MAX for r in grid for p in r)
+    width = size[0] * cols + (3.0 if outside else 0.0)
+    fig = plt.figure(figsize=(width, size[1] * rows))
+    spec = fig.add_gridspec(rows, cols)
+    axes = []
     for i, row in enumerate(grid):
-        for j in range(cols):
-            ax, panel = axes[i][j], row[j] if j < len(row) else None
+        for j, panel in enumerate(row):
+            ax = fig.add_subplot(spec[i, :] if len(row) == 1 else spec[i, j])
+            axes.append(ax)
             if panel is None or not panel.curves:
                 if panel is not None:
                     ax.set_title(panel.title)
                 ax.axis("off")
                 continue
+            band = 0.2 if len(panel.curves) <= LEGEND_INSIDE_MAX else 0.08
             for c in panel.curves:
                 mean, std = c.returns.mean(0), c.returns.std(0)
-                ax.plot(c.steps, mean, color=c.color, label=c.label)
-                ax.fill_between(c.steps, mean - std, mean + std, color=c.color, alpha=0.2)
+                ax.plot(c.steps, mean, color=c.color, linestyle=c.linestyle, label=c.label)
+                ax.fill_between(c.steps, mean - std, mean + std, color=c.color, alpha=band)
             ax.set_title(panel.title, fontsize=10)
             ax.set_xlabel("environment steps")
             ax.set_ylabel("evaluation return (deterministic)")
             ax.grid(alpha=0.3)
-            ax.legend(fontsize=8)
+            if len(panel.curves) <= LEGEND_INSIDE_MAX:
+                ax.legend(fontsize=8)
+            else:
+                ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
     fig.tight_layout()
     if _fit_titles(fig, axes):
         fig.tight_layout()
@@ -78,7 +101,7 @@ def _fit_titles(fig, axes) -> bool:
 
     renderer = fig.canvas.get_renderer()
     wrapped = False
-    for ax in axes.flat:
+    for ax in axes:
         title = ax.title
         text, width = title.get_text(), ax.get_window_extent(renderer).width
         extent = title.get_window_extent(renderer).width

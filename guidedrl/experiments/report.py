@@ -54,7 +54,7 @@ import numpy as np
 
 from guidedrl.envs.ids import parse_id
 from guidedrl.errors import GuidedRLError
-from guidedrl.experiments.plots import Curve, Panel, plot_panels, pyplot, seeds_label
+from guidedrl.experiments.plots import Curve, Panel, line_styles, plot_panels, seeds_label
 from guidedrl.experiments.runs import find_runs, read_run
 
 REFERENCE_BUDGET = 1_000_000
@@ -576,24 +576,23 @@ def write_markdown(cells: list[Cell], found: Collection, path: Path) -> Path:
 
 
 def plot_curves(cells: list[Cell], path: Path) -> Path:
-    """One panel per task and observability (partial left, full right): the mean over
-    seeds of the evaluation return vs. environment steps, shaded ± 1 std."""
-    plt = pyplot()
-
+    """One panel per task and observability (partial left, full right; a task run under
+    one observability only has its panel across the row): the mean over seeds of the
+    evaluation return vs. environment steps, shaded ± 1 std. Each algorithm keeps one
+    colour and line style in every panel."""
     tasks = sorted({c.task for c in cells}, key=_task_key)
     observabilities = [o for o in ("partial", "full") if any(c.observability == o for c in cells)]
     labels = sorted(
         {(c.algo, c.algorithm, c.version) for c in cells},
         key=lambda a: (_algo_order(a[0], a[1]), a[2]),
     )
-    colors = {lab[1:]: plt.get_cmap("tab10")(i % 10) for i, lab in enumerate(labels)}
+    styles = line_styles([lab[1:] for lab in labels])
     grid: list[list[Panel | None]] = []
     for task in tasks:
         row: list[Panel | None] = []
         for obs in observabilities:
             cell_list = [c for c in cells if c.task == task and c.observability == obs]
-            if not cell_list:
-                row.append(Panel(f"{task} — {OBS_NAMES[obs]}: no runs"))
+            if not cell_list:  # the task's other panel spans the row
                 continue
             budgets = sorted({c.budget for c in cell_list})
             seeds = sorted({len(c.runs) for c in cell_list})
@@ -610,7 +609,7 @@ def plot_curves(cells: list[Cell], path: Path) -> Path:
                 label = c.algorithm if len(budgets) == 1 else f"{c.algorithm}, {c.budget:,}"
                 label += f" ({c.version})" if "/" in versions else ""
                 label = seeds_label(label, len(c.runs))
-                panel.curves.append(Curve(label, steps, ret, colors[(c.algorithm, c.version)]))
+                panel.curves.append(Curve(label, steps, ret, *styles[(c.algorithm, c.version)]))
             row.append(panel)
         grid.append(row)
     return plot_panels(grid, path)
