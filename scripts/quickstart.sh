@@ -12,7 +12,7 @@ if [ "${SKIP_INSTALL:-0}" != 1 ]; then
   python3 -m venv .venv
   . .venv/bin/activate
   pip install -q --upgrade pip
-  pip install -q -e .
+  pip install -q -e . -c constraints.txt  # the versions the results were recorded with
 fi
 PY=${PYTHON:-python}
 "$PY" -m guidedrl train --algo sac --env guidedrl/POMDP-InvertedDoublePendulum-v4 \

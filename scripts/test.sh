@@ -8,7 +8,8 @@ pip install -q --upgrade pip
 # torch first, pinned: it comes from a local CPU wheel; stable-baselines3 would
 # otherwise pull a multi-GB CUDA build.
 pip install -q torch==2.13.0
-pip install -q -e ".[test]"
+# constraints.txt: the library versions the golden outputs were recorded with
+pip install -q -e ".[test]" -c constraints.txt
 ruff check guidedrl tests benchmarks scripts
 ruff format --check guidedrl tests benchmarks scripts
 # Every test, the slow learning checks included (a plain `pytest` skips them: see

@@ -4,6 +4,7 @@ import csv
 import json
 import subprocess
 import sys
+from importlib.metadata import version
 
 import pytest
 
@@ -89,6 +90,8 @@ def test_train_eval_plot_smoke(tmp_path, algo, capsys):
     assert r.returncode == 0, r.stderr
     config = json.loads((run / "config.json").read_text())
     assert config["algo"] == algo and config["history"] == 2 and config["guidedrl_version"]
+    assert config["versions"]["mujoco"] == version("mujoco")  # what decides its numbers
+    assert config["versions"]["jax"] == version("jax")
     assert config["hidden_sizes"] == [32, 32]
     rows = list(csv.DictReader(open(run / "progress.csv")))
     assert [int(r["step"]) for r in rows] == [300, 600]

@@ -1,11 +1,14 @@
 """Golden runs: the same command gives the same progress.csv, digit for digit.
 
 The files in tests/golden/ were recorded before the 0.3 redesign (scripts/record_goldens.py);
-a refactoring that changes any number but the wall-clock columns fails here.
+a refactoring that changes any number but the wall-clock columns fails here. They hold for
+the library versions pinned in constraints.txt (a MuJoCo release moves the physics in the
+last bits), so those are checked first, to fail with the reason rather than a float diff.
 """
 
 import csv
 import sys
+from importlib.metadata import version
 from pathlib import Path
 
 import pytest
@@ -22,8 +25,27 @@ def rows(path: Path) -> list[dict[str, str]]:
         return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in csv.DictReader(f)]
 
 
+CONSTRAINTS = Path(__file__).resolve().parent.parent / "constraints.txt"
+
+
+def pinned() -> dict[str, str]:
+    lines = [ln.split("#")[0].strip() for ln in CONSTRAINTS.read_text().splitlines()]
+    return dict(ln.split("==") for ln in lines if ln)
+
+
+def test_the_installed_libraries_are_the_pinned_ones():
+    pins = pinned()
+    assert {"mujoco", "jax", "jaxlib", "numpy"} <= set(pins)
+    wrong = [f"{k} {version(k)} (pinned {v})" for k, v in pins.items() if version(k) != v]
+    assert not wrong, (
+        f"installed {', '.join(wrong)}: the goldens hold for constraints.txt's versions; "
+        "install with `pip install -e '.[test]' -c constraints.txt`"
+    )
+
+
 @pytest.mark.parametrize("name", names())
 def test_golden_progress(tmp_path, name):
+    test_the_installed_libraries_are_the_pinned_ones()
     out = tmp_path / name
     assert main(golden_argv(name, str(out))) == 0
     want = rows(GOLDEN / f"{name}.csv")

@@ -373,6 +373,23 @@ def test_finished_run_from_an_older_version_is_recognised(tmp_path):
     assert config_differences(cfg) == ["history 3 -> 2"]
 
 
+def test_a_run_from_other_library_releases_is_the_same_run(tmp_path):
+    """config.json's provenance (guidedrl and library versions) says where a run ran, not
+    what it is: a study still skips or resumes it, and resume reads the config."""
+    from guidedrl.config import provenance
+    from guidedrl.experiments.runner import config_differences
+
+    cfg = load_study(write_study(tmp_path, SMOKE), out=tmp_path / "o").runs[0].config
+    run_dir = Path(cfg.run_dir)
+    run_dir.mkdir(parents=True)
+    here = provenance()
+    assert here["versions"]["mujoco"] and here["versions"]["jax"]
+    other = {"guidedrl_version": "0.1.0", "versions": {**here["versions"], "mujoco": "9.9"}}
+    saved = {**other, **json.loads(json.dumps(cfg.to_dict()))}
+    (run_dir / "config.json").write_text(json.dumps(saved))
+    assert config_differences(cfg) == []
+
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

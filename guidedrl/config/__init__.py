@@ -53,6 +53,34 @@ NOT_RESULTS = frozenset(
     }
 )
 
+# Keys of config.json that say where a run ran, not what it is: the package version and
+# the versions of the libraries that decide its numbers (PROVENANCE_PACKAGES). Every
+# reader of config.json leaves them out of the run's identity.
+PROVENANCE = frozenset({"guidedrl_version", "versions"})
+# The libraries whose release can move a run's numbers on the same CPU: MuJoCo's physics
+# (4.1.0 changes Hopper's returns in the last bits), XLA's kernels, NumPy's reductions.
+# constraints.txt pins them for the committed goldens and results.
+PROVENANCE_PACKAGES = ("jax", "jaxlib", "numpy", "mujoco", "gymnasium", "flax", "optax")
+
+
+def provenance() -> dict[str, Any]:
+    """What a new run's ``config.json`` records of where it ran (:data:`PROVENANCE`)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    import guidedrl
+
+    versions = {}
+    for name in PROVENANCE_PACKAGES:
+        try:
+            versions[name] = version(name)
+        except PackageNotFoundError:
+            versions[name] = None
+    return {"guidedrl_version": guidedrl.__version__, "versions": versions}
+
+
+def without_provenance(saved: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in saved.items() if k not in PROVENANCE}
+
 
 # Fields added since 0.2 whose defaults are 0.2's behaviour ("" = TrainConfig's own): a
 # saved config without them means those defaults, and 0.2's fingerprints left them out.
@@ -66,12 +94,12 @@ ADDED_SINCE_0_4 = {"sac": ("target_entropy_scale",)}
 
 def results_of(saved: dict[str, Any]) -> dict[str, Any]:
     """The result-shaping part of a config dict (a ``config.json`` or ``to_dict()``):
-    without :data:`NOT_RESULTS`, the package version, and the sections that its
+    without :data:`NOT_RESULTS`, the :data:`PROVENANCE` keys, and the sections that its
     algorithm does not read (the CLI and study files refuse their flags)."""
     unread = {s for names in SECTIONS.values() for s in names} - set(
         SECTIONS.get(saved.get("algo"), ())
     )
-    drop = NOT_RESULTS | unread | {"guidedrl_version"}
+    drop = NOT_RESULTS | unread | PROVENANCE
     return {k: v for k, v in saved.items() if k not in drop}
 
 

@@ -343,9 +343,9 @@ def build_cells(runs: list[Run]) -> list[Cell]:
 
 # Keys of config.json that differ between the runs of one condition, or are not results.
 def _not_compared() -> frozenset[str]:
-    from guidedrl.config import NOT_RESULTS
+    from guidedrl.config import NOT_RESULTS, PROVENANCE
 
-    return NOT_RESULTS | {"seed", "env", "guidedrl_version"}
+    return NOT_RESULTS | PROVENANCE | {"seed", "env"}
 
 
 def _flat(config: dict) -> dict:

@@ -37,7 +37,7 @@ from collections import deque
 from multiprocessing.connection import wait
 from pathlib import Path
 
-from guidedrl.config import TrainConfig, results_of
+from guidedrl.config import TrainConfig, results_of, without_provenance
 from guidedrl.errors import GuidedRLError, check_count
 
 BACKENDS = ("local", "ray")
@@ -57,8 +57,8 @@ def config_differences(cfg: TrainConfig) -> list[str] | None:
         return None
     want = json.loads(json.dumps(cfg.results_dict()))  # tuples -> lists, as saved
     try:  # fields added since (absent from an older config.json) take their defaults
-        data = {k: v for k, v in saved.items() if k != "guidedrl_version"}
-        saved = TrainConfig.from_dict({**data, "out": cfg.out}).results_dict()
+        saved = TrainConfig.from_dict({**without_provenance(saved), "out": cfg.out})
+        saved = saved.results_dict()
         saved = json.loads(json.dumps(saved))
     except (GuidedRLError, TypeError, ValueError):
         saved = results_of(saved)

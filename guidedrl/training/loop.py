@@ -15,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-from guidedrl.config import TrainConfig
+from guidedrl.config import TrainConfig, without_provenance
 from guidedrl.errors import GuidedRLError
 from guidedrl.runtime import configure_threads
 from guidedrl.training.setup import Training
@@ -136,8 +136,7 @@ def resume(run_dir: str | Path) -> Path:
         data = json.loads(cfg_path.read_text())
     except json.JSONDecodeError as e:
         raise GuidedRLError(f"{cfg_path} is not valid JSON ({e})") from None
-    data.pop("guidedrl_version", None)
-    cfg = TrainConfig.from_dict({**data, "out": str(run)})
+    cfg = TrainConfig.from_dict({**without_provenance(data), "out": str(run)})
     if (run / "policy.safetensors").is_file():
         raise GuidedRLError(f"{run} has already finished ({cfg.steps} steps); nothing to resume")
     return train(cfg, resume=True)

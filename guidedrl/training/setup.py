@@ -17,7 +17,7 @@ import gymnasium as gym
 import numpy as np
 
 import guidedrl
-from guidedrl.config import PRIVILEGED_ALGOS, TrainConfig
+from guidedrl.config import PRIVILEGED_ALGOS, TrainConfig, provenance
 from guidedrl.errors import GuidedRLError
 from guidedrl.runtime import PRNG_IMPL
 
@@ -62,7 +62,7 @@ def prepare_run_dir(cfg: TrainConfig) -> Path:
             )
         shutil.rmtree(run)
     run.mkdir(parents=True, exist_ok=True)
-    config = {"guidedrl_version": guidedrl.__version__, **cfg.to_dict()}
+    config = {**provenance(), **cfg.to_dict()}
     (run / "config.json").write_text(json.dumps(config, indent=2) + "\n")
     return run
 
