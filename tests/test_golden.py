@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from guidedrl.cli import main
+from guidedrl.config import PROVENANCE_PACKAGES
 from guidedrl.training.logger import TIMING_COLUMNS
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
@@ -35,7 +36,7 @@ def pinned() -> dict[str, str]:
 
 def test_the_installed_libraries_are_the_pinned_ones():
     pins = pinned()
-    assert {"mujoco", "jax", "jaxlib", "numpy"} <= set(pins)
+    assert set(PROVENANCE_PACKAGES) <= set(pins)  # what config.json records is what is pinned
     wrong = [f"{k} {version(k)} (pinned {v})" for k, v in pins.items() if version(k) != v]
     assert not wrong, (
         f"installed {', '.join(wrong)}: the goldens hold for constraints.txt's versions; "

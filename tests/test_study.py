@@ -375,7 +375,8 @@ def test_finished_run_from_an_older_version_is_recognised(tmp_path):
 
 def test_a_run_from_other_library_releases_is_the_same_run(tmp_path):
     """config.json's provenance (guidedrl and library versions) says where a run ran, not
-    what it is: a study still skips or resumes it, and resume reads the config."""
+    what it is: the study's "same run?" check still finds it the same, so it is skipped
+    or resumed, not refused."""
     from guidedrl.config import provenance
     from guidedrl.experiments.runner import config_differences
 

@@ -79,6 +79,7 @@ def provenance() -> dict[str, Any]:
 
 
 def without_provenance(saved: dict[str, Any]) -> dict[str, Any]:
+    """A saved config.json less its :data:`PROVENANCE` keys: what TrainConfig reads."""
     return {k: v for k, v in saved.items() if k not in PROVENANCE}
 
 

@@ -71,7 +71,8 @@ def plot_panels(grid: list[list[Panel | None]], path: str | Path, *, size=(6.0, 
                     ax.set_title(panel.title)
                 ax.axis("off")
                 continue
-            band = 0.2 if len(panel.curves) <= LEGEND_INSIDE_MAX else 0.08
+            crowded = len(panel.curves) > LEGEND_INSIDE_MAX
+            band = 0.08 if crowded else 0.2
             for c in panel.curves:
                 mean, std = c.returns.mean(0), c.returns.std(0)
                 ax.plot(c.steps, mean, color=c.color, linestyle=c.linestyle, label=c.label)
@@ -80,10 +81,10 @@ def plot_panels(grid: list[list[Panel | None]], path: str | Path, *, size=(6.0, 
             ax.set_xlabel("environment steps")
             ax.set_ylabel("evaluation return (deterministic)")
             ax.grid(alpha=0.3)
-            if len(panel.curves) <= LEGEND_INSIDE_MAX:
-                ax.legend(fontsize=8)
-            else:
+            if crowded:
                 ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
+            else:
+                ax.legend(fontsize=8)
     fig.tight_layout()
     if _fit_titles(fig, axes):
         fig.tight_layout()

@@ -57,9 +57,8 @@ def config_differences(cfg: TrainConfig) -> list[str] | None:
         return None
     want = json.loads(json.dumps(cfg.results_dict()))  # tuples -> lists, as saved
     try:  # fields added since (absent from an older config.json) take their defaults
-        saved = TrainConfig.from_dict({**without_provenance(saved), "out": cfg.out})
-        saved = saved.results_dict()
-        saved = json.loads(json.dumps(saved))
+        known = TrainConfig.from_dict({**without_provenance(saved), "out": cfg.out})
+        saved = json.loads(json.dumps(known.results_dict()))
     except (GuidedRLError, TypeError, ValueError):
         saved = results_of(saved)
     keys = sorted(set(saved) | set(want))
