@@ -311,3 +311,25 @@ def test_report_errors_and_cli(tmp_path, capsys, study_dir):
     assert capsys.readouterr().err.startswith("guidedrl report: error: not a directory")
     assert main(["report", str(study_dir), "--out", str(tmp_path / "rep")]) == 0
     assert "table.md" in capsys.readouterr().out
+
+
+def test_a_baseline_of_fewer_seeds_is_not_the_best_while_one_has_enough(tmp_path):
+    """A study filling in: sac-h4 has one lucky seed (9) against sac's five (5 each);
+    guided SAC (five seeds) is compared with sac. Once no baseline has guided SAC's
+    seeds, those with the most are the candidates."""
+    pomdp, cell = "guidedrl/POMDP-Hopper-v4", tmp_path / "s" / "Hopper-partial"
+    rows = {"sac": ("sac", 0, [5] * 5), "sac-h4": ("sac", 4, [9]), "td3": ("td3", 0, [7, 7])}
+    rows["guided-sac"] = ("guided-sac", 4, [6] * 5)
+    for name, (algo, history, returns) in rows.items():
+        for seed, r in enumerate(returns):
+            write_run(cell / name / f"seed{seed}", pomdp, algo, seed, [0, r], history=history)
+    (tmp_path / "s" / "status.json").write_text("{}")
+    make_report([tmp_path / "s"], tmp_path / "rep")
+    g = read_table(tmp_path / "rep" / "table.csv")[("partial", "guided-sac")]
+    assert (g["best_baseline"], float(g["gain_pct"])) == ("sac", pytest.approx(20.0))
+
+    for seed in range(5):  # sac leaves: td3's two seeds are now the most any baseline has
+        (cell / "sac" / f"seed{seed}" / "progress.csv").unlink()
+    make_report([tmp_path / "s"], tmp_path / "rep2")
+    g = read_table(tmp_path / "rep2" / "table.csv")[("partial", "guided-sac")]
+    assert g["best_baseline"] == "td3"

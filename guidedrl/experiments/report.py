@@ -16,6 +16,8 @@ Per cell (spec guided-sac.md, "Evaluation protocol"):
   bootstrap CI, strata resampled separately (Agarwal et al. 2021); a cell is one stratum;
 - *Δ*: guided SAC's gain over the best baseline (sac or td3, any flags) of the same task,
   observability and budget: (guided − best) / |best| of the maximum average return, in %;
+  a baseline with fewer seeds than guided SAC's cell is not a candidate while another has
+  enough (a study filling in: the best of noisy few-seed means is biased upward);
 - *Δ at the same temperature*: the same gain over the best sac row (any history) whose
   entropy temperature is treated as guided SAC's is (:func:`temperature`: fixed at the
   same α, or tuned from the same α, learning rate, target and start), so that a gain is
@@ -294,6 +296,14 @@ def _gain(c: Cell, base: Cell) -> float:
     return (float(c.max_avgs.mean()) - b) / abs(b) * 100 if b else math.nan
 
 
+def _best(c: Cell, rows: list[Cell]) -> Cell:
+    """The row of highest mean maximum average return among those with as many seeds as
+    ``c`` (or as the most seeds any row has, if fewer): while a study fills in, a row of
+    one or two seeds is not a candidate against five, its mean being the noisier."""
+    enough = min(len(c.runs), max(len(b.runs) for b in rows))
+    return max((b for b in rows if len(b.runs) >= enough), key=lambda b: b.max_avgs.mean())
+
+
 def build_cells(runs: list[Run]) -> list[Cell]:
     """Group complete runs into cells; compute Δ and attach reference numbers."""
     groups: dict[tuple, Cell] = {}
@@ -317,9 +327,9 @@ def build_cells(runs: list[Run]) -> list[Cell]:
         baselines = [c for c in group if c.algo in BASELINE_ALGOS]
         if not baselines:
             continue
-        best = max(baselines, key=lambda c: c.max_avgs.mean())
         for c in group:
             if c.algo == GUIDED_ALGO:
+                best = _best(c, baselines)
                 c.best_baseline = best.algorithm
                 c.gain_pct = _gain(c, best)
                 same = [
@@ -328,7 +338,7 @@ def build_cells(runs: list[Run]) -> list[Cell]:
                     if b.algo in SAME_TEMPERATURE_ALGOS and b.temperature == c.temperature
                 ]
                 if same:
-                    match = max(same, key=lambda b: b.max_avgs.mean())
+                    match = _best(c, same)
                     c.same_temperature_baseline = match.algorithm
                     c.same_temperature_gain_pct = _gain(c, match)
     for c in cells:
