@@ -4,7 +4,9 @@ Finished runs (their ``policy.safetensors`` exists; it is written last, atomical
 skipped. An interrupted run (a run directory without it) continues from its latest
 complete checkpoint when its saved config is the one asked for, and starts over
 otherwise (no checkpoint yet, or another config). A failed run — an exception, or a
-process that dies — is reported and does not stop the others. While runs go, one
+process that dies — is reported and does not stop the others. A run another process
+is training (:mod:`guidedrl.lock`) is skipped, so several studies over one
+output split its runs between them instead of writing into the same run. While runs go, one
 progress bar counts the environment steps of all of them (read from each run's
 ``progress.csv``) and says how many are done, running and failed.
 
@@ -39,9 +41,18 @@ from pathlib import Path
 
 from guidedrl.config import TrainConfig, results_of, without_provenance
 from guidedrl.errors import GuidedRLError, check_count
+from guidedrl.lock import RunFinished, RunInUse, holder
 
 BACKENDS = ("local", "ray")
 _MAX_STATUS = 4000  # characters of a failure's traceback kept in its status
+
+
+FINISHED = "skipped (finished)"
+
+
+def in_use(holder: str) -> str:
+    """The status of a run another process holds (:mod:`guidedrl.lock`)."""
+    return f"skipped (in use by {holder})"
 
 
 def is_finished(cfg: TrainConfig) -> bool:
@@ -78,6 +89,10 @@ def _run_one(cfg: TrainConfig) -> str:
         resume = config_differences(cfg) == []
         train(dataclasses.replace(cfg, overwrite=True, progress=False, threads=1), resume=resume)
         return "done"
+    except RunInUse as e:  # another study process took it first
+        return in_use(e.holder)
+    except RunFinished:  # ... and finished it
+        return FINISHED
     except Exception as e:  # reported per run; the study goes on
         status = f"failed: {type(e).__name__}: {e}\n{traceback.format_exc(limit=3)}"
         return status[:_MAX_STATUS]
@@ -250,7 +265,7 @@ class _Monitor:
 
         self.todo, self.log, self.slots = todo, log, slots
         self.t0 = time.time() - 1.0  # mtime resolution: a run's files are newer than this
-        self.done = self.failed = 0
+        self.done = self.failed = self.skipped = 0
         self.steps: dict[str, int] = {}
         self.bar = tqdm(
             total=sum(c.steps for c in todo),
@@ -275,11 +290,14 @@ class _Monitor:
         self.steps[cfg.run_dir] = cfg.steps
         if status == "done":
             self.done += 1
+        elif status.startswith("skipped"):
+            self.skipped += 1
         else:
             self.failed += 1
+        skipped = f", {self.skipped} skipped" if self.skipped else ""
         counts = (
-            f"[{self.done + self.failed}/{len(self.todo)}: {self.done} done, "
-            f"{self.running(pending)} running, {self.failed} failed]"
+            f"[{self.done + self.failed + self.skipped}/{len(self.todo)}: {self.done} done, "
+            f"{self.running(pending)} running{skipped}, {self.failed} failed]"
         )
         self.emit(f"{counts} {cfg.run_dir}: {status.splitlines()[0]}")
         self.refresh(pending, force=True)
@@ -320,11 +338,12 @@ def run_all(
     progress: bool = False,
 ) -> dict[str, str]:
     """Train every config not yet finished; returns ``{run_dir: status}`` where status is
-    ``done``, ``skipped (finished)`` or ``failed: <reason>``."""
+    ``done``, ``skipped (finished)``, ``skipped (in use by ...)`` (another process trains
+    it) or ``failed: <reason>``."""
     if backend not in BACKENDS:
         raise GuidedRLError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
     check_workers(workers)
-    status = {c.run_dir: "skipped (finished)" for c in configs if is_finished(c)}
+    status = {c.run_dir: FINISHED for c in configs if is_finished(c)}
     todo = [c for c in configs if not is_finished(c)]
     where = f"{workers} local workers" if backend == "local" else "Ray"
     log(f"{len(configs)} runs: {len(status)} finished, {len(todo)} to run on {where}")
@@ -338,6 +357,13 @@ def run_all(
         while queue or pending:
             while queue and pool.free():
                 cfg = queue.popleft()
+                # Another study process over the same runs may have finished or be
+                # training this one since the list was made: skip it (it checks again).
+                held = holder(cfg.run_dir)
+                if is_finished(cfg) or held is not None:
+                    status[cfg.run_dir] = FINISHED if held is None else in_use(held)
+                    monitor.finished(cfg, status[cfg.run_dir], list(pending.values()))
+                    continue
                 pool.start(cfg)
                 pending[cfg.run_dir] = cfg
             for cfg, st in pool.wait(timeout=1.0):

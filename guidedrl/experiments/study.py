@@ -11,17 +11,19 @@ runs at a time: ``benchmarks/README.md`` (section "Studies: runs side by side").
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
 from guidedrl.errors import ConfigError
+from guidedrl.experiments.runner import FINISHED
 from guidedrl.experiments.study_file import Study, load_study
 
 
 @dataclass
 class StudySummary:
-    """What :func:`run_study` did: ``status[run_dir]`` is ``done``, ``skipped (finished)``
-    or ``failed: <reason>``."""
+    """What :func:`run_study` did: ``status[run_dir]`` is ``done``, ``skipped (finished)``,
+    ``skipped (in use by ...)`` or ``failed: <reason>``."""
 
     study: Study
     status: dict[str, str]
@@ -32,7 +34,12 @@ class StudySummary:
 
     @property
     def finished_before(self) -> list[str]:
-        return [d for d, s in self.status.items() if s.startswith("skipped")]
+        return [d for d, s in self.status.items() if s == FINISHED]
+
+    @property
+    def elsewhere(self) -> list[str]:
+        """Runs another process was training (``skipped (in use by ...)``)."""
+        return [d for d, s in self.status.items() if s.startswith("skipped (in use")]
 
     @property
     def failed(self) -> dict[str, str]:
@@ -46,7 +53,8 @@ class StudySummary:
         lines = [
             f"study {self.study.name}: {len(self.status)} runs in {self.study.out}: "
             f"{len(self.done)} done, {len(self.finished_before)} finished before, "
-            f"{len(self.failed)} failed"
+            + (f"{len(self.elsewhere)} in use by another process, " if self.elsewhere else "")
+            + f"{len(self.failed)} failed"
         ]
         lines += [f"  note: {note}" for note in self.study.skipped]
         lines += [f"  FAILED {d}: {s.splitlines()[0]}" for d, s in self.failed.items()]
@@ -123,17 +131,39 @@ def run_study(
         progress=progress,
     )
     summary = StudySummary(study, {r.config.run_dir: status[r.config.run_dir] for r in study.runs})
-    status_file = study.out / "status.json"
-    try:
-        earlier = json.loads(status_file.read_text())
-    except (OSError, ValueError):
-        earlier = {}
-    merged = {
-        _under(study.out, k): v
-        for k, v in {**(earlier if isinstance(earlier, dict) else {}), **summary.status}.items()
-    }
-    status_file.write_text(json.dumps(merged, indent=2, sort_keys=True) + "\n")
+    _record_status(study.out, summary)
     return summary
+
+
+def _record_status(out: Path, summary: StudySummary) -> None:
+    """Merge the summary into ``OUT/status.json``, one study process at a time (a run
+    another process was training keeps the status that process records)."""
+    from guidedrl.lock import RunInUse, hold_run
+
+    status_file = out / "status.json"
+    for _ in range(600):  # another study writing it: a moment
+        try:
+            with hold_run(status_file):
+                try:
+                    earlier = json.loads(status_file.read_text())
+                except (OSError, ValueError):
+                    earlier = {}
+                earlier = (
+                    {_under(out, k): v for k, v in dict(earlier).items()}
+                    if isinstance(earlier, dict)
+                    else {}
+                )
+                for k, v in summary.status.items():
+                    key = _under(out, k)
+                    if key not in earlier or not v.startswith("skipped (in use"):
+                        earlier[key] = v
+                tmp = status_file.with_name(status_file.name + ".tmp")
+                tmp.write_text(json.dumps(earlier, indent=2, sort_keys=True) + "\n")
+                tmp.replace(status_file)
+                return
+        except RunInUse:
+            time.sleep(0.1)
+    raise ConfigError(f"{status_file} stayed locked by another process for a minute")
 
 
 def _under(out: Path, run_dir: str | Path) -> str:

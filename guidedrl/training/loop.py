@@ -17,6 +17,7 @@ from pathlib import Path
 
 from guidedrl.config import TrainConfig, without_provenance
 from guidedrl.errors import GuidedRLError
+from guidedrl.lock import RunFinished, hold_run
 from guidedrl.runtime import configure_threads
 from guidedrl.training.setup import Training
 from guidedrl.training.signals import RunInterrupted, stop_requests
@@ -27,8 +28,20 @@ def train(cfg: TrainConfig, *, resume: bool = False) -> Path:
 
     ``resume=True`` continues the run in ``cfg.run_dir`` from its latest complete
     checkpoint (see :func:`resume`); without one it starts over in the same directory.
+    The run directory is held for the whole run (:mod:`guidedrl.lock`):
+    :class:`RunInUse` if another process trains into it, :class:`RunFinished` for a
+    resume of a finished run.
     """
     configure_threads(cfg.threads)  # only has effect before JAX is first imported
+    with hold_run(cfg.run_dir):  # RunInUse if another process trains into it
+        if resume and (Path(cfg.run_dir) / "policy.safetensors").is_file():
+            raise RunFinished(
+                f"{cfg.run_dir} has already finished ({cfg.steps} steps); nothing to resume"
+            )
+        return _train(cfg, resume)
+
+
+def _train(cfg: TrainConfig, resume: bool) -> Path:
     tr = Training.open(cfg, resume=resume)
     s = tr.loop
     bar = _progress_bar(cfg, s.step)
@@ -137,6 +150,4 @@ def resume(run_dir: str | Path) -> Path:
     except json.JSONDecodeError as e:
         raise GuidedRLError(f"{cfg_path} is not valid JSON ({e})") from None
     cfg = TrainConfig.from_dict({**without_provenance(data), "out": str(run)})
-    if (run / "policy.safetensors").is_file():
-        raise GuidedRLError(f"{run} has already finished ({cfg.steps} steps); nothing to resume")
     return train(cfg, resume=True)
