@@ -44,6 +44,11 @@ class RunFinished(GuidedRLError):
     """A resume asked of a run that has already finished (it has its policy)."""
 
 
+def is_finished(run_dir: str | Path) -> bool:
+    """A run has finished once its ``policy.safetensors`` exists (it is written last)."""
+    return (Path(run_dir) / "policy.safetensors").is_file()
+
+
 def lock_path(run_dir: str | Path) -> Path:
     run = Path(run_dir)
     return run.parent / f".{run.name}.lock"
@@ -93,4 +98,4 @@ def holder(run_dir: str | Path) -> str | None:
         return e.holder
 
 
-__all__ = ["RunFinished", "RunInUse", "hold_run", "holder", "lock_path"]
+__all__ = ["RunFinished", "RunInUse", "hold_run", "holder", "is_finished", "lock_path"]

@@ -42,21 +42,23 @@ from pathlib import Path
 from guidedrl.config import TrainConfig, results_of, without_provenance
 from guidedrl.errors import GuidedRLError, check_count
 from guidedrl.lock import RunFinished, RunInUse, holder
+from guidedrl.lock import is_finished as finished  # of a run directory
 
 BACKENDS = ("local", "ray")
 _MAX_STATUS = 4000  # characters of a failure's traceback kept in its status
 
 
 FINISHED = "skipped (finished)"
+IN_USE = "skipped (in use by "  # + holder + ")": a run another process holds
 
 
 def in_use(holder: str) -> str:
     """The status of a run another process holds (:mod:`guidedrl.lock`)."""
-    return f"skipped (in use by {holder})"
+    return f"{IN_USE}{holder})"
 
 
 def is_finished(cfg: TrainConfig) -> bool:
-    return (Path(cfg.run_dir) / "policy.safetensors").is_file()
+    return finished(cfg.run_dir)
 
 
 def config_differences(cfg: TrainConfig) -> list[str] | None:

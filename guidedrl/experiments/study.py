@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from guidedrl.errors import ConfigError
-from guidedrl.experiments.runner import FINISHED
+from guidedrl.experiments.runner import FINISHED, IN_USE
 from guidedrl.experiments.study_file import Study, load_study
 
 
@@ -39,7 +39,7 @@ class StudySummary:
     @property
     def elsewhere(self) -> list[str]:
         """Runs another process was training (``skipped (in use by ...)``)."""
-        return [d for d, s in self.status.items() if s.startswith("skipped (in use")]
+        return [d for d, s in self.status.items() if s.startswith(IN_USE)]
 
     @property
     def failed(self) -> dict[str, str]:
@@ -149,13 +149,13 @@ def _record_status(out: Path, summary: StudySummary) -> None:
                 except (OSError, ValueError):
                     earlier = {}
                 earlier = (
-                    {_under(out, k): v for k, v in dict(earlier).items()}
+                    {_under(out, k): v for k, v in earlier.items()}
                     if isinstance(earlier, dict)
                     else {}
                 )
                 for k, v in summary.status.items():
                     key = _under(out, k)
-                    if key not in earlier or not v.startswith("skipped (in use"):
+                    if key not in earlier or not v.startswith(IN_USE):
                         earlier[key] = v
                 tmp = status_file.with_name(status_file.name + ".tmp")
                 tmp.write_text(json.dumps(earlier, indent=2, sort_keys=True) + "\n")

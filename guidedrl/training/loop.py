@@ -17,7 +17,7 @@ from pathlib import Path
 
 from guidedrl.config import TrainConfig, without_provenance
 from guidedrl.errors import GuidedRLError
-from guidedrl.lock import RunFinished, hold_run
+from guidedrl.lock import RunFinished, hold_run, is_finished
 from guidedrl.runtime import configure_threads
 from guidedrl.training.setup import Training
 from guidedrl.training.signals import RunInterrupted, stop_requests
@@ -34,7 +34,7 @@ def train(cfg: TrainConfig, *, resume: bool = False) -> Path:
     """
     configure_threads(cfg.threads)  # only has effect before JAX is first imported
     with hold_run(cfg.run_dir):  # RunInUse if another process trains into it
-        if resume and (Path(cfg.run_dir) / "policy.safetensors").is_file():
+        if resume and is_finished(cfg.run_dir):
             raise RunFinished(
                 f"{cfg.run_dir} has already finished ({cfg.steps} steps); nothing to resume"
             )
