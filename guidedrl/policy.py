@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from guidedrl.errors import GuidedRLError, PolicyFileError
+from guidedrl.files import atomic_write
 from guidedrl.history import HistorySpec, HistoryTracker
 from guidedrl.inputs import Source
 from guidedrl.networks import LOG_STD_MAX, LOG_STD_MIN
@@ -162,12 +163,9 @@ class Policy:
             "extra": json.dumps(self.meta),
             **self._file_metadata(),
         }
-        path = Path(path)
-        tmp = path.with_suffix(path.suffix + ".tmp")
-        save_file(
-            {k: np.ascontiguousarray(v) for k, v in self.params.items()}, str(tmp), metadata=meta
-        )
-        tmp.replace(path)
+        tensors = {k: np.ascontiguousarray(v) for k, v in self.params.items()}
+        with atomic_write(path) as tmp:
+            save_file(tensors, str(tmp), metadata=meta)
 
     def _file_metadata(self) -> dict[str, str]:
         return {}

@@ -3,6 +3,13 @@
 Run only for an intended change of results; the test fails on any other change.
 
     python scripts/record_goldens.py [NAME ...]
+    python scripts/record_goldens.py --variant [NAME ...]
+
+XLA compiles for the host CPU's vector instructions, so the same run gives other last bits
+on an AVX-512 CPU than on an AVX2-only one. ``tests/golden/*.csv`` were recorded on the
+first development machine (Intel Xeon); ``--variant`` records, with the code that passes
+them, the same runs on this machine into ``tests/golden/<isa>/`` (``guidedrl.config.cpu``),
+and the test accepts a run that matches any recorded variant digit for digit.
 """
 
 from __future__ import annotations
@@ -31,16 +38,26 @@ def names() -> list[str]:
     return [k for k in json.loads((GOLDEN / "commands.json").read_text()) if not k.startswith("_")]
 
 
+def variants(name: str) -> list[Path]:
+    """The recorded golden files of run ``name``: the first machine's, then per CPU."""
+    return [GOLDEN / f"{name}.csv", *sorted(GOLDEN.glob(f"*/{name}.csv"))]
+
+
 def main(argv: list[str]) -> int:
     from guidedrl.cli import main as cli
+    from guidedrl.config import cpu
 
+    into = GOLDEN
+    if argv[:1] == ["--variant"]:
+        argv, into = argv[1:], GOLDEN / cpu()["isa"]
+        into.mkdir(exist_ok=True)
     for name in argv or names():
         with tempfile.TemporaryDirectory() as tmp:
             out = str(Path(tmp) / name)
             if cli(golden_argv(name, out)) != 0:
                 return 1
-            shutil.copy(Path(out) / "progress.csv", GOLDEN / f"{name}.csv")
-        print(f"recorded {GOLDEN / name}.csv")
+            shutil.copy(Path(out) / "progress.csv", into / f"{name}.csv")
+        print(f"recorded {into / name}.csv")
     return 0
 
 

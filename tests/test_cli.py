@@ -9,6 +9,7 @@ from importlib.metadata import version
 import pytest
 
 from guidedrl.cli import main
+from guidedrl.config import cpu
 
 TINY = [
     "--steps",
@@ -92,6 +93,7 @@ def test_train_eval_plot_smoke(tmp_path, algo, capsys):
     assert config["algo"] == algo and config["history"] == 2 and config["guidedrl_version"]
     assert config["versions"]["mujoco"] == version("mujoco")  # what decides its numbers
     assert config["versions"]["jax"] == version("jax")
+    assert config["cpu"] == cpu() and config["cpu"]["isa"]  # XLA compiles for its ISA
     assert config["hidden_sizes"] == [32, 32]
     rows = list(csv.DictReader(open(run / "progress.csv")))
     assert [int(r["step"]) for r in rows] == [300, 600]

@@ -4,6 +4,10 @@ The files in tests/golden/ were recorded before the 0.3 redesign (scripts/record
 a refactoring that changes any number but the wall-clock columns fails here. They hold for
 the library versions pinned in constraints.txt (a MuJoCo release moves the physics in the
 last bits), so those are checked first, to fail with the reason rather than a float diff.
+XLA compiles for the host CPU's vector instructions, and an AVX2-only CPU gives other last
+bits than the AVX-512 one they were recorded on: tests/golden/<isa>/ holds the same runs
+recorded on such a CPU by code that passed the originals (scripts/record_goldens.py
+--variant), and a run must match one recorded variant digit for digit.
 """
 
 import csv
@@ -14,11 +18,11 @@ from pathlib import Path
 import pytest
 
 from guidedrl.cli import main
-from guidedrl.config import PROVENANCE_PACKAGES
+from guidedrl.config import PROVENANCE_PACKAGES, cpu
 from guidedrl.training.logger import TIMING_COLUMNS
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
-from record_goldens import GOLDEN, golden_argv, names  # noqa: E402
+from record_goldens import golden_argv, names, variants  # noqa: E402
 
 
 def rows(path: Path) -> list[dict[str, str]]:
@@ -49,6 +53,27 @@ def test_golden_progress(tmp_path, name):
     test_the_installed_libraries_are_the_pinned_ones()
     out = tmp_path / name
     assert main(golden_argv(name, str(out))) == 0
-    want = rows(GOLDEN / f"{name}.csv")
-    assert len(want) == 4
-    assert rows(out / "progress.csv") == want
+    got = rows(out / "progress.csv")
+    recorded = {path: rows(path) for path in variants(name) if path.is_file()}
+    assert recorded and all(len(want) == 4 for want in recorded.values())
+    if got not in recorded.values():
+        closest = min(recorded, key=lambda path: _distance(got, recorded[path]))
+        assert got == recorded[closest], (
+            f"{name} matches none of {len(recorded)} recorded variants on this CPU ({cpu()}); "
+            f"compared with the closest, {closest.relative_to(closest.parents[1])}"
+        )
+
+
+def _distance(a: list[dict[str, str]], b: list[dict[str, str]]) -> float:
+    """How far two progress tables are apart (the largest relative difference)."""
+    if len(a) != len(b):
+        return float("inf")
+    worst = 0.0
+    for ra, rb in zip(a, b, strict=True):
+        for k in ra.keys() | rb.keys():
+            try:
+                x, y = float(ra.get(k, "nan")), float(rb.get(k, "nan"))
+            except ValueError:
+                return float("inf")
+            worst = max(worst, abs(x - y) / max(abs(x), abs(y), 1e-12)) if x != y else worst
+    return worst

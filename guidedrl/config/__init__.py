@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Literal
 
 from guidedrl.config.tasks import task_episodes, task_gamma
@@ -53,10 +54,12 @@ NOT_RESULTS = frozenset(
     }
 )
 
-# Keys of config.json that say where a run ran, not what it is: the package version and
-# the versions of the libraries that decide its numbers (PROVENANCE_PACKAGES). Every
-# reader of config.json leaves them out of the run's identity.
-PROVENANCE = frozenset({"guidedrl_version", "versions"})
+# Keys of config.json that say where a run ran, not what it is: the package version, the
+# versions of the libraries that decide its numbers (PROVENANCE_PACKAGES) and the CPU's
+# vector instruction set (XLA compiles for the host's: the same run gives other last bits
+# on an AVX-512 CPU than on an AVX2-only one). Every reader of config.json leaves them out
+# of the run's identity.
+PROVENANCE = frozenset({"guidedrl_version", "versions", "cpu"})
 # The libraries whose release can move a run's numbers on the same CPU: MuJoCo's physics
 # (4.1.0 changes Hopper's returns in the last bits), XLA's kernels, NumPy's reductions.
 # constraints.txt pins them for the committed goldens and results.
@@ -75,7 +78,33 @@ def provenance() -> dict[str, Any]:
             versions[name] = version(name)
         except PackageNotFoundError:
             versions[name] = None
-    return {"guidedrl_version": guidedrl.__version__, "versions": versions}
+    return {"guidedrl_version": guidedrl.__version__, "versions": versions, "cpu": cpu()}
+
+
+def cpu() -> dict[str, str]:
+    """The CPU a run's numbers depend on: its model and the widest vector instruction set
+    XLA can compile for (``avx512``, ``avx2``, ``avx``, ``sse``; off x86 the machine, e.g.
+    ``arm64``; ``unknown`` where the CPU's flags cannot be read)."""
+    import platform
+
+    model, flags = platform.processor() or platform.machine(), set()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() == "model name":
+                model = value.strip()
+            elif key.strip() == "flags":
+                flags = set(value.split())
+                break
+    except OSError:  # not Linux
+        pass
+    if platform.machine().lower() not in ("x86_64", "amd64", "i386", "i686"):
+        isa = platform.machine()
+    elif not flags:
+        isa = "unknown"
+    else:
+        isa = next((i for i in ("avx512f", "avx2", "avx") if i in flags), "sse")
+    return {"model": model, "isa": isa.removesuffix("f")}
 
 
 def without_provenance(saved: dict[str, Any]) -> dict[str, Any]:

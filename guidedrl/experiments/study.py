@@ -10,14 +10,17 @@ runs at a time: ``benchmarks/README.md`` (section "Studies: runs side by side").
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 from guidedrl.errors import ConfigError
 from guidedrl.experiments.runner import FINISHED, IN_USE
 from guidedrl.experiments.study_file import Study, load_study
+from guidedrl.files import atomic_write
 
 
 @dataclass
@@ -138,32 +141,43 @@ def run_study(
 def _record_status(out: Path, summary: StudySummary) -> None:
     """Merge the summary into ``OUT/status.json``, one study process at a time (a run
     another process was training keeps the status that process records)."""
+    status_file = out / "status.json"
+    with _holding(status_file):
+        merged = _read_status(out, status_file)
+        for k, v in summary.status.items():
+            key = _under(out, k)
+            if key not in merged or not v.startswith(IN_USE):
+                merged[key] = v
+        with atomic_write(status_file) as tmp:
+            tmp.write_text(json.dumps(merged, indent=2, sort_keys=True) + "\n")
+
+
+@contextlib.contextmanager
+def _holding(path: Path, seconds: float = 60.0) -> Iterator[None]:
+    """Hold ``path``'s lock, waiting while another study process writes it."""
     from guidedrl.lock import RunInUse, hold_run
 
-    status_file = out / "status.json"
-    for _ in range(600):  # another study writing it: a moment
+    deadline = time.monotonic() + seconds
+    lock = contextlib.ExitStack()
+    while True:
         try:
-            with hold_run(status_file):
-                try:
-                    earlier = json.loads(status_file.read_text())
-                except (OSError, ValueError):
-                    earlier = {}
-                earlier = (
-                    {_under(out, k): v for k, v in earlier.items()}
-                    if isinstance(earlier, dict)
-                    else {}
-                )
-                for k, v in summary.status.items():
-                    key = _under(out, k)
-                    if key not in earlier or not v.startswith(IN_USE):
-                        earlier[key] = v
-                tmp = status_file.with_name(status_file.name + ".tmp")
-                tmp.write_text(json.dumps(earlier, indent=2, sort_keys=True) + "\n")
-                tmp.replace(status_file)
-                return
+            lock.enter_context(hold_run(path))
+            break
         except RunInUse:
+            if time.monotonic() > deadline:
+                raise ConfigError(f"{path} stayed locked by another process for a minute") from None
             time.sleep(0.1)
-    raise ConfigError(f"{status_file} stayed locked by another process for a minute")
+    with lock:
+        yield
+
+
+def _read_status(out: Path, status_file: Path) -> dict[str, str]:
+    """``status.json`` as {run relative to OUT: status}; empty when missing or unreadable."""
+    try:
+        earlier = json.loads(status_file.read_text())
+    except (OSError, ValueError):
+        return {}
+    return {_under(out, k): v for k, v in earlier.items()} if isinstance(earlier, dict) else {}
 
 
 def _under(out: Path, run_dir: str | Path) -> str:

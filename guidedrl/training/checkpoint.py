@@ -11,7 +11,6 @@ file, and unflattens onto the template's structure: nothing in the file is execu
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +18,7 @@ import jax
 import numpy as np
 
 from guidedrl.errors import PolicyFileError
+from guidedrl.files import atomic_write, fsync_dir
 
 CHECKPOINT_FORMAT = "guidedrl-agent"
 CHECKPOINT_VERSION = 1
@@ -75,12 +75,8 @@ def save_agent(path: str | Path, agent: Any, meta: dict[str, Any]) -> None:
     """Write ``agent`` atomically: temporary file, fsync, rename."""
     from safetensors.numpy import save_file
 
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    save_file(flatten_agent(agent), str(tmp), metadata=_agent_metadata(agent, meta))
-    with open(tmp, "rb") as f:
-        os.fsync(f.fileno())
-    tmp.replace(path)
+    with atomic_write(path) as tmp:
+        save_file(flatten_agent(agent), str(tmp), metadata=_agent_metadata(agent, meta))
 
 
 def load_agent(path: str | Path, template: Any) -> tuple[Any, dict[str, Any]]:
@@ -150,23 +146,13 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def _fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
 def _write_safetensors(path: Path, tensors: dict[str, np.ndarray], metadata: dict) -> dict:
     """Atomic write (tmp + fsync + rename); returns the file's size and SHA-256."""
     from safetensors.numpy import save_file
 
-    tmp = path.with_name(path.name + ".tmp")
-    save_file({k: np.array(v, order="C") for k, v in tensors.items()}, str(tmp), metadata=metadata)
-    with open(tmp, "rb") as f:
-        os.fsync(f.fileno())
-    tmp.replace(path)
+    with atomic_write(path) as tmp:
+        tensors = {k: np.array(v, order="C") for k, v in tensors.items()}
+        save_file(tensors, str(tmp), metadata=metadata)
     return {"bytes": path.stat().st_size, "sha256": _sha256(path)}
 
 
@@ -222,14 +208,10 @@ def write_run_checkpoint(
         "buffer_chunks": chunks,
         **manifest,
     }
-    tmp = ckpt / "manifest.json.tmp"
-    with open(tmp, "w") as f:
-        json.dump(full, f)
-        f.flush()
-        os.fsync(f.fileno())
-    tmp.replace(ckpt / "manifest.json")
-    _fsync_dir(ckpt)
-    _fsync_dir(root)
+    with atomic_write(ckpt / "manifest.json") as tmp:
+        tmp.write_text(json.dumps(full))
+    fsync_dir(ckpt)
+    fsync_dir(root)
     _prune(root)
     return ckpt
 

@@ -8,6 +8,8 @@ import os
 import shutil
 from pathlib import Path
 
+from guidedrl.files import atomic_write
+
 BASE_COLUMNS = (
     "step",
     "episodes",
@@ -46,14 +48,10 @@ class ProgressLogger:
         if resume_step is not None and self.path.is_file():
             with open(self.path, newline="") as f:
                 kept = [r for r in csv.DictReader(f) if int(r["step"]) <= resume_step]
-        tmp = self.path.with_name(self.path.name + ".tmp")
-        with open(tmp, "w", newline="") as f:
+        with atomic_write(self.path) as tmp, open(tmp, "w", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=self.columns)
             writer.writeheader()
             writer.writerows(kept)
-            f.flush()
-            os.fsync(f.fileno())
-        tmp.replace(self.path)
         self.rows_written = len(kept)
         self._file = open(self.path, "a", newline="")  # noqa: SIM115
         self._csv = csv.DictWriter(self._file, fieldnames=self.columns)
