@@ -7,7 +7,9 @@
 #   - guided-alpha-after-random-target-half and sac-tuned-alpha-after-random-target-half:
 #     the temperature pilot's best schedule (results/pomdp/pilots/temperature), for both
 #   - asym-sac (fixed α) and asym-sac-tuned-alpha (guided SAC's temperature: guided SAC
-#     less its guide), guided-imitation-normalize, and (HalfCheetah) guided-critic-state
+#     less its guide), guided-imitation-normalize, and guided-critic-state (the original's
+#     critic, Q(s, a); issue 15 asked for it on HalfCheetah, where it was the best row, so
+#     it also runs on Walker2d)
 # Task by task, cheapest comparison first; finished runs are skipped and interrupted ones
 # resumed, so rerunning this script picks up where it stopped.
 #   bash scripts/fair_study.sh [BUDGET] [SEEDS] [OUT]   (defaults: 100000 5 results/pomdp)
@@ -30,9 +32,7 @@ for task in ${tasks//,/ }; do
     || status=1
   study studies/ablations.toml --tasks "$task" --algorithms sac-h4,sac-h4-tuned-alpha || status=1
   study studies/ablations.toml --tasks "$task" --algorithms asym-sac-tuned-alpha || status=1
-  if [ "$task" = HalfCheetah ]; then
-    study studies/ablations.toml --tasks "$task" --algorithms guided-critic-state || status=1
-  fi
+  study studies/ablations.toml --tasks "$task" --algorithms guided-critic-state || status=1
   guidedrl report "$out" --out "$out/report"
 done
 exit $status
