@@ -165,7 +165,9 @@ def _holding(path: Path, seconds: float = 60.0) -> Iterator[None]:
             break
         except RunInUse:
             if time.monotonic() > deadline:
-                raise ConfigError(f"{path} stayed locked by another process for a minute") from None
+                raise ConfigError(
+                    f"{path} stayed locked by another process for {seconds:.0f} s"
+                ) from None
             time.sleep(0.1)
     with lock:
         yield
