@@ -56,24 +56,10 @@ def test_golden_progress(tmp_path, name):
     got = rows(out / "progress.csv")
     recorded = {path: rows(path) for path in variants(name) if path.is_file()}
     assert recorded and all(len(want) == 4 for want in recorded.values())
-    if got not in recorded.values():
-        closest = min(recorded, key=lambda path: _distance(got, recorded[path]))
+    if got not in recorded.values():  # diff against this CPU's variant, else the original
+        mine = [path for path in recorded if path.parent.name == cpu()["isa"]]
+        closest = (mine or list(recorded))[0]
         assert got == recorded[closest], (
             f"{name} matches none of {len(recorded)} recorded variants on this CPU ({cpu()}); "
-            f"compared with the closest, {closest.relative_to(closest.parents[1])}"
+            f"compared with {closest.relative_to(closest.parents[1])}"
         )
-
-
-def _distance(a: list[dict[str, str]], b: list[dict[str, str]]) -> float:
-    """How far two progress tables are apart (the largest relative difference)."""
-    if len(a) != len(b):
-        return float("inf")
-    worst = 0.0
-    for ra, rb in zip(a, b, strict=True):
-        for k in ra.keys() | rb.keys():
-            try:
-                x, y = float(ra.get(k, "nan")), float(rb.get(k, "nan"))
-            except ValueError:
-                return float("inf")
-            worst = max(worst, abs(x - y) / max(abs(x), abs(y), 1e-12)) if x != y else worst
-    return worst
