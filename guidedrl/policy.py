@@ -34,6 +34,21 @@ POLICY_KINDS = ("gaussian", "deterministic")
 
 
 @dataclass(frozen=True)
+class EncoderSpec:
+    """Sizes of one encoder (the same for actor and critic)."""
+
+    cell: str = "gru"
+    hidden: int = 128
+    obs_embed: int = 32
+    act_embed: int = 16
+    rew_embed: int = 16  # 0: the reward is not an input
+
+    @property
+    def carry_dim(self) -> int:
+        return self.hidden * (2 if self.cell == "lstm" else 1)
+
+
+@dataclass(frozen=True)
 class PolicyInput:
     """What the policy reads (a :class:`~guidedrl.inputs.Source`): the history ``h_t`` of
     ``history`` steps of ``obs_dim``-wide observations, the ``state_dim``-wide full state,
@@ -200,8 +215,6 @@ class Policy:
             high = np.asarray(json.loads(meta["action_high"]), np.float32)
             extra = json.loads(meta.get("extra", "{}"))
             if "recurrent" in meta:
-                from guidedrl.recurrent import EncoderSpec
-
                 spec = EncoderSpec(**json.loads(meta["recurrent"]))
                 policy = RecurrentPolicy(
                     meta["kind"], tensors, inp, low, high, meta=extra, spec=spec
@@ -288,7 +301,7 @@ def _sigmoid(x: np.ndarray) -> np.ndarray:
 
 
 class RecurrentPolicy(Policy):
-    """A recurrent actor in NumPy: the encoder of :mod:`guidedrl.recurrent` (embeddings,
+    """A recurrent actor in NumPy: the encoder of :mod:`guidedrl.algos.recurrent` (embeddings,
     one GRU/LSTM cell) and the MLP head of :class:`Policy` on its output ``z_t``.
 
     Parameters are named ``encoder.*`` and ``head.*``; :meth:`act` and :meth:`explore`
@@ -320,7 +333,7 @@ class RecurrentPolicy(Policy):
         self._gates = (e["input_gates.kernel"], e["input_gates.bias"], e["hidden_gates.kernel"])
 
     def step(self, carry: np.ndarray, obs, prev_action, prev_reward: float) -> np.ndarray:
-        """The next carry (mirrors :meth:`guidedrl.recurrent.Encoder.cell`)."""
+        """The next carry (mirrors :meth:`guidedrl.algos.recurrent.Encoder.cell`)."""
         inputs = [np.asarray(obs, np.float32), np.asarray(prev_action, np.float32)]
         if self.spec.rew_embed:
             inputs.append(np.asarray([prev_reward], np.float32))

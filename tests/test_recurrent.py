@@ -10,10 +10,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from guidedrl.algos.recurrent import Encoder, Steps, encode, init_encoder, output
 from guidedrl.history import HistorySpec
 from guidedrl.inputs import Source
-from guidedrl.policy import Policy, PolicyInput, RecurrentActor, RecurrentPolicy
-from guidedrl.recurrent import Encoder, EncoderSpec, Steps, encode, init_encoder, output
+from guidedrl.policy import EncoderSpec, Policy, PolicyInput, RecurrentActor, RecurrentPolicy
 from guidedrl.training.buffer import ReplayBuffer
 from guidedrl.training.logger import TIMING_COLUMNS
 

@@ -10,13 +10,19 @@ deployable actor's parameters.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, NamedTuple, Protocol
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 
 from guidedrl.inputs import Source
+from guidedrl.policy import Policy, PolicyInput
+
+if TYPE_CHECKING:
+    from guidedrl.config import TrainConfig
+    from guidedrl.training.buffer import ReplayBuffer
 
 
 class Batch(NamedTuple):
@@ -42,8 +48,8 @@ class Batch(NamedTuple):
 class Settings:
     """What every algorithm reads besides its own section: discount, polyak rate, learning
     rates and network widths (jaxrl_m's ``create_learner(..., discount, tau)``). Built
-    from a :class:`~guidedrl.config.TrainConfig` by :func:`guidedrl.algos.make_algorithm`,
-    or directly in a unit test, which then needs no environment id or output directory."""
+    from a :class:`~guidedrl.config.TrainConfig` by :meth:`of`, or directly in a unit
+    test, which then needs no environment id or output directory."""
 
     gamma: float = 0.99
     tau: float = 0.005
@@ -51,27 +57,58 @@ class Settings:
     critic_lr: float = 1e-3
     hidden_sizes: tuple[int, ...] = (256, 256)
 
+    @classmethod
+    def of(cls, cfg: TrainConfig) -> Settings:
+        return cls(cfg.gamma, cfg.tau, cfg.actor_lr, cfg.critic_lr, cfg.hidden_sizes)
 
-class Algorithm(Protocol):
-    """The contract between an algorithm and the training loop."""
+
+class Algorithm:
+    """The contract between an algorithm and the training loop, with its defaults.
+
+    An algorithm is a row of :data:`guidedrl.config.algorithms.ALGORITHMS` whose class
+    derives from this one. The wiring (:mod:`guidedrl.training.wiring`) asks it for
+    nothing but what is declared here: it never looks for optional attributes.
+    """
 
     name: str
     policy_kind: str  # "gaussian" (SAC family) or "deterministic" (TD3)
     actor_names: tuple[str, ...]  # acting policies; the first is the deployed control actor
-    metric_names: tuple[str, ...]
-
     actor_inputs: tuple[Source, ...]  # what each acting policy reads
+    metric_names: tuple[str, ...]
+    # Metrics that are NaN in a phase without the step that computes them (TD3's delayed
+    # actor loss): a NaN there is no divergence.
+    sparse_metrics: tuple[str, ...] = ()
+
+    @classmethod
+    def from_config(cls, cfg: TrainConfig, act_dim: int) -> Algorithm:
+        """The algorithm of run ``cfg`` for an action space of ``act_dim`` dimensions."""
+        raise NotImplementedError
 
     def init(self, key: jax.Array, history_dim: int, state_dim: int) -> Any:
         """A fresh agent (every network, optimiser state, temperature and PRNG key) for
         inputs ``history_dim`` (``h_t``) and ``state_dim`` (``s_t``) wide."""
-        ...
+        raise NotImplementedError
 
-    def update(self, agent: Any, batches: Batch) -> tuple[Any, dict[str, jax.Array]]: ...
+    def update(self, agent: Any, batches: Any) -> tuple[Any, dict[str, jax.Array]]:
+        """``G`` gradient steps on a ``(G, ...)`` stack of what :meth:`sample` drew."""
+        raise NotImplementedError
 
     def actor_params(self, agent: Any) -> list[Any]:
         """Parameters of each acting policy, in :attr:`actor_names` order."""
-        ...
+        raise NotImplementedError
+
+    def sample(self, buffer: ReplayBuffer, rng: np.random.Generator, batch_size: int, count: int):
+        """``count`` minibatches for one update phase: uniform transitions by default."""
+        return buffer.sample(rng, batch_size, count)
+
+    def policy(self, params, input: PolicyInput, low, high, meta: dict) -> Policy:
+        """The NumPy policy that acts (and is deployed) with actor parameters ``params``."""
+        return Policy(self.policy_kind, params, input, low, high, meta=meta)
+
+    def split_metrics_by(self, name: str, index: int) -> None:
+        """Entry ``index`` of the history input is a 0/1 entry of the observation called
+        ``name`` (the driving task's ``seen``): an algorithm may log metrics split by it.
+        Called before :meth:`init`; by default it does nothing."""
 
 
 # --- losses, as small pure functions (tested on hand-computed fixtures) -------------
@@ -137,29 +174,3 @@ def scan_gradient_steps(gradient_step, agent, batches: Batch):
 def copy_tree(tree):
     """A real copy, so target parameters never alias (or get donated with) the online ones."""
     return jax.tree.map(jnp.array, tree)
-
-
-class SequenceBatch(NamedTuple):
-    """Windows of ``L`` consecutive steps, arrays with leading ``(G, B, L)`` (or
-    ``(B, L)``) axes, for recurrent algorithms.
-
-    Step ``t`` of a window holds ``obs`` ``o_t``, ``prev_action``/``prev_reward``
-    ``a_{t-1}``/``r_{t-1}`` (zero at an episode's first step), ``action`` ``a_t``,
-    ``reward`` ``r_t``, ``next_obs`` ``o_{t+1}`` and ``terminated`` (1.0 only for a true
-    terminal state; truncation bootstraps). ``mask`` is 1.0 for the steps of the window's
-    own episode and 0.0 for earlier steps of another episode (zero padding).
-    """
-
-    obs: Any
-    prev_action: Any
-    prev_reward: Any
-    action: Any
-    reward: Any
-    next_obs: Any
-    terminated: Any
-    mask: Any
-
-
-def masked_mean(x: jax.Array, mask: jax.Array) -> jax.Array:
-    """Mean of ``x`` over the entries where ``mask`` is 1 (0 if there are none)."""
-    return jnp.sum(x * mask) / jnp.maximum(jnp.sum(mask), 1.0)

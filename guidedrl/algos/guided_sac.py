@@ -45,7 +45,7 @@ so that the published update is unchanged (bit for bit: the goldens pin it):
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import jax
 import jax.numpy as jnp
@@ -53,6 +53,7 @@ import optax
 from flax import struct
 
 from guidedrl.algos.base import (
+    Algorithm,
     Batch,
     Settings,
     adam_step,
@@ -61,9 +62,12 @@ from guidedrl.algos.base import (
     scan_gradient_steps,
     temperature_loss,
 )
-from guidedrl.algos.soft import SoftCore
+from guidedrl.algos.soft import SoftCore, tune_from
 from guidedrl.config import GuidedSACConfig, SACConfig
 from guidedrl.inputs import Source
+
+if TYPE_CHECKING:
+    from guidedrl.config import TrainConfig
 
 CONTROL_INPUT, GUIDE_INPUT = Source.HISTORY, Source.HISTORY_STATE
 
@@ -161,7 +165,7 @@ def trust_region_loss(u, mean_g, log_std_g, mean_f, log_std_f, eps: float):
     return jnp.mean(m * gaussian_kl_mean(mean_g, log_std_g, mean_f, log_std_f)), jnp.mean(m)
 
 
-class GuidedSAC:
+class GuidedSAC(Algorithm):
     name = "guided-sac"
     policy_kind = "gaussian"
     actor_names = ("control", "guide")
@@ -195,7 +199,11 @@ class GuidedSAC:
         self.split = None  # (name, index into h) of a 0/1 entry to split the weight by
         self.update = jax.jit(self._update, donate_argnums=0)
 
-    def split_weight_by(self, name: str, index: int) -> None:
+    @classmethod
+    def from_config(cls, cfg: TrainConfig, act_dim: int) -> GuidedSAC:
+        return cls(Settings.of(cfg), cfg.sac, cfg.guided, act_dim, tune_from=tune_from(cfg))
+
+    def split_metrics_by(self, name: str, index: int) -> None:
         """Also log the mean ADVISOR weight where entry ``index`` of the history input
         (a 0/1 entry of the current observation, such as the driving task's ``seen``) is 0
         and where it is 1, as ``imitation_weight_<name>0`` / ``..1``. Call before the first
@@ -222,7 +230,7 @@ class GuidedSAC:
         control = core.init_actor(k_f, CONTROL_INPUT.width(history_dim, state_dim))
         guide = core.init_actor(k_g, GUIDE_INPUT.width(history_dim, state_dim))
         critic = core.init_critic(k_c, core.critic_input.width(history_dim, state_dim))
-        log_alpha = jnp.full((2,), jnp.log(core.initial_alpha), jnp.float32)
+        log_alpha = core.initial_log_alpha((2,))
         extra = {}
         if self.advisor:  # its own key, derived so that the published keys are unchanged
             k_aux = jax.random.fold_in(k_f, 1)

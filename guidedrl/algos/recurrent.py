@@ -1,5 +1,6 @@
-"""Recurrent encoders for recurrent SAC and TD3 (Ni, Eysenbach & Salakhutdinov 2022,
-"Recurrent Model-Free RL Can Be a Strong Baseline for Many POMDPs", ICML).
+"""What recurrent SAC and recurrent TD3 share: the encoders, the windows they learn
+from, and the masked losses (Ni, Eysenbach & Salakhutdinov 2022, "Recurrent Model-Free
+RL Can Be a Strong Baseline for Many POMDPs", ICML).
 
 Per step the encoder reads the current observation ``o_t``, the previous action
 ``a_{t-1}`` and (optionally) the previous reward ``r_{t-1}``, each through its own
@@ -15,29 +16,18 @@ GRU, ``[c, h]`` for the LSTM; the output is ``h``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
+import numpy as np
+
+from guidedrl.algos.base import Algorithm, adam_step
+from guidedrl.config import RecurrentConfig
+from guidedrl.policy import EncoderSpec, PolicyInput, RecurrentPolicy
 
 CELLS = ("gru", "lstm")
-
-
-@dataclass(frozen=True)
-class EncoderSpec:
-    """Sizes of one encoder (the same for actor and critic)."""
-
-    cell: str = "gru"
-    hidden: int = 128
-    obs_embed: int = 32
-    act_embed: int = 16
-    rew_embed: int = 16  # 0: the reward is not an input
-
-    @property
-    def carry_dim(self) -> int:
-        return self.hidden * (2 if self.cell == "lstm" else 1)
 
 
 class Steps(NamedTuple):
@@ -137,3 +127,107 @@ def encode(spec: EncoderSpec, params, steps: Steps, next_steps: Steps, mask: jax
     carries = jnp.swapaxes(carries, 0, 1)  # (B, L, carry)
     next_carries = enc.apply(params, carries, x_next, method=Encoder.cell)
     return output(spec, carries), output(spec, next_carries)
+
+
+def encoder_spec(rc: RecurrentConfig) -> EncoderSpec:
+    return EncoderSpec(
+        rc.rnn,
+        rc.rnn_hidden,
+        rc.embed_dim,
+        rc.embed_dim // 2,
+        rc.embed_dim // 2 * rc.rnn_reward_input,
+    )
+
+
+def init_networks(spec: EncoderSpec, key, obs_dim: int, act_dim: int, actor_head, critic_head):
+    """``(actor, critic, key)``: each ``{"encoder", "head"}``, the heads made by
+    ``actor_head(key, width)`` / ``critic_head(key, width)`` on the encoder's output."""
+    ka, kb, kc, kd, key = jax.random.split(key, 5)
+    actor = {
+        "encoder": init_encoder(spec, ka, obs_dim, act_dim),
+        "head": actor_head(kb, spec.hidden),
+    }
+    critic = {
+        "encoder": init_encoder(spec, kc, obs_dim, act_dim),
+        "head": critic_head(kd, spec.hidden),
+    }
+    return actor, critic, key
+
+
+# --- windows: what a recurrent algorithm learns from -----------------------------------
+
+
+class SequenceBatch(NamedTuple):
+    """Windows of ``L`` consecutive steps, arrays with leading ``(G, B, L)`` (or
+    ``(B, L)``) axes, for recurrent algorithms.
+
+    Step ``t`` of a window holds ``obs`` ``o_t``, ``prev_action``/``prev_reward``
+    ``a_{t-1}``/``r_{t-1}`` (zero at an episode's first step), ``action`` ``a_t``,
+    ``reward`` ``r_t``, ``next_obs`` ``o_{t+1}`` and ``terminated`` (1.0 only for a true
+    terminal state; truncation bootstraps). ``mask`` is 1.0 for the steps of the window's
+    own episode and 0.0 for earlier steps of another episode (zero padding).
+    """
+
+    obs: Any
+    prev_action: Any
+    prev_reward: Any
+    action: Any
+    reward: Any
+    next_obs: Any
+    terminated: Any
+    mask: Any
+
+
+def masked_mean(x: jax.Array, mask: jax.Array) -> jax.Array:
+    """Mean of ``x`` over the entries where ``mask`` is 1 (0 if there are none)."""
+    return jnp.sum(x * mask) / jnp.maximum(jnp.sum(mask), 1.0)
+
+
+def window_steps(seq: SequenceBatch) -> tuple[Steps, Steps]:
+    """The encoder inputs at ``t`` (``o_t, a_{t-1}, r_{t-1}``) and ``t + 1``."""
+    return (
+        Steps(seq.obs, seq.prev_action, seq.prev_reward),
+        Steps(seq.next_obs, seq.action, seq.reward),
+    )
+
+
+def masked_critic_mse(q: jax.Array, y: jax.Array, mask: jax.Array) -> jax.Array:
+    """Sum over the twin critics of the masked mean squared TD error."""
+    return jnp.sum(jax.vmap(lambda qi: masked_mean((qi - jax.lax.stop_gradient(y)) ** 2, mask))(q))
+
+
+def window_critic_step(critic_net, spec, tx, critic, critic_opt, seq: SequenceBatch, y):
+    """One Adam step of a recurrent twin critic (``{"encoder", "head"}``) toward ``y`` on
+    the valid steps of the windows; returns the critic, its optimiser state, the loss
+    and the mean Q."""
+    steps, next_steps = window_steps(seq)
+
+    def loss_fn(params):
+        zq, _ = encode(spec, params["encoder"], steps, next_steps, seq.mask)
+        q = critic_net.apply(params["head"], zq, seq.action)
+        return masked_critic_mse(q, y, seq.mask), masked_mean(jnp.mean(q, axis=0), seq.mask)
+
+    (loss, q_mean), g = jax.value_and_grad(loss_fn, has_aux=True)(critic)
+    critic, critic_opt = adam_step(tx, critic, critic_opt, g)
+    return critic, critic_opt, loss, q_mean
+
+
+class RecurrentAlgorithm(Algorithm):
+    """What a recurrent algorithm does differently in the loop: it learns from windows of
+    :attr:`window` consecutive steps (:attr:`window_batch` per gradient step), and its
+    deployable policy carries the encoder (:class:`~guidedrl.policy.RecurrentPolicy`)."""
+
+    spec: EncoderSpec
+    window: int
+    window_batch: int
+    act_noise: float = 0.0  # TD3's exploration noise; unused by a Gaussian policy
+
+    def sample(self, buffer, rng: np.random.Generator, batch_size: int, count: int):
+        """``count`` minibatches of :attr:`window_batch` windows (``batch_size`` unused)."""
+        return buffer.sample_windows(rng, self.window_batch, self.window, count)
+
+    def policy(self, params, input: PolicyInput, low, high, meta: dict) -> RecurrentPolicy:
+        return RecurrentPolicy(
+            self.policy_kind, params, input, low, high, act_noise=self.act_noise, meta=meta,
+            spec=self.spec,
+        )  # fmt: skip

@@ -2,78 +2,49 @@
 own recurrent encoder (Ni, Eysenbach & Salakhutdinov 2022).
 
 Each gradient step learns from ``B`` windows of ``L`` consecutive steps
-(:class:`~guidedrl.algos.base.SequenceBatch`); every valid step of a window is a
+(:class:`~guidedrl.algos.recurrent.SequenceBatch`); every valid step of a window is a
 transition. The critic's target for step ``t`` reads the encoders' outputs at ``t + 1``
-(:func:`guidedrl.recurrent.encode`): the online actor encoder for ``a' ~ pi(.|z_{t+1})``
+(:func:`guidedrl.algos.recurrent.encode`): the online actor encoder for ``a' ~ pi(.|z_{t+1})``
 and the target critic's encoder for ``Q'``. The SAC losses, temperature and polyak are
 those of :mod:`guidedrl.algos.soft`, each averaged over the valid steps only.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import jax
 import jax.numpy as jnp
 
 from guidedrl.algos.base import (
-    SequenceBatch,
     Settings,
     adam_step,
     clipped_double_q,
-    masked_mean,
     scan_gradient_steps,
     soft_td_target,
     temperature_loss,
 )
+from guidedrl.algos.recurrent import (
+    RecurrentAlgorithm,
+    SequenceBatch,
+    encode,
+    encoder_spec,
+    init_networks,
+    masked_mean,
+    window_critic_step,
+    window_steps,
+)
 from guidedrl.algos.sac import SACAgent
-from guidedrl.algos.soft import SoftCore
+from guidedrl.algos.soft import SoftCore, tune_from
 from guidedrl.config import RecurrentConfig, SACConfig
 from guidedrl.inputs import Source
 from guidedrl.networks import squashed_gaussian_sample
-from guidedrl.recurrent import EncoderSpec, Steps, encode, init_encoder
+
+if TYPE_CHECKING:
+    from guidedrl.config import TrainConfig
 
 
-def encoder_spec(rc: RecurrentConfig) -> EncoderSpec:
-    return EncoderSpec(
-        rc.rnn,
-        rc.rnn_hidden,
-        rc.embed_dim,
-        rc.embed_dim // 2,
-        rc.embed_dim // 2 * rc.rnn_reward_input,
-    )
-
-
-def window_steps(seq: SequenceBatch) -> tuple[Steps, Steps]:
-    """The encoder inputs at ``t`` (``o_t, a_{t-1}, r_{t-1}``) and ``t + 1``."""
-    return (
-        Steps(seq.obs, seq.prev_action, seq.prev_reward),
-        Steps(seq.next_obs, seq.action, seq.reward),
-    )
-
-
-def masked_critic_mse(q: jax.Array, y: jax.Array, mask: jax.Array) -> jax.Array:
-    """Sum over the twin critics of the masked mean squared TD error."""
-    return jnp.sum(jax.vmap(lambda qi: masked_mean((qi - jax.lax.stop_gradient(y)) ** 2, mask))(q))
-
-
-def window_critic_step(critic_net, spec, tx, critic, critic_opt, seq: SequenceBatch, y):
-    """One Adam step of a recurrent twin critic (``{"encoder", "head"}``) toward ``y`` on
-    the valid steps of the windows; returns the critic, its optimiser state, the loss
-    and the mean Q."""
-    steps, next_steps = window_steps(seq)
-
-    def loss_fn(params):
-        zq, _ = encode(spec, params["encoder"], steps, next_steps, seq.mask)
-        q = critic_net.apply(params["head"], zq, seq.action)
-        return masked_critic_mse(q, y, seq.mask), masked_mean(jnp.mean(q, axis=0), seq.mask)
-
-    (loss, q_mean), g = jax.value_and_grad(loss_fn, has_aux=True)(critic)
-    critic, critic_opt = adam_step(tx, critic, critic_opt, g)
-    return critic, critic_opt, loss, q_mean
-
-
-class RecurrentSAC:
+class RecurrentSAC(RecurrentAlgorithm):
     """Parameters: ``actor = {"encoder", "head"}``, ``critic = {"encoder", "head"}``."""
 
     name = "recurrent-sac"
@@ -97,20 +68,17 @@ class RecurrentSAC:
         self.core = SoftCore(settings, sac, act_dim, Source.HISTORY, tune_from)
         self.update = jax.jit(self._update, donate_argnums=0)
 
+    @classmethod
+    def from_config(cls, cfg: TrainConfig, act_dim: int) -> RecurrentSAC:
+        return cls(Settings.of(cfg), cfg.sac, cfg.recurrent, act_dim, tune_from=tune_from(cfg))
+
     def init(self, key: jax.Array, history_dim: int, state_dim: int) -> SACAgent:
         """``history_dim`` is the observation's width (a recurrent policy has H = 0)."""
-        core, spec = self.core, self.spec
-        ka, kb, kc, kd, key = jax.random.split(key, 5)
-        actor = {
-            "encoder": init_encoder(spec, ka, history_dim, core.act_dim),
-            "head": core.init_actor(kb, spec.hidden),
-        }
-        critic = {
-            "encoder": init_encoder(spec, kc, history_dim, core.act_dim),
-            "head": core.init_critic(kd, spec.hidden),
-        }
-        log_alpha = jnp.asarray(jnp.log(core.initial_alpha), jnp.float32)
-        return core.fresh_agent(SACAgent, critic, log_alpha, key, actor=actor)
+        core = self.core
+        actor, critic, key = init_networks(
+            self.spec, key, history_dim, core.act_dim, core.init_actor, core.init_critic
+        )
+        return core.fresh_agent(SACAgent, critic, core.initial_log_alpha(), key, actor=actor)
 
     def actor_params(self, agent: SACAgent) -> list[Any]:
         return [agent.actor]

@@ -10,28 +10,31 @@ encoders at ``t + 1``.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import jax
-import jax.numpy as jnp
-import optax
 
-from guidedrl.algos.base import (
+from guidedrl.algos.base import Settings, scan_gradient_steps
+from guidedrl.algos.recurrent import (
+    RecurrentAlgorithm,
     SequenceBatch,
-    Settings,
+    encode,
+    encoder_spec,
+    init_networks,
     masked_mean,
-    scan_gradient_steps,
-    td_target,
+    window_critic_step,
+    window_steps,
 )
-from guidedrl.algos.recurrent_sac import encoder_spec, window_critic_step, window_steps
-from guidedrl.algos.td3 import TD3Agent, delayed_actor_step, fresh_agent
+from guidedrl.algos.td3 import TD3Agent, TD3Core
 from guidedrl.config import RecurrentConfig, TD3Config
 from guidedrl.inputs import Source
-from guidedrl.networks import DeterministicActor, TwinCritic, first_q
-from guidedrl.recurrent import encode, init_encoder
+from guidedrl.networks import first_q
+
+if TYPE_CHECKING:
+    from guidedrl.config import TrainConfig
 
 
-class RecurrentTD3:
+class RecurrentTD3(RecurrentAlgorithm):
     """Parameters: ``actor = {"encoder", "head"}``, ``critic = {"encoder", "head"}``."""
 
     name = "recurrent-td3"
@@ -42,65 +45,52 @@ class RecurrentTD3:
     metric_names = ("critic_loss", "actor_loss", "q_mean")
 
     def __init__(self, settings: Settings, td3: TD3Config, rc: RecurrentConfig, act_dim: int):
-        self.td3 = td3
-        self.gamma, self.tau = settings.gamma, settings.tau
-        self.act_dim = act_dim
+        self.core = TD3Core(settings, td3, act_dim)
+        self.act_noise = td3.act_noise
         self.spec = encoder_spec(rc)
         self.window, self.window_batch = rc.seq_len, rc.seq_batch
-        self.actor_net = DeterministicActor(settings.hidden_sizes, act_dim)
-        self.critic_net = TwinCritic(settings.hidden_sizes)
-        self.actor_tx = optax.adam(settings.actor_lr)
-        self.critic_tx = optax.adam(settings.critic_lr)
         self.update = jax.jit(self._update, donate_argnums=0)
+
+    @classmethod
+    def from_config(cls, cfg: TrainConfig, act_dim: int) -> RecurrentTD3:
+        return cls(Settings.of(cfg), cfg.td3, cfg.recurrent, act_dim)
 
     def init(self, key: jax.Array, history_dim: int, state_dim: int) -> TD3Agent:
         """``history_dim`` is the observation's width (a recurrent policy has H = 0)."""
-        ka, kb, kc, kd, key = jax.random.split(key, 5)
-        hid = jnp.zeros((1, self.spec.hidden))
-        actor = {
-            "encoder": init_encoder(self.spec, ka, history_dim, self.act_dim),
-            "head": self.actor_net.init(kb, hid),
-        }
-        critic = {
-            "encoder": init_encoder(self.spec, kc, history_dim, self.act_dim),
-            "head": self.critic_net.init(kd, hid, jnp.zeros((1, self.act_dim))),
-        }
-        return fresh_agent(self.actor_tx, self.critic_tx, actor, critic, key)
+        core = self.core
+        actor, critic, key = init_networks(
+            self.spec, key, history_dim, core.act_dim, core.init_actor, core.init_critic
+        )
+        return core.fresh_agent(actor, critic, key)
 
     def actor_params(self, agent: TD3Agent) -> list[Any]:
         return [agent.actor]
 
     def _gradient_step(self, agent: TD3Agent, seq: SequenceBatch):
-        spec, c = self.spec, self.td3
+        core, spec = self.core, self.spec
         key, k_target = jax.random.split(agent.key)
         steps, next_steps = window_steps(seq)
         m = seq.mask
 
         _, za_next = encode(spec, agent.actor_target["encoder"], steps, next_steps, m)
-        mu = self.actor_net.apply(agent.actor_target["head"], za_next)
-        noise = jnp.clip(
-            c.target_noise * jax.random.normal(k_target, mu.shape), -c.noise_clip, c.noise_clip
-        )
-        next_a = jnp.clip(mu + noise, -1.0, 1.0)
+        next_a = core.smoothed(core.actor_net.apply(agent.actor_target["head"], za_next), k_target)
         _, zq_next = encode(spec, agent.critic_target["encoder"], steps, next_steps, m)
-        next_q = self.critic_net.apply(agent.critic_target["head"], zq_next, next_a)
-        y = jax.lax.stop_gradient(td_target(seq.reward, seq.terminated, self.gamma, next_q))
+        next_q = core.critic_net.apply(agent.critic_target["head"], zq_next, next_a)
+        y = core.backup(seq.reward, seq.terminated, next_q)
 
         critic, critic_opt, critic_loss, q_mean = window_critic_step(
-            self.critic_net, spec, self.critic_tx, agent.critic, agent.critic_opt, seq, y
+            core.critic_net, spec, core.critic_tx, agent.critic, agent.critic_opt, seq, y
         )
-        agent = agent.replace(critic=critic, critic_opt=critic_opt, key=key, step=agent.step + 1)
+        agent = core.after_critic_step(agent, critic, critic_opt, key)
 
         def actor_loss_fn(params, s: TD3Agent):
             zq, _ = encode(spec, s.critic["encoder"], steps, next_steps, m)
             za, _ = encode(spec, params["encoder"], steps, next_steps, m)
-            a = self.actor_net.apply(params["head"], za)
-            q1 = first_q(self.critic_net, s.critic["head"], jax.lax.stop_gradient(zq), a)
+            a = core.actor_net.apply(params["head"], za)
+            q1 = first_q(core.critic_net, s.critic["head"], jax.lax.stop_gradient(zq), a)
             return -masked_mean(q1, m)
 
-        agent, actor_loss = delayed_actor_step(
-            agent, c.policy_delay, actor_loss_fn, self.actor_tx, self.tau
-        )
+        agent, actor_loss = core.delayed_actor_step(agent, actor_loss_fn)
         return agent, {"critic_loss": critic_loss, "actor_loss": actor_loss, "q_mean": q_mean}
 
     def _update(self, agent: TD3Agent, batches: SequenceBatch):

@@ -8,22 +8,26 @@ Asymmetric SAC is the same algorithm with the critic on ``history+state``.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import jax
 import jax.numpy as jnp
 from flax import struct
 
 from guidedrl.algos.base import (
+    Algorithm,
     Batch,
     Settings,
     adam_step,
     scan_gradient_steps,
     temperature_loss,
 )
-from guidedrl.algos.soft import SoftCore
+from guidedrl.algos.soft import SoftCore, tune_from
 from guidedrl.config import SACConfig
 from guidedrl.inputs import Source
+
+if TYPE_CHECKING:
+    from guidedrl.config import TrainConfig
 
 
 class SACAgent(struct.PyTreeNode):
@@ -38,7 +42,7 @@ class SACAgent(struct.PyTreeNode):
     step: jax.Array  # int32 gradient-step counter
 
 
-class SAC:
+class SAC(Algorithm):
     """SAC with its actor on ``actor_input`` and its critic on ``critic_input``."""
 
     name = "sac"
@@ -62,13 +66,17 @@ class SAC:
         self.actor_inputs = (actor_input,)
         self.update = jax.jit(self._update, donate_argnums=0)
 
+    @classmethod
+    def from_config(cls, cfg: TrainConfig, act_dim: int) -> SAC:
+        source = Source.parse(cfg.policy_input)
+        return cls(Settings.of(cfg), cfg.sac, act_dim, actor_input=source, tune_from=tune_from(cfg))
+
     def init(self, key: jax.Array, history_dim: int, state_dim: int) -> SACAgent:
         core = self.core
         k_actor, k_critic, key = jax.random.split(key, 3)
         actor = core.init_actor(k_actor, self.actor_input.width(history_dim, state_dim))
         critic = core.init_critic(k_critic, core.critic_input.width(history_dim, state_dim))
-        log_alpha = jnp.asarray(jnp.log(core.initial_alpha), jnp.float32)
-        return core.fresh_agent(SACAgent, critic, log_alpha, key, actor=actor)
+        return core.fresh_agent(SACAgent, critic, core.initial_log_alpha(), key, actor=actor)
 
     def actor_params(self, agent: SACAgent) -> list[Any]:
         return [agent.actor]
@@ -123,3 +131,7 @@ class AsymmetricSAC(SAC):
             critic_input=Source.HISTORY_STATE,
             tune_from=tune_from,
         )
+
+    @classmethod
+    def from_config(cls, cfg: TrainConfig, act_dim: int) -> AsymmetricSAC:
+        return cls(Settings.of(cfg), cfg.sac, act_dim, tune_from=tune_from(cfg))

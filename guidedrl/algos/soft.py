@@ -10,6 +10,8 @@ actors and inputs these pieces run on.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import jax
 import jax.numpy as jnp
 import optax
@@ -28,6 +30,20 @@ from guidedrl.algos.base import (
 from guidedrl.config import SACConfig
 from guidedrl.inputs import Source
 from guidedrl.networks import GaussianActor, TwinCritic, squashed_gaussian_sample
+
+if TYPE_CHECKING:
+    from guidedrl.config import TrainConfig
+
+
+def tune_from(cfg: TrainConfig) -> int:
+    """Gradient steps before a tuned temperature moves: 0 (``--tune-alpha-from
+    update-after``), or those taken while actions are uniform random (``start-steps``):
+    ``update_every`` for each update phase at a step ``update_after <= t <= start_steps``."""
+    if cfg.sac.tune_alpha_from == "update-after":
+        return 0
+    e = cfg.update_every
+    first = -(-max(cfg.update_after, 1) // e)  # the first update phase's step / e
+    return max(0, cfg.start_steps // e - first + 1) * e
 
 
 class SoftCore:
@@ -51,6 +67,10 @@ class SoftCore:
         self.alpha_tx = optax.adam(sac.alpha_lr)
         self.target_entropy = sac.target_entropy_for(act_dim)
         self.tune_from = tune_from  # gradient steps before the temperature starts to move
+
+    def initial_log_alpha(self, shape: tuple[int, ...] = ()) -> jax.Array:
+        """``log(--alpha)`` (one per actor with ``shape=(n,)``), float32."""
+        return jnp.full(shape, jnp.log(self.initial_alpha), jnp.float32)
 
     def init_actor(self, key: jax.Array, width: int):
         return self.actor_net.init(key, jnp.zeros((1, width)))

@@ -19,25 +19,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+from guidedrl.config.algorithms import (  # the algorithm table
+    ALGORITHMS,
+    ALGOS,
+    ALWAYS_TUNED,
+    PRIVILEGED_ALGOS,
+    RECURRENT_ALGOS,
+    SECTIONS,
+    AlgoName,
+)
 from guidedrl.config.tasks import task_episodes, task_gamma
 from guidedrl.errors import ConfigError, check_count
 
-ALGOS = ("sac", "td3", "guided-sac", "asym-sac", "recurrent-sac", "recurrent-td3")
-# Algorithms whose training reads the privileged state info["state"].
-PRIVILEGED_ALGOS = ("guided-sac", "asym-sac")
-# Nested config sections that each algorithm reads (the CLI rejects flags of others).
-SECTIONS = {
-    "sac": ("sac",),
-    "td3": ("td3",),
-    "guided-sac": ("sac", "guided"),
-    "asym-sac": ("sac",),
-    "recurrent-sac": ("sac", "recurrent"),
-    "recurrent-td3": ("td3", "recurrent"),
-}
-# Algorithms with a sac section whose temperature is always tuned (no --tune-alpha).
-ALWAYS_TUNED = ("guided-sac", "recurrent-sac")
-# Algorithms whose memory is a recurrent encoder (they take no --history).
-RECURRENT_ALGOS = ("recurrent-sac", "recurrent-td3")
 # TrainConfig fields that do not change a run's results: where and how they are shown,
 # how often a resumable checkpoint is written, the thread count (runs are exact with 1;
 # config.json also records the package version). The fingerprint and the study's
@@ -427,8 +420,8 @@ class RecurrentConfig:
 class TrainConfig:
     """One training run: environment, algorithm, budget, schedule and evaluation."""
 
-    algo: Literal["sac", "td3", "guided-sac", "asym-sac", "recurrent-sac", "recurrent-td3"] = "sac"
-    """Algorithm to train."""
+    algo: AlgoName = "sac"
+    """Algorithm to train (a row of :data:`~guidedrl.config.algorithms.ALGORITHMS`)."""
     env: str = "guidedrl/POMDP-Hopper-v4"
     """Gymnasium environment id (guidedrl/POMDP-*-v4|v5, or a plain id such as Hopper-v4)."""
     steps: int = 1_000_000
@@ -500,8 +493,7 @@ class TrainConfig:
     def __post_init__(self) -> None:
         _choice("algo", self.algo, ALGOS)
         if self.history is None:
-            default = 4 if self.algo in PRIVILEGED_ALGOS else 0
-            object.__setattr__(self, "history", default)
+            object.__setattr__(self, "history", ALGORITHMS[self.algo].default_history)
         if self.algo in PRIVILEGED_ALGOS and self.policy_input != "observation":
             raise ConfigError(
                 f"--algo {self.algo} trains a control actor on observations; "

@@ -294,8 +294,9 @@ def _task_key(task: str) -> tuple:
 
 
 def _algo_order(algo: str, algorithm: str) -> tuple:
-    order = ("sac", "td3", "asym-sac", "recurrent-sac", "recurrent-td3", "guided-sac")
-    return (order.index(algo) if algo in order else len(order), algorithm)
+    from guidedrl.config.algorithms import report_order
+
+    return (report_order(algo), algorithm)
 
 
 def _algo_key(cell: Cell) -> tuple:

@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from guidedrl.algos.base import Batch, SequenceBatch
+from guidedrl.algos.base import Batch
+from guidedrl.algos.recurrent import SequenceBatch
 from guidedrl.history import HistorySpec
 
 

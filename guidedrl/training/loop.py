@@ -5,7 +5,7 @@ exploration), store each step once in the replay buffer, run ``update_every`` gr
 steps every ``update_every`` environment steps once ``update_after`` steps are stored
 (one jitted ``lax.scan`` per phase), evaluate the deterministic policy every
 ``eval_every`` steps, checkpoint at episode ends, and save the deployable policy at the
-end. The pieces it calls are in :mod:`guidedrl.training.setup`.
+end. The pieces it calls are wired in :mod:`guidedrl.training.wiring`.
 """
 
 from __future__ import annotations
@@ -16,11 +16,12 @@ import time
 from pathlib import Path
 
 from guidedrl.config import TrainConfig, without_provenance
+from guidedrl.config.algorithms import ALGORITHMS
 from guidedrl.errors import GuidedRLError
 from guidedrl.lock import RunFinished, hold_run, is_finished
 from guidedrl.runtime import configure_threads
-from guidedrl.training.setup import Training
 from guidedrl.training.signals import RunInterrupted, stop_requests
+from guidedrl.training.wiring import Training
 
 
 def train(cfg: TrainConfig, *, resume: bool = False) -> Path:
@@ -43,7 +44,7 @@ def train(cfg: TrainConfig, *, resume: bool = False) -> Path:
 
 def _train(cfg: TrainConfig, resume: bool) -> Path:
     tr = Training.open(cfg, resume=resume)
-    s = tr.loop
+    s = tr.state
     bar = _progress_bar(cfg, s.step)
     every = cfg.checkpoint_every
     next_checkpoint = (s.step // every + 1) * every if every else None
@@ -55,7 +56,7 @@ def _train(cfg: TrainConfig, resume: bool) -> Path:
             since = (s.step, tr.started)  # for steps_per_second
             for t in range(s.step + 1, cfg.steps + 1):
                 s.step = t
-                who = tr.schedule.actor(s.episode, ep_step, t) if tr.schedule else 0
+                who = tr.schedule.actor(s.episode, ep_step, t)
                 a = tr.action(t, who, obs, info)
                 next_obs, reward, terminated, truncated, next_info = tr.env.step(tr.to_env(a))
                 tr.buffer.add(
@@ -107,21 +108,6 @@ def _train(cfg: TrainConfig, resume: bool) -> Path:
     return tr.run
 
 
-# End-to-end env-steps/s of one single-threaded run at the default sizes on the 2-core
-# machine of benchmarks/README.md (HalfCheetah-v4): what the start-of-run estimate uses.
-# Recurrent SAC: 12-22 env-steps/s on a shared machine (benchmarks/README.md, "Recurrent
-# SAC"); recurrent TD3 has not been timed end to end and is given recurrent SAC's. An
-# algorithm missing here gets SAC's: an estimate must never stop a run.
-REFERENCE_RATE = {
-    "sac": 420,
-    "td3": 480,
-    "guided-sac": 250,
-    "asym-sac": 250,
-    "recurrent-sac": 17,
-    "recurrent-td3": 17,
-}
-
-
 def _progress_bar(cfg: TrainConfig, initial: int):
     """A progress bar (None with ``--no-progress``), after a line saying how long the run
     will take: a run of the default 1,000,000 steps takes hours."""
@@ -129,7 +115,7 @@ def _progress_bar(cfg: TrainConfig, initial: int):
         return None
     from tqdm import tqdm
 
-    rate, left = REFERENCE_RATE.get(cfg.algo, REFERENCE_RATE["sac"]), cfg.steps - initial
+    rate, left = ALGORITHMS[cfg.algo].reference_rate, cfg.steps - initial
     seconds = left / rate
     took = (
         "under a minute"

@@ -63,3 +63,10 @@ class Schedule:
         if self.kind == "alternate-episode":
             return GUIDE if episode % 2 == 0 else CONTROL
         return GUIDE if self.rng.random() < self.prob(step, episode) else CONTROL
+
+
+class SingleActor:
+    """The schedule of an algorithm with one acting policy: it always acts."""
+
+    def actor(self, episode: int, episode_step: int, step: int = 0) -> int:
+        return CONTROL

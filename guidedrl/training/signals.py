@@ -30,7 +30,7 @@ class RunInterrupted(GuidedRLError):
 @contextlib.contextmanager
 def stop_requests() -> Iterator[list[int]]:
     """A list that receives the number of the first SIGINT/SIGTERM while inside."""
-    from guidedrl.training.setup import warn
+    from guidedrl.training.wiring import warn
 
     stop: list[int] = []
 

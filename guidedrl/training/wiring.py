@@ -1,6 +1,9 @@
 """What a run is made of, wired once: environments, run directory, algorithm and agent,
 acting policies, schedule, replay buffer, logger and loop state (resumed from the latest
-complete checkpoint when asked). :mod:`guidedrl.training.loop` drives it."""
+complete checkpoint when asked). :mod:`guidedrl.training.loop` drives it.
+
+The wiring asks an algorithm only what :class:`~guidedrl.algos.base.Algorithm` declares
+(how it samples, which policy acts for it, which metrics are sparse): no special cases."""
 
 from __future__ import annotations
 
@@ -11,7 +14,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
@@ -20,6 +23,15 @@ import guidedrl
 from guidedrl.config import PRIVILEGED_ALGOS, TrainConfig, provenance
 from guidedrl.errors import GuidedRLError
 from guidedrl.runtime import PRNG_IMPL
+from guidedrl.training.schedule import Schedule, SingleActor
+
+if TYPE_CHECKING:  # JAX-importing modules: imported only once threads are configured
+    from guidedrl.algos.base import Algorithm
+    from guidedrl.history import HistorySpec
+    from guidedrl.policy import HistoryActor, RecurrentActor
+    from guidedrl.training.buffer import ReplayBuffer
+    from guidedrl.training.logger import ProgressLogger
+    from guidedrl.training.state import LoopState
 
 
 def make_env(cfg: TrainConfig) -> gym.Env:
@@ -93,13 +105,13 @@ class Training:
     run: Path
     env: gym.Env
     eval_env: gym.Env
-    algo: Any
-    agent: Any
-    actors: list  # what acts for each acting policy (HistoryActor, RecurrentActor)
-    schedule: Any  # Schedule, or None with a single actor
-    buffer: Any  # ReplayBuffer
-    logger: Any  # ProgressLogger
-    loop: Any  # LoopState
+    algo: Algorithm
+    agent: Any  # the algorithm's agent: a pytree of parameters, optimiser states, key
+    actors: list[HistoryActor | RecurrentActor]  # what acts for each acting policy
+    schedule: Schedule | SingleActor  # which actor acts at each step
+    buffer: ReplayBuffer
+    logger: ProgressLogger
+    state: LoopState  # step and episode counters, random streams, what the next row averages
     resumed: bool
     started: float = 0.0  # perf_counter at the start of this sitting
 
@@ -108,12 +120,10 @@ class Training:
         import jax
 
         from guidedrl.algos import make_algorithm
-        from guidedrl.history import HistorySpec, HistoryTracker
-        from guidedrl.policy import Policy, PolicyInput, RecurrentPolicy
+        from guidedrl.history import HistorySpec
         from guidedrl.training import checkpoint as ckpt
         from guidedrl.training.buffer import ReplayBuffer
         from guidedrl.training.logger import ProgressLogger
-        from guidedrl.training.schedule import Schedule
         from guidedrl.training.state import LoopState
 
         env, eval_env = make_env(cfg), make_env(cfg)
@@ -131,67 +141,27 @@ class Training:
         hist = HistorySpec(obs_dim, act_dim, cfg.history, cfg.history_actions)
 
         seeds = np.random.SeedSequence(cfg.seed).spawn(4)
-        loop = LoopState.fresh(seeds)
+        state = LoopState.fresh(seeds)
         key = jax.random.key(int(seeds[2].generate_state(1)[0]), impl=PRNG_IMPL)
         algo = make_algorithm(cfg, act_dim)
-        names = getattr(env.unwrapped, "observation_names", ())
-        if "seen" in names and hasattr(algo, "split_weight_by"):  # the driving task's bit
-            algo.split_weight_by("seen", hist.dim - obs_dim + names.index("seen"))
+        names = getattr(env.unwrapped, "observation_names", ())  # the env's, not the algo's
+        if "seen" in names:  # the driving task's bit: metrics split by it
+            algo.split_metrics_by("seen", hist.dim - obs_dim + names.index("seen"))
         agent = algo.init(key, hist.dim, state_dim)
-
-        meta = {"algo": cfg.algo, "env": cfg.env, "guidedrl_version": guidedrl.__version__}
-        tracker = HistoryTracker(hist)
-        spec = getattr(algo, "spec", None)  # a recurrent algorithm's encoder
-        actors = []
-        for name, source, params in zip(
-            algo.actor_names,
-            algo.actor_inputs,
-            jax.device_get(algo.actor_params(agent)),
-            strict=True,
-        ):
-            width = state_dim if source.reads_state else 0
-            inp = PolicyInput(source, obs_dim, act_dim, cfg.history, cfg.history_actions, width)
-            args = (algo.policy_kind, params, inp, env.action_space.low, env.action_space.high)
-            kwargs = {"act_noise": cfg.td3.act_noise, "meta": {**meta, "actor": name}}
-            if spec is None:
-                policy = Policy(*args, **kwargs)
-            else:
-                policy = RecurrentPolicy(*args, **kwargs, spec=spec)
-            actors.append(policy.actor(tracker))
-        schedule = None
-        if len(actors) > 1:
-            g = cfg.guided
-            schedule = Schedule(
-                g.schedule,
-                g.guide_prob,
-                loop.rng["schedule"],
-                final=g.guide_prob_final,
-                decay=g.guide_prob_decay,
-                steps=cfg.steps,
-                episodes=cfg.episodes,
-            )
+        actors = acting_actors(cfg, algo, agent, env, hist, state_dim)
         buffer = ReplayBuffer(min(cfg.buffer_size, cfg.steps), obs_dim, state_dim, act_dim, hist)
-
         if found is not None:
-            path, manifest = found
-            if not cfg.same_results_as(manifest["config_fingerprint"]):
-                raise GuidedRLError(
-                    f"{path} was written by a different configuration "
-                    f"(fingerprint {manifest['config_fingerprint']} != {cfg.fingerprint()})"
-                )
-            agent, _ = ckpt.load_agent(path / "agent.safetensors", agent)
-            ckpt.restore_buffer(path, manifest, buffer)
-            ckpt.discard_checkpoints_after(run, manifest["step"])  # bad ones newer than this
-            loop.restore(manifest)
+            agent = restore(cfg, run, found, agent, buffer, state)
         extra_eval = tuple(f"eval_{name}_return_mean" for name in algo.actor_names[1:])
         logger = ProgressLogger(
             run,
             extra_eval + algo.metric_names,
             cfg.tensorboard,
-            resume_step=loop.step if found is not None else None,
+            resume_step=state.step if found is not None else None,
         )
+        schedule = make_schedule(cfg, len(actors), state)
         training = cls(
-            cfg, run, env, eval_env, algo, agent, actors, schedule, buffer, logger, loop,
+            cfg, run, env, eval_env, algo, agent, actors, schedule, buffer, logger, state,
             resumed=found is not None,
         )  # fmt: skip
         training.sync_policies()
@@ -202,12 +172,12 @@ class Training:
     def reset(self) -> tuple[np.ndarray, dict]:
         """Start training episode ``loop.episode``."""
         self.actors[0].reset()
-        return self.env.reset(seed=episode_seed(self.cfg.seed, self.loop.episode))
+        return self.env.reset(seed=episode_seed(self.cfg.seed, self.state.episode))
 
     def action(self, t: int, who: int, obs, info) -> np.ndarray:
         """The action in [-1, 1] of step ``t``: uniform for ``start_steps``, then actor ``who``'s
         exploration."""
-        rng = self.loop.rng["act"]
+        rng = self.state.rng["act"]
         if t <= self.cfg.start_steps:
             return rng.uniform(-1.0, 1.0, self.env.action_space.shape[0]).astype(np.float32)
         return self.actors[who].explore(obs, info, rng).astype(np.float32)
@@ -219,19 +189,13 @@ class Training:
         """One update phase: ``update_every`` gradient steps in one compiled scan."""
         import jax
 
-        cfg, rng = self.cfg, self.loop.rng["sample"]
-        if getattr(self.algo, "window", None):  # recurrent: windows of consecutive steps
-            algo = self.algo
-            batches = self.buffer.sample_windows(
-                rng, algo.window_batch, algo.window, cfg.update_every
-            )
-        else:
-            batches = self.buffer.sample(rng, cfg.batch_size, cfg.update_every)
+        cfg, rng = self.cfg, self.state.rng["sample"]
+        batches = self.algo.sample(self.buffer, rng, cfg.batch_size, cfg.update_every)
         self.agent, metrics = self.algo.update(self.agent, batches)
         metrics = {k: float(v) for k, v in jax.device_get(metrics).items()}
         params = self.sync_policies()
         check_update(metrics, params, self.algo, t)
-        self.loop.phase_metrics.append(metrics)
+        self.state.phase_metrics.append(metrics)
 
     def sync_policies(self) -> list:
         """Copy the agent's actor parameters into the NumPy policies that act."""
@@ -247,7 +211,7 @@ class Training:
         actor on the same seeds, training returns and losses since the previous row."""
         from guidedrl.training.evaluation import eval_seeds, evaluate
 
-        cfg, s = self.cfg, self.loop
+        cfg, s = self.cfg, self.state
         seeds = eval_seeds(cfg.seed, s.step, cfg.eval_episodes)
         result = evaluate(self.actors[0].policy, self.eval_env, seeds)
         row = {"step": s.step, "episodes": s.episode, **result.row()}
@@ -272,7 +236,7 @@ class Training:
     def checkpoint(self) -> None:
         from guidedrl.training.checkpoint import write_run_checkpoint
 
-        s = self.loop
+        s = self.state
         manifest = {
             "config_fingerprint": self.cfg.fingerprint(),
             "algo": self.cfg.algo,
@@ -283,7 +247,7 @@ class Training:
         write_run_checkpoint(self.run, s.step, self.agent, self.buffer, manifest)
 
     def elapsed(self) -> float:
-        return self.loop.time_elapsed + time.perf_counter() - self.started
+        return self.state.time_elapsed + time.perf_counter() - self.started
 
     def finish(self) -> None:
         """The final checkpoint, the whole agent, the deployable policy; then clean up."""
@@ -293,7 +257,7 @@ class Training:
             self.checkpoint()
         # The whole agent (every actor, critics, targets, optimisers) is a training
         # artefact; only the control actor is deployed.
-        meta = {"algo": self.cfg.algo, "step": self.loop.step}
+        meta = {"algo": self.cfg.algo, "step": self.state.step}
         save_agent(self.run / "agent.safetensors", self.agent, meta)
         self.actors[0].policy.save(self.run / "policy.safetensors")
         if not self.cfg.keep_checkpoints:
@@ -305,12 +269,67 @@ class Training:
         self.eval_env.close()
 
 
-def check_update(metrics: dict[str, float], params, algo, step: int) -> None:
+def acting_actors(cfg: TrainConfig, algo: Algorithm, agent, env, hist: HistorySpec, state_dim):
+    """What acts for each of the algorithm's acting policies, sharing one history."""
+    import jax
+
+    from guidedrl.history import HistoryTracker
+    from guidedrl.policy import PolicyInput
+
+    obs_dim, act_dim = hist.obs_dim, hist.act_dim
+    meta = {"algo": cfg.algo, "env": cfg.env, "guidedrl_version": guidedrl.__version__}
+    tracker = HistoryTracker(hist)
+    actors = []
+    params = jax.device_get(algo.actor_params(agent))
+    for name, source, p in zip(algo.actor_names, algo.actor_inputs, params, strict=True):
+        width = state_dim if source.reads_state else 0
+        inp = PolicyInput(source, obs_dim, act_dim, cfg.history, cfg.history_actions, width)
+        low, high = env.action_space.low, env.action_space.high
+        policy = algo.policy(p, inp, low, high, {**meta, "actor": name})
+        actors.append(policy.actor(tracker))
+    return actors
+
+
+def make_schedule(cfg: TrainConfig, n_actors: int, state: LoopState) -> Schedule | SingleActor:
+    """Which actor acts at each step: guided SAC's schedule, or the one actor."""
+    if n_actors == 1:
+        return SingleActor()
+    g = cfg.guided
+    return Schedule(
+        g.schedule,
+        g.guide_prob,
+        state.rng["schedule"],
+        final=g.guide_prob_final,
+        decay=g.guide_prob_decay,
+        steps=cfg.steps,
+        episodes=cfg.episodes,
+    )
+
+
+def restore(cfg: TrainConfig, run: Path, found, agent, buffer: ReplayBuffer, state: LoopState):
+    """Load checkpoint ``found`` (``(path, manifest)``) into the buffer and loop state;
+    returns the agent. A checkpoint of another configuration is refused."""
+    from guidedrl.training import checkpoint as ckpt
+
+    path, manifest = found
+    if not cfg.same_results_as(manifest["config_fingerprint"]):
+        raise GuidedRLError(
+            f"{path} was written by a different configuration "
+            f"(fingerprint {manifest['config_fingerprint']} != {cfg.fingerprint()})"
+        )
+    agent, _ = ckpt.load_agent(path / "agent.safetensors", agent)
+    ckpt.restore_buffer(path, manifest, buffer)
+    ckpt.discard_checkpoints_after(run, manifest["step"])  # bad ones newer than this
+    state.restore(manifest)
+    return agent
+
+
+def check_update(metrics: dict[str, float], params, algo: Algorithm, step: int) -> None:
     """Stop on a NaN/inf loss or actor parameter, naming it; the last checkpoint stays."""
     import jax
 
     for name, v in metrics.items():
-        if np.isinf(v) or (np.isnan(v) and name not in getattr(algo, "sparse_metrics", ())):
+        if np.isinf(v) or (np.isnan(v) and name not in algo.sparse_metrics):
             raise GuidedRLError(
                 f"{name} became {v} at step {step}; stopping the run "
                 "(the last good checkpoint is kept)"
