@@ -1,6 +1,7 @@
 """Speed of the pedestrian-crossing task on one core (one Python thread, no parallelism).
 
-Prints environment steps per second with uniformly random actions for each id, built
+Prints environment steps per second with uniformly random actions for each v0 id (the
+task as first built, so that the numbers compare with those measured then), built
 two ways: the class itself (what the evaluation uses) and ``gymnasium.make(id,
 disable_env_checker=True)`` (what training code gets, with Gymnasium's order-enforcing
 wrapper but no checker). Random actions are drawn up front with NumPy, so the timed loop
@@ -21,7 +22,7 @@ import gymnasium as gym
 import numpy as np
 
 from guidedrl.envs.driving import (
-    DRIVING_IDS,
+    V0_CONFIG,
     PedestrianCrossingEnv,
     evaluate_driving,
     fixed_scenarios,
@@ -29,6 +30,7 @@ from guidedrl.envs.driving import (
     summary_markdown,
     ttc_brake,
 )
+from guidedrl.envs.driving.register import DRIVING_IDS_V0
 
 
 def steps_per_second(env: gym.Env, steps: int, seed: int = 0) -> tuple[float, int]:
@@ -59,9 +61,9 @@ def main() -> None:
     register_driving_tasks()
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"load average (1 min) at start: {load:.2f} on {os.cpu_count()} cores")
-    for env_id, observability in zip(DRIVING_IDS, ("full", "partial"), strict=True):
+    for env_id, observability in zip(DRIVING_IDS_V0, ("full", "partial"), strict=True):
         for how, env in (
-            ("class", PedestrianCrossingEnv(observability=observability)),
+            ("class", PedestrianCrossingEnv(V0_CONFIG, observability=observability)),
             ("gym.make(disable_env_checker=True)", gym.make(env_id, disable_env_checker=True)),
         ):
             rates = sorted(steps_per_second(env, args.steps)[0] for _ in range(args.repeats))
@@ -72,7 +74,7 @@ def main() -> None:
 
     start = time.perf_counter()
     scenarios = fixed_scenarios(args.scenarios)
-    episodes, summary = evaluate_driving(ttc_brake(), scenarios, "partial")
+    episodes, summary = evaluate_driving(ttc_brake(), scenarios, "partial", config=V0_CONFIG)
     wall = time.perf_counter() - start
     steps = sum(e.steps for e in episodes)
     print(

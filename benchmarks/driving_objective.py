@@ -1,6 +1,6 @@
 """The pedestrian-crossing task's objective, measured with scripted policies.
 
-For v0 (``DrivingConfig()``), v1 (``V1_CONFIG``) and v2 (``V2_CONFIG``), fully and
+For v0 (``V0_CONFIG``), v1 (``V1_CONFIG``) and v2 (``V2_CONFIG``), fully and
 partially observable,
 prints the mean discounted return (gamma = 0.98 per decision) of each scripted policy on
 the same fixed scenarios, with its success, crash and time-out rates, and the entropy
@@ -23,7 +23,7 @@ import ast
 import time
 
 from guidedrl.envs.driving import evaluate_driving, fixed_scenarios, summary_markdown
-from guidedrl.envs.driving.env import DISCOUNT, V1_CONFIG, V2_CONFIG, DrivingConfig
+from guidedrl.envs.driving.config import DISCOUNT, V0_CONFIG, V1_CONFIG, V2_CONFIG, DrivingConfig
 from guidedrl.envs.driving.policies import (
     brake_when_seen,
     constant_speed,
@@ -107,7 +107,7 @@ def main(argv: list[str] | None = None) -> None:
     ns = p.parse_args(argv)
     changes = _parse_set(ns.set)
     versions = {
-        "v0": DrivingConfig(),
+        "v0": V0_CONFIG,
         "v1": V1_CONFIG.replace(**changes),
         "v2": V2_CONFIG.replace(**changes),
     }
@@ -120,7 +120,7 @@ def main(argv: list[str] | None = None) -> None:
     for name, config in versions.items():
         if ns.only not in (None, name):
             continue
-        changed = {k: v for k, v in vars(config).items() if getattr(DrivingConfig(), k) != v}
+        changed = {k: v for k, v in vars(config).items() if getattr(V0_CONFIG, k) != v}
         print(f"\n{name} = DrivingConfig({', '.join(f'{k}={v!r}' for k, v in changed.items())})")
         print_objective(name, config, scenarios)
     if ns.metrics:

@@ -23,10 +23,16 @@ import shlex
 import sys
 from pathlib import Path
 
-from driving_results import STEP_CAP, hidden_speeds, wilson
+from guidedrl.experiments.report.driving import hidden_speeds
+from guidedrl.experiments.report.statistics import wilson
 
 OUT = Path("results/driving/v2/pilot")
-PUBLISHED_RUN = Path("results/driving/v2/runs/guided-sac-partial/seed0")
+# The published setting's seed 0 of the driving result set (studies/driving-v2.toml; it
+# lived in results/driving/v2/runs/guided-sac-partial/seed0 until the set became a study).
+PUBLISHED_RUN = Path(
+    "results/driving/v2/study/guidedrl-PedestrianCrossing-PO-v2-partial/guided-sac/seed0"
+)
+STEP_CAP = 2_000_000  # the 10,000-episode preset ends every run long before this
 ENV = "guidedrl/PedestrianCrossing-PO-v2"
 VALIDATION = (5000, 1)  # (scenarios, seed): the validation set of RULE.md
 GUIDE_DECAY = {"schedule": "guide-prob", "guide_prob": 0.5, "guide_prob_final": 0.1}

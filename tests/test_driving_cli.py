@@ -27,7 +27,7 @@ def test_eval_driving_builtin_writes_csv_and_markdown(tmp_path, capsys):
 def test_keep_clear_builtins_are_the_result_tables_references(tmp_path, builtin, table):
     """The CLI's controllers are made for the id's action map, as driving_results.py's are."""
     from guidedrl.envs.driving import evaluate_driving, fixed_scenarios
-    from guidedrl.envs.driving.env import V2_CONFIG
+    from guidedrl.envs.driving.config import V2_CONFIG
     from guidedrl.envs.driving.policies import reference_policies
 
     env = "guidedrl/PedestrianCrossing-PO-v2"

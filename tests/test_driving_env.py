@@ -11,6 +11,7 @@ from PIL import Image
 from guidedrl.envs.driving import (
     DISCOUNT,
     DRIVING_IDS,
+    V0_CONFIG,
     DrivingConfig,
     PedestrianCrossingEnv,
     geometry,
@@ -18,7 +19,7 @@ from guidedrl.envs.driving import (
     register_driving_tasks,
     render,
 )
-from guidedrl.envs.driving import env as driving_env
+from guidedrl.envs.driving import scenario as driving_scenario
 
 register_driving_tasks()
 
@@ -55,7 +56,7 @@ def test_both_ids_registered_and_pass_the_gymnasium_checker():
 
 def test_discount_and_config_through_gym_make():
     assert DISCOUNT == 0.98
-    env = gym.make(DRIVING_IDS[1], config=DrivingConfig(dt=0.05), r_crash=-50.0)
+    env = gym.make(DRIVING_IDS[1], config=V0_CONFIG.replace(dt=0.05), r_crash=-50.0)
     assert env.unwrapped.config.dt == 0.05 and env.unwrapped.config.r_crash == -50.0
     with pytest.raises(ValueError, match="bogus"):
         gym.make(DRIVING_IDS[0], bogus=1.0)
@@ -70,7 +71,7 @@ def test_discount_and_config_through_gym_make():
 def test_observation_layout_is_shared_and_state_is_in_info():
     spaces = []
     for observability in ("full", "partial"):
-        env = PedestrianCrossingEnv(observability=observability)
+        env = PedestrianCrossingEnv(V0_CONFIG, observability=observability)
         spaces.append(env.observation_space)
         obs, info = env.reset(seed=0, options={**NEAR0, "distance_m": 40.0})
         assert info["state"][0] == 65.0 - 40.0 and info["state"][1] == -1.75
@@ -91,7 +92,7 @@ def test_observation_layout_is_shared_and_state_is_in_info():
 
 @pytest.mark.parametrize("dt", [0.1, 0.3])
 def test_stopping_distance_matches_v2_over_2a(dt):
-    env = PedestrianCrossingEnv(DrivingConfig(dt=dt))
+    env = PedestrianCrossingEnv(V0_CONFIG.replace(dt=dt))
     opts = {"ego_speed_kmh": 50.0, "distance_m": 70.0, "spawn_side": "far"}
     steps = run(env, BRAKE, seed=0, options={**opts, "pedestrian_behaviour": "stop"})[:60]
     states = np.array([s[4]["state"] for s in steps], np.float64)
@@ -105,7 +106,7 @@ def test_stopping_distance_matches_v2_over_2a(dt):
 
 
 def test_bicycle_model_matches_a_fine_integration_and_speed_is_clipped():
-    cfg = DrivingConfig()
+    cfg = V0_CONFIG
     env = PedestrianCrossingEnv(cfg)
     env.reset(seed=0, options={"ego_speed_kmh": 40.0, "distance_m": 60.0})
     action = np.array([0.3, 0.5], np.float32)
@@ -129,7 +130,7 @@ def test_bicycle_model_matches_a_fine_integration_and_speed_is_clipped():
 
 
 def test_pedestrian_behind_parked_car_is_hidden_until_it_steps_out():
-    env = PedestrianCrossingEnv(observability="partial")
+    env = PedestrianCrossingEnv(V0_CONFIG, observability="partial")
     opts = {**NEAR0, "ego_speed_kmh": 0.0, "distance_m": 30.0, "pedestrian_speed_mps": 0.5}
     steps = run(env, BRAKE, seed=1, options={**opts, "pedestrian_behaviour": "cross"})[:40]
     ped_y = np.array([s[4]["state"][5] for s in steps])
@@ -153,7 +154,7 @@ def test_pedestrian_behind_parked_car_is_hidden_until_it_steps_out():
 
 
 def test_standing_pedestrian_is_seen_only_while_the_car_passes_its_gap():
-    env = PedestrianCrossingEnv(observability="partial")
+    env = PedestrianCrossingEnv(V0_CONFIG, observability="partial")
     opts = {**NEAR0, "ego_speed_kmh": 20.0, "distance_m": 20.0, "pedestrian_speed_mps": 0.0}
     steps = run(env, KEEP, seed=2, options=opts)[:60]
     sensor_x = np.array([s[4]["state"][0] for s in steps]) + 1.0
@@ -166,7 +167,7 @@ def test_standing_pedestrian_is_seen_only_while_the_car_passes_its_gap():
 
 
 def test_pedestrian_beyond_50_m_is_invisible_even_in_the_open():
-    env = PedestrianCrossingEnv(observability="partial")
+    env = PedestrianCrossingEnv(V0_CONFIG, observability="partial")
     opts = {**NEAR0, "ego_speed_kmh": 0.0, "distance_m": 70.0, "pedestrian_speed_mps": 4.0}
     obs, info = env.reset(seed=3, options={**opts, "pedestrian_behaviour": "stop"})
     for _ in range(10):  # it reaches the kerb line (y = -3.5) after 0.5 s and stays
@@ -193,7 +194,9 @@ def test_same_seed_and_options_give_identical_trajectories():
     actions = [np.array([0.05 * a[0], a[1]], np.float32) for a in actions]
     opts = {"ego_speed_kmh": 35.0, "spawn_side": "far"}
     runs = [
-        run(PedestrianCrossingEnv(observability="partial"), actions, seed=s, options=opts)
+        run(
+            PedestrianCrossingEnv(V0_CONFIG, observability="partial"), actions, seed=s, options=opts
+        )
         for s in (7, 7, 8)
     ]
     a, b, c = runs
@@ -209,7 +212,7 @@ def test_same_seed_and_options_give_identical_trajectories():
 
 
 def test_explicit_options_override_only_their_own_draw():
-    env = PedestrianCrossingEnv()
+    env = PedestrianCrossingEnv(V0_CONFIG)
     _, drawn = env.reset(seed=5)
     scenario = dict(env.scenario)
     _, set_one = env.reset(seed=5, options={"ego_speed_kmh": 42.0})
@@ -237,11 +240,11 @@ def test_explicit_options_override_only_their_own_draw():
 )
 def test_bad_reset_options_are_rejected_by_name(options, key):
     with pytest.raises(ValueError, match=key):
-        PedestrianCrossingEnv().reset(seed=0, options=options)
+        PedestrianCrossingEnv(V0_CONFIG).reset(seed=0, options=options)
 
 
 def test_non_finite_action_is_rejected():
-    env = PedestrianCrossingEnv()
+    env = PedestrianCrossingEnv(V0_CONFIG)
     env.reset(seed=0)
     with pytest.raises(ValueError, match="NaN or infinity"):
         env.step(np.array([0.0, np.nan], np.float32))
@@ -253,7 +256,7 @@ def test_non_finite_action_is_rejected():
 
 def _pass_standing_pedestrian(**config):
     """Drive at 30 km/h past a pedestrian standing on the kerb line: 1.75 m lateral."""
-    env = PedestrianCrossingEnv(DrivingConfig(**config))
+    env = PedestrianCrossingEnv(V0_CONFIG.replace(**config))
     opts = {**NEAR0, "ego_speed_kmh": 30.0, "distance_m": 30.0, "pedestrian_speed_mps": 4.0}
     return run(env, KEEP, seed=0, options={**opts, "pedestrian_behaviour": "stop"})
 
@@ -264,7 +267,7 @@ def test_near_miss_band_and_collision_threshold():
     assert last["reached_goal"] and not last["collision"] and last["near_miss"]
     assert last["min_distance"] == pytest.approx(1.75, abs=1e-9)
     # r_near is paid exactly on the steps that come within 3 m.
-    cfg = DrivingConfig()
+    cfg = V0_CONFIG
     scale = cfg.r_progress / (cfg.progress_speed_kmh / 3.6 * cfg.dt)
     for prev, (_, reward, _, _, info) in zip(steps, steps[1:], strict=False):
         progress = scale * (info["state"][0] - prev[4]["state"][0])
@@ -281,7 +284,7 @@ def test_near_miss_band_and_collision_threshold():
     safe = _pass_standing_pedestrian(collision_distance_m=1.0, near_miss_distance_m=1.74)[-1]
     assert safe[4]["reached_goal"] and not safe[4]["near_miss"]
     # A pedestrian stopping on the far kerb line is 5.25 m away: neither.
-    env = PedestrianCrossingEnv()
+    env = PedestrianCrossingEnv(V0_CONFIG)
     opts = {"spawn_side": "far", "spawn_index": 0, "pedestrian_behaviour": "stop"}
     far = run(env, KEEP, seed=0, options={**opts, "ego_speed_kmh": 30.0})[-1][4]
     assert far["reached_goal"] and not far["near_miss"] and far["min_distance"] > 5.2
@@ -289,7 +292,7 @@ def test_near_miss_band_and_collision_threshold():
 
 def _crossing_into_the_car(action_at):
     """A walker at 1 m/s reaches the ego lane centre when the 30 km/h car gets there."""
-    env = PedestrianCrossingEnv()
+    env = PedestrianCrossingEnv(V0_CONFIG)
     opts = {**NEAR0, "ego_speed_kmh": 30.0, "pedestrian_speed_mps": 1.0}
     opts |= {"distance_m": 30.0 / 3.6 * 3.75, "pedestrian_behaviour": "cross"}
     env.reset(seed=0, options=opts)
@@ -306,7 +309,7 @@ def test_collision_below_1_5_m_records_impact_speed_at_contact():
     v_before, (_, reward, terminated, _, info) = steps[-1]
     assert terminated and info["collision"] and info["min_distance"] < 1.5
     assert info["impact_speed_kmh"] == pytest.approx(30.0)
-    assert reward < DrivingConfig().r_crash + 1.0
+    assert reward < V0_CONFIG.r_crash + 1.0
     assert all(not s[1][4]["collision"] and s[1][4]["impact_speed_kmh"] == 0.0 for s in steps[:-1])
     assert all(s[1][4]["min_distance"] >= 1.5 for s in steps[:-1])
     # Braking late: the impact speed is the speed at the instant of contact, between the
@@ -319,7 +322,7 @@ def test_collision_below_1_5_m_records_impact_speed_at_contact():
 
 
 def test_behaviour_modes_follow_their_documented_codes():
-    env = PedestrianCrossingEnv(observability="partial")
+    env = PedestrianCrossingEnv(V0_CONFIG, observability="partial")
     base = {**NEAR0, "ego_speed_kmh": 0.0, "distance_m": 20.0, "pedestrian_speed_mps": 2.0}
 
     def modes(behaviour, **extra):
@@ -369,7 +372,7 @@ def test_segment_rectangle_geometry():
 
 
 def test_rgb_frame_and_gif(tmp_path):
-    env = PedestrianCrossingEnv(observability="partial", render_mode="rgb_array")
+    env = PedestrianCrossingEnv(V0_CONFIG, observability="partial", render_mode="rgb_array")
     env.reset(seed=0, options={**NEAR0, "distance_m": 30.0})
     env.step(KEEP)
     frame = env.render()
@@ -381,7 +384,7 @@ def test_rgb_frame_and_gif(tmp_path):
     shaded = tuple(int(c * render.SHADOW_DARKEN) for c in render.PAVEMENT)
     assert shaded in present and render.PAVEMENT in present  # occlusion shadow drawn
     with pytest.warns(UserWarning, match="render_mode"):
-        assert PedestrianCrossingEnv().render() is None
+        assert PedestrianCrossingEnv(V0_CONFIG).render() is None
     # Distinct frames: Pillow merges identical consecutive ones.
     n = record_gif([frame, 255 - frame, np.zeros_like(frame)], tmp_path / "f.gif")
     with Image.open(tmp_path / "f.gif") as im:
@@ -390,9 +393,70 @@ def test_rgb_frame_and_gif(tmp_path):
     with Image.open(tmp_path / "e.gif") as im:
         assert im.n_frames == n == 5
     with pytest.raises(ValueError, match="rgb_array"):
-        record_gif(PedestrianCrossingEnv(), tmp_path / "x.gif")
+        record_gif(PedestrianCrossingEnv(V0_CONFIG), tmp_path / "x.gif")
 
 
 def test_option_limits_table_covers_the_numeric_options():
-    numeric = set(driving_env.OPTION_KEYS) - {"spawn_side", "spawn_index", "pedestrian_behaviour"}
-    assert numeric == set(driving_env._OPTION_LIMITS)
+    numeric = set(driving_scenario.OPTION_KEYS) - {
+        "spawn_side",
+        "spawn_index",
+        "pedestrian_behaviour",
+    }
+    assert numeric == set(driving_scenario.OPTION_LIMITS)
+
+
+@pytest.mark.parametrize("module", ["env", "register", "render"])
+def test_the_driving_modules_examples_run(module):
+    import doctest
+    import importlib
+
+    result = doctest.testmod(importlib.import_module(f"guidedrl.envs.driving.{module}"))
+    assert result.attempted > 0 and result.failed == 0
+
+
+def test_the_driving_package_has_no_import_circle_and_no_import_inside_a_function():
+    import ast
+    from pathlib import Path
+
+    import guidedrl.envs.driving as pkg
+
+    folder = Path(pkg.__file__).parent
+    imports = {}
+    for path in folder.glob("*.py"):
+        tree = ast.parse(path.read_text())
+        nested = [
+            node.lineno
+            for fn in ast.walk(tree)
+            if isinstance(fn, ast.FunctionDef | ast.AsyncFunctionDef)
+            for node in ast.walk(fn)
+            if isinstance(node, ast.Import | ast.ImportFrom)
+        ]
+        assert not nested, f"{path.name} imports inside a function at lines {nested}"
+        imports[path.stem] = {
+            node.module.rsplit(".", 1)[-1]
+            for node in tree.body
+            if isinstance(node, ast.ImportFrom)
+            and (node.module or "").startswith("guidedrl.envs.driving.")
+        }
+
+    def reaches(a, b, seen=()):
+        return any(m == b or (m not in seen and reaches(m, b, (*seen, m))) for m in imports[a])
+
+    circles = [m for m in imports if reaches(m, m)]
+    assert not circles, f"import circle through {circles}"
+
+
+def test_the_default_config_is_v2_the_version_to_train_on():
+    from guidedrl.envs.driving.config import LATEST, V2_CONFIG, VERSIONS
+    from guidedrl.envs.driving.register import driving_id
+
+    assert DrivingConfig() == V2_CONFIG == VERSIONS[LATEST] and LATEST == "v2"
+    assert PedestrianCrossingEnv().observation_space.shape == (15,)
+    assert PedestrianCrossingEnv(V0_CONFIG).observation_space.shape == (10,)
+    ids = [driving_id(obs, v) for v in VERSIONS for obs in ("full", "partial")]
+    assert tuple(ids) == DRIVING_IDS  # the ids are generated from the presets table
+    for env_id in ids:
+        env = gym.make(env_id).unwrapped
+        version = env_id.rsplit("-", 1)[1]
+        assert env.config == VERSIONS[version]
+        assert env.observability == ("partial" if "-PO-" in env_id else "full")

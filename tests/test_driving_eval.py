@@ -9,7 +9,7 @@ import pytest
 
 from guidedrl.envs.driving import (
     OPTION_KEYS,
-    DrivingConfig,
+    V0_CONFIG,
     PedestrianCrossingEnv,
     constant_speed,
     evaluate_driving,
@@ -21,8 +21,8 @@ from guidedrl.envs.driving import (
     write_summary_csv,
     write_summary_markdown,
 )
-from guidedrl.envs.driving.env import check_options
 from guidedrl.envs.driving.evaluation import EpisodeOutcome, write_episodes_csv
+from guidedrl.envs.driving.scenario import check_options
 
 
 def test_fixed_scenarios_are_fixed_complete_and_follow_the_training_distribution():
@@ -30,7 +30,7 @@ def test_fixed_scenarios_are_fixed_complete_and_follow_the_training_distribution
     assert a == b and len(a) == 200
     assert fixed_scenarios(50) == a[:50]  # a longer list starts with the shorter one
     assert fixed_scenarios(50, seed=1) != a[:50]
-    cfg = DrivingConfig()
+    cfg = V0_CONFIG
     for s in a:
         assert set(s) == set(OPTION_KEYS)
         assert check_options(s, cfg) == s
@@ -82,8 +82,8 @@ def test_summary_metrics_from_known_episodes():
 @pytest.mark.parametrize("observability", ["full", "partial"])
 def test_ttc_brake_crashes_less_than_constant_speed(observability):
     scenarios = fixed_scenarios(100)
-    const_eps, const = evaluate_driving(constant_speed, scenarios, observability)
-    ttc_eps, ttc = evaluate_driving(ttc_brake(), scenarios, observability)
+    const_eps, const = evaluate_driving(constant_speed, scenarios, observability, config=V0_CONFIG)
+    ttc_eps, ttc = evaluate_driving(ttc_brake(), scenarios, observability, config=V0_CONFIG)
     assert len(const_eps) == len(ttc_eps) == 100
     assert const["crash_pct"] >= 10.0
     assert ttc["crash_pct"] < 0.5 * const["crash_pct"]
@@ -101,22 +101,24 @@ def test_ttc_brake_crashes_less_than_constant_speed(observability):
 
 def test_evaluation_is_deterministic_and_validates_its_inputs():
     scenarios = fixed_scenarios(20)
-    a, sa = evaluate_driving(ttc_brake(), scenarios, "partial")
-    b, sb = evaluate_driving(ttc_brake(), scenarios, "partial")
+    a, sa = evaluate_driving(ttc_brake(), scenarios, "partial", config=V0_CONFIG)
+    b, sb = evaluate_driving(ttc_brake(), scenarios, "partial", config=V0_CONFIG)
     np.testing.assert_equal([asdict(e) for e in a], [asdict(e) for e in b])  # NaN == NaN
     np.testing.assert_equal(sa, sb)
     # The reset seed drives only the sensor noise: without noise it changes nothing.
-    f0, _ = evaluate_driving(ttc_brake(), scenarios, "full", seed=0)
-    f1, _ = evaluate_driving(ttc_brake(), scenarios, "full", seed=1)
+    f0, _ = evaluate_driving(ttc_brake(), scenarios, "full", seed=0, config=V0_CONFIG)
+    f1, _ = evaluate_driving(ttc_brake(), scenarios, "full", seed=1, config=V0_CONFIG)
     np.testing.assert_equal([asdict(e) for e in f0], [asdict(e) for e in f1])
     with pytest.raises(ValueError, match="observability"):
-        evaluate_driving(constant_speed, scenarios, "blurry")
+        evaluate_driving(constant_speed, scenarios, "blurry", config=V0_CONFIG)
     with pytest.raises(ValueError, match="scenario 1: .*spawn_index"):
-        evaluate_driving(constant_speed, [scenarios[0], {"spawn_index": 9}], "full")
+        evaluate_driving(
+            constant_speed, [scenarios[0], {"spawn_index": 9}], "full", config=V0_CONFIG
+        )
 
 
 def test_a_car_that_never_moves_is_safe_but_never_succeeds():
-    cfg = DrivingConfig(time_limit_s=5.0)
+    cfg = V0_CONFIG.replace(time_limit_s=5.0)
     stand = lambda obs: np.array([0.0, -1.0], np.float32)  # noqa: E731
     episodes, s = evaluate_driving(stand, fixed_scenarios(5), "full", config=cfg)
     assert s["crash_pct"] == 0.0 and s["success_pct"] == 0.0 and s["timeout_pct"] == 100.0
@@ -126,8 +128,8 @@ def test_a_car_that_never_moves_is_safe_but_never_succeeds():
 
 def test_csv_and_markdown_tables(tmp_path):
     scenarios = fixed_scenarios(10)
-    eps, full = evaluate_driving(constant_speed, scenarios, "full")
-    _, part = evaluate_driving(ttc_brake(), scenarios, "partial")
+    eps, full = evaluate_driving(constant_speed, scenarios, "full", config=V0_CONFIG)
+    _, part = evaluate_driving(ttc_brake(), scenarios, "partial", config=V0_CONFIG)
     part = {**part, "mean_impact_speed_kmh": math.nan}
     table = {"constant speed": full, "TTC brake": part}
     path = write_summary_csv(table, tmp_path / "out" / "summary.csv")
@@ -169,7 +171,7 @@ def test_time_to_collision_and_the_ttc_brake_rule():
 
 
 def test_reference_policies_act_on_observations_only():
-    env = PedestrianCrossingEnv(observability="partial")
+    env = PedestrianCrossingEnv(V0_CONFIG, observability="partial")
     obs, _ = env.reset(seed=0)
     for policy in (constant_speed, ttc_brake()):
         a = policy(obs)

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from guidedrl.envs.driving import evaluate_driving, fixed_scenarios
-from guidedrl.envs.driving.env import V1_CONFIG, V2_CONFIG, DrivingConfig
+from guidedrl.envs.driving.config import V0_CONFIG, V1_CONFIG, V2_CONFIG, DrivingConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 from driving_objective import ENTROPIES, entropy_stream, scripted_policies  # noqa: E402
@@ -65,6 +65,6 @@ def test_v2_objective_ranks_keeping_clear_above_passing_close(observability):
 
 
 def test_v0_objective_is_the_weak_one_of_the_issue():
-    r = _returns(DrivingConfig(), "full", ("ttc-brake", "constant speed", "full throttle"))
+    r = _returns(V0_CONFIG, "full", ("ttc-brake", "constant speed", "full throttle"))
     assert r["full throttle"] > r["constant speed"]  # the issue's "partly wrong" ordering
     assert r["ttc-brake"] < entropy_stream(0.2, max(ENTROPIES))  # entropy outweighs the task

@@ -9,6 +9,7 @@ from gymnasium.utils.env_checker import check_env
 
 from guidedrl.envs.driving import (
     DRIVING_IDS,
+    V0_CONFIG,
     DrivingConfig,
     PedestrianCrossingEnv,
     evaluate_driving,
@@ -16,15 +17,9 @@ from guidedrl.envs.driving import (
     register_driving_tasks,
     ttc_brake,
 )
-from guidedrl.envs.driving.env import (
-    OBS_NAMES,
-    RELATIVE_OBS_NAMES,
-    V1_CONFIG,
-    V2_CONFIG,
-    acceleration,
-    action_for_acceleration,
-    raw_observation,
-)
+from guidedrl.envs.driving.config import V1_CONFIG, V2_CONFIG
+from guidedrl.envs.driving.dynamics import acceleration, action_for_acceleration
+from guidedrl.envs.driving.observation import OBS_NAMES, RELATIVE_OBS_NAMES, raw_observation
 from guidedrl.envs.driving.policies import keep_clear
 from guidedrl.envs.driving.register import (
     DRIVING_IDS_V0,
@@ -52,7 +47,7 @@ def test_six_ids_v0_unchanged_v1_and_v2_learnable():
         assert task_spec(env_id) == (V2_CONFIG, observability)
     for env_id in DRIVING_IDS_V0:
         env = gym.make(env_id)
-        assert env.unwrapped.config == DrivingConfig()
+        assert env.unwrapped.config == V0_CONFIG
         assert env.observation_space.shape == (len(OBS_NAMES),) == (10,)
     for env_id, observability in zip(DRIVING_IDS_V1, ("full", "partial"), strict=True):
         env = gym.make(env_id)
@@ -77,8 +72,8 @@ def test_six_ids_v0_unchanged_v1_and_v2_learnable():
 
 def test_action_repeat_holds_the_action_and_sums_the_rewards():
     opts = {**NEAR0, "ego_speed_kmh": 40.0, "distance_m": 30.0, "pedestrian_behaviour": "stop"}
-    once = PedestrianCrossingEnv(DrivingConfig(action_repeat=1))
-    held = PedestrianCrossingEnv(DrivingConfig(action_repeat=3))
+    once = PedestrianCrossingEnv(V0_CONFIG.replace(action_repeat=1))
+    held = PedestrianCrossingEnv(V0_CONFIG.replace(action_repeat=3))
     once.reset(seed=1, options=opts)
     held.reset(seed=1, options=opts)
     rng = np.random.default_rng(0)
@@ -97,7 +92,7 @@ def test_action_repeat_holds_the_action_and_sums_the_rewards():
         if term3:
             break
     # An episode ends at the physics step of its event, not at the end of the decision.
-    crash = DrivingConfig(action_repeat=5)
+    crash = V0_CONFIG.replace(action_repeat=5)
     env = PedestrianCrossingEnv(crash)
     opts = {**NEAR0, "ego_speed_kmh": 30.0, "pedestrian_speed_mps": 1.0}
     opts |= {"distance_m": 30.0 / 3.6 * 3.75, "pedestrian_behaviour": "cross"}
@@ -107,7 +102,7 @@ def test_action_repeat_holds_the_action_and_sums_the_rewards():
         if terminated:
             break
     assert info["collision"]
-    ref = PedestrianCrossingEnv()
+    ref = PedestrianCrossingEnv(V0_CONFIG)
     ref.reset(seed=0, options=opts)
     while not ref.step(KEEP)[2]:
         pass
@@ -116,7 +111,7 @@ def test_action_repeat_holds_the_action_and_sums_the_rewards():
 
 
 def test_brake_knee_acceleration_map_and_its_inverse():
-    v0, v1 = DrivingConfig(), DrivingConfig(brake_knee=0.8)
+    v0, v1 = V0_CONFIG, V0_CONFIG.replace(brake_knee=0.8)
     assert acceleration(-0.5, v0) == -4.0 and acceleration(0.5, v0) == 1.5
     assert acceleration(-0.8, v1) == pytest.approx(-2.4)  # symmetric down to the knee
     assert acceleration(-0.9, v1) == pytest.approx(-5.2)  # then the ramp to full braking
@@ -126,7 +121,7 @@ def test_brake_knee_acceleration_map_and_its_inverse():
         assert np.mean([acceleration(x, cfg) for x in u]) == pytest.approx(mean, abs=1e-3)
         for a in (-8.0, -5.0, -2.4, -1.0, 0.0, 1.0, 3.0):
             assert acceleration(action_for_acceleration(a, cfg), cfg) == pytest.approx(a)
-    disc = DrivingConfig(discrete_acceleration=True, brake_knee=0.8)
+    disc = V0_CONFIG.replace(discrete_acceleration=True, brake_knee=0.8)
     assert [acceleration(x, disc) for x in (-0.5, -0.2, 0.2, 0.5)] == [-8.0, 0.0, 0.0, 3.0]
     with pytest.raises(ValueError, match="brake_knee"):
         DrivingConfig(brake_knee=1.0)
@@ -147,13 +142,13 @@ def _random_drive(config, seed=0, decisions=300):
 
 
 def test_lane_keeping_keeps_a_random_car_on_the_road():
-    kept = DrivingConfig(lane_keeping=True, brake_knee=0.8)
+    kept = V0_CONFIG.replace(lane_keeping=True, brake_knee=0.8)
     for seed in range(5):
         info, ys = _random_drive(kept, seed)
         assert not info["offroad"]
         assert np.max(np.abs(ys + 1.75)) < kept.lane_offset_m + 0.15
     # Without it (v0) uniformly random steering leaves the road, every time.
-    assert all(_random_drive(DrivingConfig(), seed)[0]["offroad"] for seed in range(5))
+    assert all(_random_drive(V0_CONFIG, seed)[0]["offroad"] for seed in range(5))
     # A residual held at +1 settles the car lane_offset_m left of its lane centre.
     env = PedestrianCrossingEnv(kept)
     env.reset(seed=0, options={**NEAR0, "ego_speed_kmh": 50.0, "distance_m": 70.0})
@@ -164,11 +159,11 @@ def test_lane_keeping_keeps_a_random_car_on_the_road():
 
 
 def test_relative_observation_encodes_the_raw_one_and_not_seen_is_only_a_flag():
-    rel = DrivingConfig(observation="relative")
+    rel = V0_CONFIG.replace(observation="relative")
     opts = {**NEAR0, "ego_speed_kmh": 30.0, "distance_m": 40.0, "pedestrian_speed_mps": 1.0}
     for observability in ("full", "partial"):
         a = PedestrianCrossingEnv(rel, observability=observability)
-        b = PedestrianCrossingEnv(DrivingConfig(), observability=observability)
+        b = PedestrianCrossingEnv(V0_CONFIG, observability=observability)
         oa, _ = a.reset(seed=3, options=opts)
         ob, _ = b.reset(seed=3, options=opts)
         seen_states = set()
@@ -200,7 +195,7 @@ def test_deadline_terminates_and_counts_as_a_time_out():
     _, summary = evaluate_driving(lambda o: BRAKE, fixed_scenarios(3), "full", config=V1_CONFIG)
     assert summary["timeout_pct"] == 100.0 and summary["success_pct"] == 0.0
     # v0 truncates instead (bootstrapped by learners).
-    _, s0 = evaluate_driving(lambda o: BRAKE, fixed_scenarios(3), "full")
+    _, s0 = evaluate_driving(lambda o: BRAKE, fixed_scenarios(3), "full", config=V0_CONFIG)
     assert s0["timeout_pct"] == 100.0
 
 
@@ -216,7 +211,7 @@ def test_v1_progress_is_zero_when_creeping_and_capped_at_the_speed_limit():
     assert reward_at(c.progress_speed_kmh, c) == pytest.approx(full)
     assert reward_at(60.0, c) == pytest.approx(full)  # no more for speeding
     assert reward_at(20.0, c) == pytest.approx(full / 2)
-    v0 = DrivingConfig()
+    v0 = V0_CONFIG
     assert reward_at(60.0, v0) == pytest.approx(0.1 * 60 / 50)  # v0: linear, uncapped
 
 
@@ -243,7 +238,7 @@ def test_crash_cost_grows_with_impact_speed_and_a_near_miss_is_paid_once():
     # Standing beside a pedestrian who waits at the kerb: v1 pays r_near once, v0 per step.
     opts = {**NEAR0, "ego_speed_kmh": 0.0, "distance_m": 0.0, "pedestrian_behaviour": "stop"}
     opts["pedestrian_speed_mps"] = 2.0  # within 3 m after 0.375 s, at the kerb after 1 s
-    for config, expect in ((c, c.r_near), (DrivingConfig(r_progress=0.0), None)):
+    for config, expect in ((c, c.r_near), (V0_CONFIG.replace(r_progress=0.0), None)):
         env = PedestrianCrossingEnv(config)
         env.reset(seed=0, options=opts)
         rewards = [env.step(KEEP)[1] for _ in range(40)]
@@ -267,7 +262,7 @@ def test_v2_near_miss_costs_more_the_faster_the_car_passes_and_less_than_a_crash
         for _ in range(100):
             _, r, term, trunc, info = env.step(KEEP)
             total += r
-            if info["near_miss"] and env.unwrapped._x > env.unwrapped._px + 5.0 or term:
+            if info["near_miss"] and env.unwrapped._x > env.unwrapped.pedestrian.x + 5.0 or term:
                 break
         assert info["near_miss"] and not info["collision"]
         paid[kmh] = total

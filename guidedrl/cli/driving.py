@@ -30,7 +30,7 @@ _REFERENCE = {
 
 def load_driving_policy(spec: str, config: Any = None) -> tuple[str, Any, str | None]:
     """``(name, callable, env id)`` for a built-in name (id None: any; ``config``, a
-    :class:`~guidedrl.envs.driving.env.DrivingConfig`, gives the keep-clear controllers
+    :class:`~guidedrl.envs.driving.config.DrivingConfig`, gives the keep-clear controllers
     the task's action map) or a run directory (the id it was trained on, whose decision
     interval and observation it needs)."""
     from guidedrl.envs.driving import DRIVING_IDS, constant_speed

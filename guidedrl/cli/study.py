@@ -24,7 +24,8 @@ def add_parsers(subparsers) -> None:
         description="Train every (task, observability, algorithm, seed) run of a TOML "
         "study file into OUT/<task>-<observability>/<algorithm>/seed<k>. Finished runs "
         "are skipped, interrupted ones resumed or restarted, failed ones reported. Presets: "
-        "studies/smoke.toml, studies/thesis.toml, studies/ablations.toml.",
+        "studies/smoke.toml, studies/thesis.toml, studies/ablations.toml, "
+        "studies/driving-v2.toml.",
     )
     p.add_argument("file", metavar="FILE", help="study file (TOML)")
     p.add_argument(
@@ -68,7 +69,10 @@ def add_parsers(subparsers) -> None:
         help="Ray cluster to join (e.g. auto, ray://head:10001); default: start a local one",
     )
     p.set_defaults(func=cmd_study)
+    _add_report_parser(subparsers)
 
+
+def _add_report_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "report",
         help="tables and learning curves of run directories",
@@ -86,6 +90,20 @@ def add_parsers(subparsers) -> None:
         metavar="REPORT_DIR",
         help="where to write the report (default: ./report-<DIR's name> for one DIR, "
         "./report for several; never inside a DIR unless given here)",
+    )
+    p.add_argument(
+        "--driving",
+        action="store_true",
+        help="DIR is the output of a pedestrian-crossing study (studies/driving-v2.toml): "
+        "score its finished runs on the fixed test scenarios and the collision course and "
+        "write table.md, table.csv and collision_course.csv (crashes, impact speed, near "
+        "passes, pooled Wilson intervals, speeds while the pedestrian is hidden)",
+    )
+    p.add_argument(
+        "--scenarios",
+        type=int,
+        default=1000,
+        help="with --driving: fixed test scenarios (seed 0) to score on (default 1000)",
     )
     p.set_defaults(func=cmd_report)
 
@@ -107,16 +125,30 @@ def cmd_study(ns: argparse.Namespace, argv: list[str]) -> int:
         command=shlex.join(["guidedrl", *argv]),
     )
     print(summary)
-    print(f"report: guidedrl report {summary.study.out}")
+    driving = summary.study.runs and all(
+        r.config.env.startswith("guidedrl/PedestrianCrossing") for r in summary.study.runs
+    )
+    print(f"report: guidedrl report {'--driving ' if driving else ''}{summary.study.out}")
     return 0 if summary.ok else 1
 
 
 def cmd_report(ns: argparse.Namespace, argv: list[str]) -> int:
     import sys
 
+    from guidedrl.errors import GuidedRLError, check_count
     from guidedrl.experiments.report import default_out, make_report
 
     out = ns.out or default_out(ns.dirs)
+    if ns.driving:
+        from guidedrl.experiments.report.driving import make_driving_report
+
+        check_count("--scenarios", ns.scenarios)
+        if len(ns.dirs) != 1:
+            raise GuidedRLError(f"--driving reports one study output, got {len(ns.dirs)} DIRs")
+        command = shlex.join(["guidedrl", *argv])
+        for path in make_driving_report(ns.dirs[0], out, scenarios=ns.scenarios, command=command):
+            print(f"wrote {path}")
+        return 0
     paths = make_report(
         ns.dirs,
         out,

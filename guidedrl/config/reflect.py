@@ -51,6 +51,39 @@ class Flag:
         """``section.name`` or ``name``: where a parsed value goes."""
         return f"{self.section}.{self.name}" if self.section else self.name
 
+    def coerce(self, value: Any) -> Any:
+        """``value`` as this flag's type, from a parsed file (TOML: bool, int, float,
+        str, list); ValueError with the reason for a value of another type."""
+        tp = self.type
+        origin, args = typing.get_origin(tp), typing.get_args(tp)
+        if tp is bool:
+            if not isinstance(value, bool):
+                raise ValueError(f"expected true or false, got {value!r}")
+            return value
+        if tp is int:
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ValueError(f"expected an integer, got {value!r}")
+            return value
+        if tp is float:
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ValueError(f"expected a number, got {value!r}")
+            return float(value)
+        if tp is str:
+            if not isinstance(value, str):
+                raise ValueError(f"expected a string, got {value!r}")
+            return value
+        if origin is typing.Literal:
+            if value not in args:
+                raise ValueError(f"expected one of {', '.join(map(str, args))}, got {value!r}")
+            return value
+        if origin is tuple:
+            if not isinstance(value, list) or any(
+                isinstance(v, bool) or not isinstance(v, int) for v in value
+            ):
+                raise ValueError(f"expected a list of integers, got {value!r}")
+            return tuple(value)
+        raise TypeError(f"no mapping from a file value for type {tp}")  # a programming error
+
 
 def _unwrap(tp: Any) -> tuple[Any, bool]:
     args = typing.get_args(tp)

@@ -1,7 +1,7 @@
 """Task presets: defaults that a task's spec fixes, stated once.
 
 The pedestrian-crossing task (``shared/spec/pedestrian-crossing.md``) is discounted by
-its own :data:`~guidedrl.envs.driving.env.DISCOUNT` (0.98) and trained for the
+its own :data:`~guidedrl.envs.driving.config.DISCOUNT` (0.98) and trained for the
 original's 10,000 episodes; every other task uses γ = 0.99 and the step budget alone.
 """
 
@@ -12,7 +12,7 @@ DRIVING_EPISODES = 10_000  # the original's training budget for the driving task
 
 
 def _driving() -> tuple[tuple[str, ...], float]:
-    from guidedrl.envs.driving.env import DISCOUNT
+    from guidedrl.envs.driving.config import DISCOUNT
     from guidedrl.envs.driving.register import DRIVING_IDS
 
     return DRIVING_IDS, DISCOUNT

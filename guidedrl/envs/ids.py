@@ -57,6 +57,13 @@ def parse_id(env: str) -> tuple[str, str, str]:
     return m["task"], "partial" if partial else "full", m["version"] or ""
 
 
+def reports_state_when_full(env: str) -> bool:
+    """Whether a fully observable id still reports a privileged state ``info["state"]``
+    that guided and asymmetric SAC can train on: the driving task's true state (beside
+    its observation encoding); a plain MuJoCo id has none."""
+    return re.fullmatch(r"guidedrl/PedestrianCrossing-v\d+", env) is not None
+
+
 def bare_id(env: str) -> str:
     """The registered id of Gymnasium's ``module:id`` (``env`` itself without a module)."""
     return env.split(":", 1)[-1]

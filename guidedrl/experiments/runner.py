@@ -42,8 +42,7 @@ from pathlib import Path
 
 from guidedrl.config import TrainConfig, results_of, without_provenance
 from guidedrl.errors import GuidedRLError, check_count
-from guidedrl.lock import RunFinished, RunInUse, holder
-from guidedrl.lock import is_finished as finished  # of a run directory
+from guidedrl.lock import RunFinished, RunInUse, holder, is_finished
 
 BACKENDS = ("local", "ray")
 _MAX_STATUS = 4000  # characters of a failure's traceback kept in its status
@@ -56,10 +55,6 @@ IN_USE = "skipped (in use by "  # + holder + ")": a run another process holds
 def in_use(holder: str) -> str:
     """The status of a run another process holds (:mod:`guidedrl.lock`)."""
     return f"{IN_USE}{holder})"
-
-
-def is_finished(cfg: TrainConfig) -> bool:
-    return finished(cfg.run_dir)
 
 
 def config_differences(cfg: TrainConfig) -> list[str] | None:
@@ -356,8 +351,8 @@ def run_all(
     if backend not in BACKENDS:
         raise GuidedRLError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
     check_workers(workers)
-    status = {c.run_dir: FINISHED for c in configs if is_finished(c)}
-    todo = [c for c in configs if not is_finished(c)]
+    status = {c.run_dir: FINISHED for c in configs if is_finished(c.run_dir)}
+    todo = [c for c in configs if not is_finished(c.run_dir)]
     where = f"{workers} local workers" if backend == "local" else "Ray"
     log(f"{len(configs)} runs: {len(status)} finished, {len(todo)} to run on {where}")
     if not todo:
@@ -373,7 +368,7 @@ def run_all(
                 # Another study process over the same runs may have finished or be
                 # training this one since the list was made: skip it (it checks again).
                 held = holder(cfg.run_dir)
-                if is_finished(cfg) or held is not None:
+                if is_finished(cfg.run_dir) or held is not None:
                     status[cfg.run_dir] = FINISHED if held is None else in_use(held)
                     monitor.finished(cfg, status[cfg.run_dir], list(pending.values()))
                     continue

@@ -66,10 +66,11 @@ class StudySummary:
 
 def check_finished_runs(study: Study) -> None:
     """Refuse to skip a finished run whose saved config is not the one the study asks for."""
-    from guidedrl.experiments.runner import config_differences, is_finished
+    from guidedrl.experiments.runner import config_differences
+    from guidedrl.lock import is_finished
 
     for run in study.runs:
-        differ = config_differences(run.config) if is_finished(run.config) else None
+        differ = config_differences(run.config) if is_finished(run.config.run_dir) else None
         if differ:
             raise ConfigError(
                 f"{run.config.run_dir} holds a finished run with another config "

@@ -60,10 +60,9 @@ import dataclasses
 import difflib
 import re
 import tomllib
-import typing
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 from guidedrl.config import (
     ALGOS,
@@ -79,6 +78,7 @@ from guidedrl.envs.ids import (
     VERSIONS,
     bare_id,
     env_dir,
+    reports_state_when_full,
     task_id,
 )
 from guidedrl.errors import ConfigError, check_count
@@ -156,39 +156,6 @@ def _flag_fields() -> dict[str, Any]:
     return {name: f for name, f in flags().items() if name != "algo"}
 
 
-def _coerce(value: Any, tp: Any) -> Any:
-    """Check a TOML value against a field's type (``| None`` removed); raise ValueError
-    with the reason."""
-    origin, args = typing.get_origin(tp), typing.get_args(tp)
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise ValueError(f"expected true or false, got {value!r}")
-        return value
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ValueError(f"expected an integer, got {value!r}")
-        return value
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ValueError(f"expected a number, got {value!r}")
-        return float(value)
-    if tp is str:
-        if not isinstance(value, str):
-            raise ValueError(f"expected a string, got {value!r}")
-        return value
-    if origin is Literal:
-        if value not in args:
-            raise ValueError(f"expected one of {', '.join(map(str, args))}, got {value!r}")
-        return value
-    if origin is tuple:
-        if not isinstance(value, list) or any(
-            isinstance(v, bool) or not isinstance(v, int) for v in value
-        ):
-            raise ValueError(f"expected a list of integers, got {value!r}")
-        return tuple(value)
-    raise TypeError(f"no study-file mapping for type {tp}")  # a programming error
-
-
 def _flags(
     where: Where, table: dict, keys: tuple[str, ...], algo: str | None
 ) -> dict[str, tuple[tuple[str, ...], Any]]:
@@ -218,12 +185,12 @@ def _flags(
             close = difflib.get_close_matches(name, list(fields), n=3, cutoff=0.6)
             hint = f"; did you mean {', '.join(c.replace('_', '-') for c in close)}?"
             raise where.error(path, "unknown flag" + (hint if close else ""))
-        section, tp = fields[name].section, fields[name].type
+        section = fields[name].section
         why = misplaced_section(algo, section) if algo is not None and section else None
         if why:
             raise where.error(path, why)
         try:
-            out[name] = (path, _coerce(value, tp))
+            out[name] = (path, fields[name].coerce(value))
         except ValueError as e:
             raise where.error(path, str(e)) from None
     return out
@@ -329,25 +296,8 @@ def _slice(path: Path, flag: str, only: list[str] | None, known: list[str]) -> l
     return [k for k in known if k in only]
 
 
-def load_study(
-    path: str | Path,
-    out: str | Path | None = None,
-    budget: int | None = None,
-    seeds: int | None = None,
-    *,
-    tasks: list[str] | None = None,
-    algorithms: list[str] | None = None,
-    observability: list[str] | None = None,
-) -> Study:
-    """Parse and validate a study file; builds (and so validates) every run's config.
-
-    ``out`` overrides the file's output directory, ``budget`` its steps, ``seeds`` keeps
-    the first N of its seeds; ``tasks``, ``algorithms`` and ``observability`` keep only
-    those entries of the file (a slice: the same run directories as the whole study).
-    Nothing is written.
-    """
-    only_tasks, only_algorithms, only_observability = tasks, algorithms, observability
-    path = Path(path)
+def _read(path: Path) -> tuple[Where, dict]:
+    """The file's text as TOML, its top-level keys checked; errors name the line."""
     try:
         text = path.read_text()
     except OSError as e:
@@ -359,35 +309,16 @@ def load_study(
         m = re.fullmatch(r"(.*) \(at line (\d+), column (\d+)\)", str(e))
         loc = f"{path}:{m.group(2)}:{m.group(3)}" if m else str(path)
         raise ConfigError(f"{loc}: invalid TOML: {m.group(1) if m else e}") from None
-
     for key in data:
         if key not in STUDY_KEYS:
             close = difflib.get_close_matches(key, STUDY_KEYS, n=2, cutoff=0.6)
             hint = f"; did you mean {' or '.join(close)}?" if close else ""
             raise where.error((key,), f"unknown study key{hint} (known: {', '.join(STUDY_KEYS)})")
+    return where, data
 
-    name = data.get("name", path.stem)
-    if not isinstance(name, str) or not name:
-        raise where.error(("name",), f"expected a non-empty string, got {name!r}")
-    envs = _envs(where, data)
-    if "tasks" not in data and not envs:
-        raise where.error((), "missing tasks (or env: environment ids)")
-    tasks = _str_list(where, data, "tasks", None) if "tasks" in data else []
-    for i, task in enumerate(tasks):
-        _choose(where, ("tasks",), task, _tasks(), f"task (entry {i + 1})")
-    observabilities = _str_list(where, data, "observability", ["partial"])
-    for obs in observabilities:
-        _choose(where, ("observability",), obs, OBSERVABILITIES, "observability")
-    # cells: (task or env id, observability, env id, directory), in the file's order
-    kept = _slice(path, "--tasks", only_tasks, [*tasks, *envs])
-    said = list(dict.fromkeys([*(observabilities if tasks else []), *envs.values()]))
-    kept_obs = _slice(path, "--observability", only_observability, said)
-    observabilities = [o for o in observabilities if o in kept_obs]
-    version = data.get("version", "v4")
-    if not isinstance(version, str):
-        raise where.error(("version",), f'expected a string such as "v4", got {version!r}')
-    _choose(where, ("version",), version, VERSIONS, "version")
 
+def _seed_list(where: Where, data: dict, seeds: int | None, path: Path) -> list[int]:
+    """The file's seeds (a count or a list), the first ``seeds`` of them if given."""
     seed_list = data.get("seeds", 1)
     if isinstance(seed_list, int) and not isinstance(seed_list, bool):
         seed_list = list(range(_positive_int(where, ("seeds",), seed_list)))
@@ -405,20 +336,25 @@ def load_study(
         if seeds > len(seed_list):
             raise ConfigError(f"--seeds {seeds}: {path} has only {len(seed_list)} seeds")
         seed_list = seed_list[:seeds]
+    return seed_list
 
+
+def _budget_and_out(where: Where, data: dict, budget, out, path: Path) -> tuple[int, Path]:
     if budget is not None:
         check_count("--budget", budget)
     elif "budget" in data:
         budget = _positive_int(where, ("budget",), data["budget"])
     else:
         raise where.error((), "missing budget (environment steps per run)")
-
     if out is None:
         out = data.get("out", f"results/{path.stem}")
         if not isinstance(out, str) or not out:
             raise where.error(("out",), f"expected a directory name, got {out!r}")
-    out_dir = Path(out).resolve()  # absolute: Ray workers need not share our cwd
+    return budget, Path(out).resolve()  # absolute: Ray workers need not share our cwd
 
+
+def _fixed(where: Where, data: dict, budget: int) -> dict[str, Any]:
+    """What every run of the study shares: its budget and the ``[eval]`` settings."""
     fixed: dict[str, Any] = {"steps": budget, "progress": False, "threads": 1}
     ev = data.get("eval", {})
     if not isinstance(ev, dict):
@@ -429,51 +365,116 @@ def load_study(
                 ("eval", key), f"unknown eval setting (known: {', '.join(EVAL_KEYS)})"
             )
         fixed[EVAL_KEYS[key]] = _positive_int(where, ("eval", key), value)
+    return fixed
 
-    defaults = data.get("defaults", {})
-    if not isinstance(defaults, dict):
-        raise where.error(("defaults",), "expected a table of flags")
-    default_flags = _flags(where, defaults, ("defaults",), None)
 
-    algorithms = data.get("algorithms")
-    if not isinstance(algorithms, dict) or not algorithms:
-        raise where.error(
-            ("algorithms",), "expected one or more tables [algorithms.NAME] with algo = ..."
-        )
+def _cells(where: Where, data: dict, path: Path, only_tasks, only_observability) -> list[tuple]:
+    """``(task or env id, observability, env id, directory)`` of every cell, in the
+    file's order, less those a ``--tasks`` / ``--observability`` slice leaves out."""
+    envs = _envs(where, data)
+    if "tasks" not in data and not envs:
+        raise where.error((), "missing tasks (or env: environment ids)")
+    tasks = _str_list(where, data, "tasks", None) if "tasks" in data else []
+    for i, task in enumerate(tasks):
+        _choose(where, ("tasks",), task, _tasks(), f"task (entry {i + 1})")
+    observabilities = _str_list(where, data, "observability", ["partial"])
+    for obs in observabilities:
+        _choose(where, ("observability",), obs, OBSERVABILITIES, "observability")
+    kept = _slice(path, "--tasks", only_tasks, [*tasks, *envs])
+    said = list(dict.fromkeys([*(observabilities if tasks else []), *envs.values()]))
+    kept_obs = _slice(path, "--observability", only_observability, said)
+    observabilities = [o for o in observabilities if o in kept_obs]
+    version = data.get("version", "v4")
+    if not isinstance(version, str):
+        raise where.error(("version",), f'expected a string such as "v4", got {version!r}')
+    _choose(where, ("version",), version, VERSIONS, "version")
     cells = [
         (task, obs, task_id(task, obs, version), f"{task}-{obs}")
         for obs in observabilities
         for task in tasks
         if task in kept
     ]
-    cells += [
+    return cells + [
         (env, obs, env, f"{env_dir(env)}-{obs}")
         for env, obs in envs.items()
         if env in kept and obs in kept_obs
     ]
+
+
+def _algorithm(
+    where: Where, alg_name: str, table: Any, default_flags: dict
+) -> tuple[str, dict, tuple[str, ...] | None]:
+    """``(algo, flags, observabilities)`` of the table ``[algorithms.<alg_name>]``,
+    validated; ``observabilities`` (the table's ``observability = [...]``) limits the
+    algorithm to those cells, None to every cell."""
+    keys = ("algorithms", alg_name)
+    if not isinstance(table, dict):
+        raise where.error(keys, "expected a table with algo = ... and flags")
+    only = None
+    if "observability" in table:
+        table = dict(table)
+        only = tuple(_str_list(where, table, "observability", None))
+        for obs in only:
+            _choose(where, (*keys, "observability"), obs, STUDY_OBSERVABILITIES, "observability")
+        del table["observability"]
+    if not _NAME.fullmatch(alg_name):
+        raise where.error(keys, "algorithm names become directory names: use A-Z a-z 0-9 _ . + -")
+    algo = table.get("algo")
+    if algo is None:
+        raise where.error(keys, f"missing algo (one of {', '.join(ALGOS)})")
+    if not isinstance(algo, str):
+        raise where.error((*keys, "algo"), f"expected a string, got {algo!r}")
+    _choose(where, (*keys, "algo"), algo, ALGOS, "algorithm")
+    own = _flags(where, {k: v for k, v in table.items() if k != "algo"}, keys, algo)
+    return algo, {**default_flags, **own}, only
+
+
+def load_study(
+    path: str | Path,
+    out: str | Path | None = None,
+    budget: int | None = None,
+    seeds: int | None = None,
+    *,
+    tasks: list[str] | None = None,
+    algorithms: list[str] | None = None,
+    observability: list[str] | None = None,
+) -> Study:
+    """Parse and validate a study file; builds (and so validates) every run's config.
+
+    ``out`` overrides the file's output directory, ``budget`` its steps, ``seeds`` keeps
+    the first N of its seeds; ``tasks``, ``algorithms`` and ``observability`` keep only
+    those entries of the file (a slice: the same run directories as the whole study).
+    Nothing is written.
+    """
+    path = Path(path)
+    where, data = _read(path)
+    name = data.get("name", path.stem)
+    if not isinstance(name, str) or not name:
+        raise where.error(("name",), f"expected a non-empty string, got {name!r}")
+    cells = _cells(where, data, path, tasks, observability)
+    seed_list = _seed_list(where, data, seeds, path)
+    budget, out_dir = _budget_and_out(where, data, budget, out, path)
+    fixed = _fixed(where, data, budget)
+    defaults = data.get("defaults", {})
+    if not isinstance(defaults, dict):
+        raise where.error(("defaults",), "expected a table of flags")
+    default_flags = _flags(where, defaults, ("defaults",), None)
+    tables = data.get("algorithms")
+    if not isinstance(tables, dict) or not tables:
+        raise where.error(
+            ("algorithms",), "expected one or more tables [algorithms.NAME] with algo = ..."
+        )
     runs: list[StudyRun] = []
     skipped: list[str] = []
-    keep = set(_slice(path, "--algorithms", only_algorithms, list(algorithms)))
-    for alg_name, table in algorithms.items():
-        keys = ("algorithms", alg_name)
-        if not isinstance(table, dict):
-            raise where.error(keys, "expected a table with algo = ... and flags")
-        if not _NAME.fullmatch(alg_name):
-            raise where.error(
-                keys, "algorithm names become directory names: use A-Z a-z 0-9 _ . + -"
-            )
-        algo = table.get("algo")
-        if algo is None:
-            raise where.error(keys, f"missing algo (one of {', '.join(ALGOS)})")
-        if not isinstance(algo, str):
-            raise where.error((*keys, "algo"), f"expected a string, got {algo!r}")
-        _choose(where, (*keys, "algo"), algo, ALGOS, "algorithm")
-        own = _flags(where, {k: v for k, v in table.items() if k != "algo"}, keys, algo)
-        flags = {**default_flags, **own}
+    keep = set(_slice(path, "--algorithms", algorithms, list(tables)))
+    for alg_name, table in tables.items():
+        algo, flags, only = _algorithm(where, alg_name, table, default_flags)
         if alg_name not in keep:
             continue  # validated above all the same: a slice of a bad file is refused too
         for task, obs, env, cell_dir in cells:
-            if obs == "full" and algo in PRIVILEGED_ALGOS:
+            if only is not None and obs not in only:
+                continue
+            if obs == "full" and algo in PRIVILEGED_ALGOS and not reports_state_when_full(env):
                 what = "fully observable tasks" if task != env else f"{env} (full)"
                 note = (
                     f"{alg_name} ({algo}) skipped on {what}: it trains on the privileged "
@@ -485,7 +486,7 @@ def load_study(
             for seed in seed_list:
                 run_dir = out_dir / cell_dir / alg_name / f"seed{seed}"
                 cell = {**fixed, "env": env, "seed": seed, "out": str(run_dir)}
-                cfg = _build_config(where, algo, flags, keys, cell)
+                cfg = _build_config(where, algo, flags, ("algorithms", alg_name), cell)
                 runs.append(StudyRun(task, obs, alg_name, seed, cfg))
     if not runs:
         raise where.error((), "no runs: every algorithm was skipped")

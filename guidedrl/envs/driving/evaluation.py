@@ -30,15 +30,12 @@ from typing import Any
 
 import numpy as np
 
-from guidedrl.envs.driving.env import (
-    DISCOUNT,
-    OBSERVABILITIES,
-    DrivingConfig,
-    PedestrianCrossingEnv,
-    check_options,
-    draw_scenario,
-)
+from guidedrl.envs.driving.config import DISCOUNT, OBSERVABILITIES, DrivingConfig
+from guidedrl.envs.driving.env import PedestrianCrossingEnv
 from guidedrl.envs.driving.geometry import EGO_LANE_Y, SPAWN_Y
+from guidedrl.envs.driving.policies import constant_speed, ttc_brake
+from guidedrl.envs.driving.register import task_spec
+from guidedrl.envs.driving.scenario import check_options, draw_scenario
 
 SUMMARY_COLUMNS = (
     "crash_pct",
@@ -161,16 +158,15 @@ def evaluate_driving(
 
     ``policy`` maps an observation to an action; if it has a ``reset()`` method (a policy
     with a history), it is called before each episode, and ``observe_reward(r)`` (a
-    recurrent policy) after each step. The task is ``config`` (default
-    v0's) in ``observability``, or, given ``env_id`` (e.g. ``guidedrl/PedestrianCrossing-
-    PO-v1``, the id a policy was trained on), that id's config and observability, with
-    its decision interval and observation encoding. The environment is the class itself
-    (no Gymnasium wrappers or checker, for speed); scenario ``i`` is reset with a seed
-    fixed by ``(seed, i)``, which drives the sensor noise.
+    recurrent policy) after each step. The task is ``config`` (default ``DrivingConfig()``,
+    v2) in ``observability``, or, given ``env_id`` (e.g.
+    ``guidedrl/PedestrianCrossing-PO-v1``, the id a policy was trained on), that id's
+    config and observability, with its decision interval and observation encoding. The
+    environment is the class itself (no Gymnasium wrappers or checker, for speed);
+    scenario ``i`` is reset with a seed fixed by ``(seed, i)``, which drives the sensor
+    noise.
     """
     if env_id is not None:
-        from guidedrl.envs.driving.register import task_spec
-
         if config is not None:
             raise ValueError("evaluate_driving: pass config or env_id, not both")
         config, observability = task_spec(env_id)
@@ -314,21 +310,26 @@ def write_episodes_csv(episodes: Sequence[EpisodeOutcome], path: str | Path) -> 
 
 
 def reference_table(
-    out_dir: str | Path, n: int = 1000, seed: int = 0, verbose: bool = True
+    out_dir: str | Path,
+    n: int = 1000,
+    seed: int = 0,
+    verbose: bool = True,
+    config: DrivingConfig | None = None,
 ) -> dict[str, dict[str, Any]]:
-    """Evaluate the non-learning controllers in both observabilities on the same
-    ``fixed_scenarios(n, seed)``; write ``driving_reference.csv`` and ``.md`` to ``out_dir``.
+    """Evaluate the non-learning controllers in both observabilities of ``config`` (default
+    v2; ``V0_CONFIG`` for the task as first built) on the same ``fixed_scenarios(n,
+    seed)``; write ``driving_reference.csv`` and ``.md`` to ``out_dir``.
 
     ``python -c "from guidedrl.envs.driving.evaluation import reference_table as t; t('out')"``
     """
-    from guidedrl.envs.driving.policies import constant_speed, ttc_brake
-
     scenarios = fixed_scenarios(n, seed)
     summaries = {}
     for observability in ("full", "partial"):
         for name, policy in (("constant speed", constant_speed), ("TTC brake", ttc_brake())):
             start = time.perf_counter()
-            _, summary = evaluate_driving(policy, scenarios, observability, seed=seed)
+            _, summary = evaluate_driving(
+                policy, scenarios, observability, seed=seed, config=config
+            )
             summaries[f"{name}, {observability}"] = summary
             if verbose:
                 print(f"{name}, {observability}: {time.perf_counter() - start:.1f} s")

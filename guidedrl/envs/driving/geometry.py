@@ -51,6 +51,10 @@ SPAWN_X = {
     "far": tuple(PARKED_PITCH * k for k in (11, 13, 15, 17, 19)),  # 71.5, 84.5, ..., 123.5
 }
 SPAWN_SIDES = ("near", "far")
+# Distance u a pedestrian walks along its crossing line from its spawn point (|y| = 5.5)
+# to the kerb line (|y| = 3.5) and to the far spawn point.
+U_KERB = 2.0
+U_END = 11.0
 GOAL_X = 140.0  # the ego car's goal line, 16.5 m past the last crossing line
 X_MIN = -200.0  # behind this the ego car has left the map
 # The ego car leaves the road when its side crosses the kerb line into the parking lane

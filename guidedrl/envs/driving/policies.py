@@ -2,9 +2,9 @@
 
 A policy here is what the evaluation calls: observation to action ``[steering,
 acceleration]`` in ``[-1, 1]``. The observation is either layout, the raw 10 entries of
-:data:`~guidedrl.envs.driving.env.OBS_NAMES` (v0) or the 15 ego-relative ones of
-:data:`~guidedrl.envs.driving.env.RELATIVE_OBS_NAMES` (v1), decoded by
-:func:`~guidedrl.envs.driving.env.raw_observation`. They read the observation only, never
+:data:`~guidedrl.envs.driving.observation.OBS_NAMES` (v0) or the 15 ego-relative ones of
+:data:`~guidedrl.envs.driving.observation.RELATIVE_OBS_NAMES` (v1), decoded by
+:func:`~guidedrl.envs.driving.observation.raw_observation`. They read the observation only, never
 ``info["state"]``, so the same controller runs unchanged in the fully and the partially
 observable task. Steering 0 drives straight (v0) or holds the lane (v1's lane keeping).
 
@@ -23,10 +23,14 @@ from collections.abc import Callable
 
 import numpy as np
 
-from guidedrl.envs.driving.env import DrivingConfig, action_for_acceleration, raw_observation
+from guidedrl.envs.driving.config import DrivingConfig
+from guidedrl.envs.driving.dynamics import action_for_acceleration
 from guidedrl.envs.driving.geometry import SPAWN_X
+from guidedrl.envs.driving.observation import raw_observation
 
-Policy = Callable[[np.ndarray], np.ndarray]
+Controller = Callable[[np.ndarray], np.ndarray]
+"""A scripted controller: an observation in, an action in [-1, 1] out (a learned one is a
+:class:`guidedrl.policy.Policy`)."""
 
 
 def constant_speed(obs: np.ndarray) -> np.ndarray:
@@ -57,7 +61,7 @@ def ttc_brake(
     radius_m: float = 1.5,
     cruise_kmh: float = 30.0,
     resume_accel: float = 0.5,
-) -> Policy:
+) -> Controller:
     """Brake at the limit while the seen pedestrian's time to collision is below
     ``threshold_s``; otherwise drive on straight.
 
@@ -105,7 +109,7 @@ def _speed_action(v: float, target: float, config: DrivingConfig, gain: float = 
     return action_for_acceleration(a, config)
 
 
-def hold_speed(speed_kmh: float, config: DrivingConfig | None = None) -> Policy:
+def hold_speed(speed_kmh: float, config: DrivingConfig | None = None) -> Controller:
     """Drive straight and hold ``speed_kmh`` (a proportional speed controller): 0 is
     standing still, 5 or 10 km/h is creeping. Ignores the pedestrian."""
     if not (math.isfinite(speed_kmh) and speed_kmh >= 0):
@@ -128,7 +132,7 @@ def full_throttle(obs: np.ndarray) -> np.ndarray:
     return np.array([0.0, 1.0], dtype=np.float32)
 
 
-def brake_when_seen(cruise_kmh: float = 30.0) -> Policy:
+def brake_when_seen(cruise_kmh: float = 30.0) -> Controller:
     """Brake at the limit whenever a pedestrian on the carriageway (``|y| < 3.5``) is seen
     ahead of the car; otherwise drive on as :func:`ttc_brake` does."""
     cruise = cruise_kmh / 3.6
@@ -162,7 +166,7 @@ def cautious_ttc(
     lookahead_m: float = 25.0,
     config: DrivingConfig | None = None,
     radius_m: float = 1.5,
-) -> Policy:
+) -> Controller:
     """:func:`ttc_brake` that also slows to ``zone_kmh`` while a spawn gap (a place where a
     hidden pedestrian may step out) lies within ``lookahead_m`` ahead, and cruises at
     ``cruise_kmh`` elsewhere: it acts on where it cannot see, not only on what it sees.
@@ -191,7 +195,7 @@ def keep_clear(
     cruise_kmh: float = 30.0,
     zone_kmh: float | None = None,
     config: DrivingConfig | None = None,
-) -> Policy:
+) -> Controller:
     """:func:`ttc_brake` that keeps ``clear_m`` between centres (beyond the 3 m near-miss
     band) instead of the 1.5 m collision distance, so that it waits until a crossing
     pedestrian is clear rather than passing close; after ``patience_s`` at a standstill
@@ -234,14 +238,14 @@ def keep_clear(
     return policy
 
 
-def cautious_keep_clear(config: DrivingConfig | None = None) -> Policy:
+def cautious_keep_clear(config: DrivingConfig | None = None) -> Controller:
     """The partially observable scripted reference of ``results/driving/v2``: :func:`keep_clear`
     that slows to 25 km/h near the spawn gaps and cruises at 40 km/h elsewhere (the v2
     objective's best scripted policy under occlusion, ``results/driving/v2/objective.md``)."""
     return keep_clear(zone_kmh=25.0, cruise_kmh=40.0, config=config)
 
 
-def reference_policies(config: DrivingConfig | None = None) -> dict[str, Policy]:
+def reference_policies(config: DrivingConfig | None = None) -> dict[str, Controller]:
     """The scripted references that brake, by the names the result tables use: TTC
     braking, with zones near the gaps, keeping 3.2 m, and both; ``config``'s action map
     (fresh closures: :func:`keep_clear` keeps state across an episode)."""

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from PIL import Image
 
 from guidedrl.envs.driving.geometry import (
     CAR_LENGTH,
@@ -31,6 +32,7 @@ from guidedrl.envs.driving.geometry import (
     Street,
     shadow_polygons,
 )
+from guidedrl.envs.driving.policies import constant_speed
 
 Color = tuple[int, int, int]
 VERGE: Color = (118, 150, 96)
@@ -230,7 +232,7 @@ def _episode_frames(
             f"got render_mode={getattr(env, 'render_mode', None)!r}"
         )
     if policy is None:
-        from guidedrl.envs.driving.policies import constant_speed as policy
+        policy = constant_speed
     obs, _ = env.reset(seed=seed, options=options)
     if hasattr(policy, "reset"):  # a policy with a history starts the episode empty
         policy.reset()
@@ -264,8 +266,6 @@ def record_gif(
     ``options`` and driven by ``policy`` (default: constant speed) until the episode ends
     or ``max_steps``. ``fps`` defaults to the environment's ``render_fps`` (1/dt), else 10.
     """
-    from PIL import Image
-
     if hasattr(env_or_frames, "step") and hasattr(env_or_frames, "reset"):
         frames: Sequence[np.ndarray] = _episode_frames(
             env_or_frames, policy, seed, options, max_steps

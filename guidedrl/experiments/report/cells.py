@@ -1,0 +1,182 @@
+"""Runs grouped into cells (task, observability, version, algorithm, budget), ordered
+as the report shows them, with each cell's gain over the best baseline."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from guidedrl.experiments.report.reference import REFERENCE, off_protocol
+from guidedrl.experiments.report.statistics import iqm_ci
+
+BASELINE_ALGOS = ("sac", "td3")
+GUIDED_ALGO = "guided-sac"
+SAME_TEMPERATURE_ALGOS = ("sac",)
+TASK_ORDER = ("HalfCheetah", "Hopper", "InvertedDoublePendulum", "Walker2d", "Swimmer")
+
+
+@dataclass
+class Run:
+    path: Path
+    config: dict
+    task: str
+    observability: str
+    version: str
+    algorithm: str
+    steps: np.ndarray
+    returns: np.ndarray
+
+    @property
+    def budget(self) -> int:
+        return int(self.config["steps"])
+
+    @property
+    def complete(self) -> bool:
+        return len(self.steps) > 0 and int(self.steps[-1]) == self.budget
+
+    @property
+    def max_avg(self) -> float:
+        return float(np.nanmax(self.returns))
+
+    @property
+    def final(self) -> float:
+        return float(self.returns[-1])
+
+
+@dataclass
+class Cell:
+    task: str
+    observability: str
+    version: str
+    algorithm: str
+    budget: int
+    runs: list[Run] = field(default_factory=list)
+    best_baseline: str = ""
+    gain_pct: float = math.nan
+    same_temperature_baseline: str = ""
+    same_temperature_gain_pct: float = math.nan
+    reference: tuple[float, float | None] | None = None
+    off_protocol: list[str] = field(default_factory=list)  # why no reference is shown
+
+    @property
+    def algo(self) -> str:
+        return self.runs[0].config["algo"]
+
+    @property
+    def history(self) -> int:
+        return int(self.runs[0].config.get("history") or 0)
+
+    @property
+    def seeds(self) -> list[int]:
+        return sorted(int(r.config["seed"]) for r in self.runs)
+
+    @property
+    def max_avgs(self) -> np.ndarray:
+        return np.array([r.max_avg for r in self.runs])
+
+    @property
+    def finals(self) -> np.ndarray:
+        return np.array([r.final for r in self.runs])
+
+    def iqm_ci(self) -> tuple[float, float, float]:
+        return iqm_ci([self.finals])
+
+    @property
+    def temperature(self) -> tuple:
+        return temperature(self.runs[0].config)
+
+
+def temperature(config: dict) -> tuple:
+    """How a run's entropy temperature is set: ``("fixed", α)`` or ``("tuned", α0, α
+    learning rate, target entropy, its scale, when tuning starts)``, with the defaults of
+    :class:`~guidedrl.config.SACConfig` for keys an older ``config.json`` lacks; ``()``
+    for an algorithm without one (TD3)."""
+    from guidedrl.config import ALWAYS_TUNED, SECTIONS, SACConfig
+
+    if "sac" not in SECTIONS.get(config.get("algo"), ()):
+        return ()
+    sac = {**dataclasses.asdict(SACConfig()), **config.get("sac", {})}
+    if not (config["algo"] in ALWAYS_TUNED or sac["tune_alpha"]):
+        return ("fixed", sac["alpha"])
+    keys = ("alpha", "alpha_lr", "target_entropy", "target_entropy_scale", "tune_alpha_from")
+    return ("tuned", *(sac[k] for k in keys))
+
+
+def task_key(task: str) -> tuple:
+    return (TASK_ORDER.index(task), "") if task in TASK_ORDER else (len(TASK_ORDER), task)
+
+
+def algo_order(algo: str, algorithm: str) -> tuple:
+    from guidedrl.config.algorithms import report_order
+
+    return (report_order(algo), algorithm)
+
+
+def _algo_key(cell: Cell) -> tuple:
+    return algo_order(cell.algo, cell.algorithm)
+
+
+def _gain(c: Cell, base: Cell) -> float:
+    """(c − base) / |base| of the mean maximum average return, in %."""
+    b = float(base.max_avgs.mean())
+    return (float(c.max_avgs.mean()) - b) / abs(b) * 100 if b else math.nan
+
+
+def _best(c: Cell, rows: list[Cell]) -> Cell:
+    """The row of highest mean maximum average return among those with as many seeds as
+    ``c`` (or as the most seeds any row has, if fewer): while a study fills in, a row of
+    one or two seeds is not a candidate against five, its mean being the noisier."""
+    enough = min(len(c.runs), max(len(b.runs) for b in rows))
+    return max((b for b in rows if len(b.runs) >= enough), key=lambda b: b.max_avgs.mean())
+
+
+def build_cells(runs: list[Run]) -> list[Cell]:
+    """Group complete runs into cells; compute Δ and attach reference numbers."""
+    groups: dict[tuple, Cell] = {}
+    for r in runs:
+        key = (r.task, r.observability, r.version, r.algorithm, r.budget)
+        groups.setdefault(key, Cell(*key)).runs.append(r)
+    cells = sorted(
+        groups.values(),
+        key=lambda c: (
+            task_key(c.task),
+            c.observability != "partial",
+            c.version,
+            c.budget,
+            _algo_key(c),
+        ),
+    )
+    by_env: dict[tuple, list[Cell]] = defaultdict(list)
+    for c in cells:
+        by_env[(c.task, c.observability, c.version, c.budget)].append(c)
+    for group in by_env.values():
+        baselines = [c for c in group if c.algo in BASELINE_ALGOS]
+        if not baselines:
+            continue
+        for c in group:
+            if c.algo == GUIDED_ALGO:
+                best = _best(c, baselines)
+                c.best_baseline = best.algorithm
+                c.gain_pct = _gain(c, best)
+                same = [
+                    b
+                    for b in group
+                    if b.algo in SAME_TEMPERATURE_ALGOS and b.temperature == c.temperature
+                ]
+                if same:
+                    match = _best(c, same)
+                    c.same_temperature_baseline = match.algorithm
+                    c.same_temperature_gain_pct = _gain(c, match)
+    for c in cells:
+        ref = REFERENCE.get((c.observability, c.task), {}).get(c.algo)
+        if ref is None:
+            continue
+        c.off_protocol = off_protocol(c)
+        if not c.off_protocol:
+            c.reference = ref
+    return cells

@@ -1,0 +1,356 @@
+"""The driving report: a study of the pedestrian-crossing task scored on fixed scenarios.
+
+``guidedrl report --driving OUT`` reads the study whose output is ``OUT`` (the copy of
+its study file that ``guidedrl study`` keeps there, e.g. ``studies/driving-v2.toml``),
+evaluates every finished run's deployed control actor on the 1,000 fixed test scenarios
+(seed 0) and on the collision-course suite, on the id it was trained on, and writes:
+
+- ``table.md``: one row per algorithm and observability, mean ± std over its finished
+  seeds, beside the scripted references (ttc-brake, cautious-ttc, keep-clear, cautious
+  keep-clear, constant-speed) on the same task version and the original work's numbers;
+  the crashes and successes pooled over seeds with 95 % Wilson intervals; training
+  times; the speed while the pedestrian is hidden near and away from the gaps; the
+  collision-course table;
+- ``table.csv`` and ``collision_course.csv``: the two tables' rows.
+
+Evaluations are cached in each run's ``driving-eval/`` (``summary.json``,
+``collision-course.json``, ``hidden-speeds.json``) for the scenarios and seed they were
+computed on, so that a report of committed runs is a matter of seconds.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import platform
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from guidedrl.errors import GuidedRLError
+from guidedrl.experiments.report.statistics import wilson
+from guidedrl.lock import is_finished
+
+METRICS = (
+    ("success_pct", "success %"),
+    ("crash_pct", "crash %"),
+    ("mean_impact_speed_kmh", "impact km/h"),
+    ("near_pass_pct", "near pass %"),
+    ("timeout_pct", "time-out %"),
+    ("offroad_pct", "off road %"),
+    ("mean_time_to_goal_s", "time to goal s"),
+    ("mean_discounted_return", "discounted return"),
+)
+# Guided SAC in the original work's Table 6.1 (1,000 trials, 10 seeds).
+ORIGINAL = {
+    "full": {"crash_pct": 1.2, "mean_impact_speed_kmh": 20.76, "near_pass_pct": 2.3},
+    "partial": {"crash_pct": 1.8, "mean_impact_speed_kmh": 24.32, "near_pass_pct": 3.9},
+}
+SPEEDS = (
+    ("gap_kmh", "hidden, gap < 25 m ahead: km/h"),
+    ("open_kmh", "hidden, no gap ahead: km/h"),
+    ("slowdown_kmh", "slows near gaps by km/h"),
+)
+SUITES = ("summary", "collision-course")  # the cache names of the two scenario sets
+
+
+@dataclass
+class Row:
+    """An algorithm of the study on one observability: its finished runs."""
+
+    name: str  # "<algorithm>-<observability>", the row's name in every table
+    observability: str
+    env_id: str
+    runs: list[Path] = field(default_factory=list)
+
+
+def study_rows(out: str | Path) -> tuple[list[Row], object]:
+    """The rows of the study whose output is ``out``, in the study file's order, and the
+    study (:class:`~guidedrl.experiments.study_file.Study`)."""
+    from guidedrl.envs.driving.register import DRIVING_IDS
+    from guidedrl.experiments.study_file import load_study
+
+    out = Path(out)
+    copies = sorted(out.glob("*.toml")) if out.is_dir() else []
+    if len(copies) != 1:
+        raise GuidedRLError(
+            f"{out} is not the output of one study (it holds {len(copies)} study files, "
+            "expected the copy that guidedrl study keeps there)"
+        )
+    study = load_study(copies[0], out=out)
+    rows: dict[tuple[str, str], Row] = {}
+    for run in study.runs:
+        env = run.config.env
+        if env not in DRIVING_IDS:
+            raise GuidedRLError(f"{copies[0]}: {env} is not a pedestrian-crossing id")
+        row = rows.setdefault(
+            (run.algorithm, run.observability),
+            Row(f"{run.algorithm}-{run.observability}", run.observability, env),
+        )
+        if is_finished(run.config.run_dir):
+            row.runs.append(Path(run.config.run_dir))
+    return list(rows.values()), study
+
+
+def cached(run: Path, name: str, key: str, scenarios: list, seed: int, compute: Callable):
+    """``compute(actor, env id)`` of the run's deployed actor on the id it was trained on,
+    cached under ``key`` in ``run/driving-eval/NAME.json`` for these scenarios and seed."""
+    cache = run / "driving-eval" / f"{name}.json"
+    if cache.is_file():
+        saved = json.loads(cache.read_text())
+        if saved.get("scenarios") == len(scenarios) and saved.get("seed") == seed:
+            return saved[key]
+    from guidedrl.cli.driving import load_driving_policy
+
+    _, actor, trained_on = load_driving_policy(str(run))
+    value = compute(actor, trained_on)
+    cache.parent.mkdir(exist_ok=True)
+    cache.write_text(json.dumps({"scenarios": len(scenarios), "seed": seed, key: value}))
+    return value
+
+
+def evaluate_run(run: Path, scenarios: list, seed: int, suite: str = "summary") -> dict:
+    """The run's summary on ``scenarios``, cached in ``run/driving-eval/SUITE.json``."""
+    from guidedrl.envs.driving import evaluate_driving
+
+    def summary(actor, env_id):
+        return evaluate_driving(actor, scenarios, env_id=env_id, seed=seed)[1]
+
+    return cached(run, suite, "summary", scenarios, seed, summary)
+
+
+def hidden_speeds(policy, env_id: str, scenarios: list, seed: int = 0) -> dict[str, float]:
+    """Mean speed (km/h) of ``policy`` at its decisions while the pedestrian is not seen:
+    with a spawn gap less than 25 m ahead (where a hidden pedestrian may step out) and
+    with none; their difference is how much it slows for what it cannot see. ``seed``
+    fixes the episodes' sensor noise, as in :func:`evaluate_driving`."""
+    from guidedrl.envs.driving import evaluate_driving
+    from guidedrl.envs.driving.observation import raw_observation
+    from guidedrl.envs.driving.policies import near_gap
+
+    seen = {True: [], False: []}
+
+    class Probe:  # the policy, recording what it is given
+        def reset(self):
+            getattr(policy, "reset", lambda: None)()
+
+        def __call__(self, obs):
+            raw = raw_observation(obs)
+            if raw[9] < 0.5:
+                seen[near_gap(float(raw[0]))].append(3.6 * float(raw[2]))
+            return policy(obs)
+
+    if hasattr(policy, "observe_reward"):
+        Probe.observe_reward = lambda self, r: policy.observe_reward(r)
+    evaluate_driving(Probe(), scenarios, env_id=env_id, seed=seed)
+    gap, open_road = float(np.mean(seen[True])), float(np.mean(seen[False]))
+    return {"gap_kmh": gap, "open_kmh": open_road, "slowdown_kmh": open_road - gap}
+
+
+def cached_hidden_speeds(run: Path, scenarios: list) -> dict[str, float]:
+    """:func:`hidden_speeds` of a run, cached in ``run/driving-eval/hidden-speeds.json``."""
+
+    def speeds(actor, env_id):
+        return hidden_speeds(actor, env_id, scenarios)
+
+    return cached(run, "hidden-speeds", "speeds", scenarios, 0, speeds)
+
+
+def fmt(values: list[float]) -> str:
+    """One value to one decimal, or mean ± std (ddof 0) of several; NaNs left out."""
+    vals = [v for v in values if not math.isnan(v)]
+    if not vals:
+        return "-"
+    if len(vals) == 1:
+        return f"{vals[0]:.1f}"
+    return f"{np.mean(vals):.1f} ± {np.std(vals):.1f}"
+
+
+def reference_rows(version: str, scenarios: list) -> list[tuple]:
+    """Table rows ``(policy, observability, 1, {metric: text})`` of the scripted
+    references on both observabilities of task ``version``."""
+    from guidedrl.envs.driving import evaluate_driving
+    from guidedrl.envs.driving.policies import constant_speed, reference_policies
+    from guidedrl.envs.driving.register import driving_task_id, task_spec
+
+    task = task_spec(driving_task_id("full", version))[0]  # the action map the controllers use
+    out = []
+    for ref, policy in (*reference_policies(task).items(), ("constant-speed", constant_speed)):
+        for obs in ("full", "partial"):
+            _, s = evaluate_driving(policy, scenarios, env_id=driving_task_id(obs, version), seed=0)
+            out.append((ref, obs, 1, {k: fmt([s[k]]) for k, _ in METRICS}))
+    return out
+
+
+def learned_rows(rows: list[Row], scenarios: list, suite: str) -> list[tuple]:
+    """Table rows ``(name, observability, seeds, {metric: text})`` of the study's rows,
+    mean ± std over their finished seeds (``suite``: the cache the summaries are in)."""
+    out = []
+    for row in rows:
+        if not row.runs:
+            blank = {k: "not run yet" if k == "success_pct" else "" for k, _ in METRICS}
+            out.append((row.name, row.observability, 0, blank))
+            continue
+        sums = [evaluate_run(r, scenarios, 0, suite) for r in row.runs]
+        cells = {k: fmt([s[k] for s in sums]) for k, _ in METRICS}
+        out.append((row.name, row.observability, len(row.runs), cells))
+    return out
+
+
+def suite_rows(rows: list[Row], version: str, scenarios: list, suite: str) -> list[tuple]:
+    """The references on both observabilities of ``version``, then the study's rows."""
+    return reference_rows(version, scenarios) + learned_rows(rows, scenarios, suite)
+
+
+def pooled_lines(rows: list[Row], scenarios: list) -> list[str]:
+    """Crashes and successes of each row pooled over its finished seeds, with 95 % Wilson
+    intervals: whether two rows' crash rates differ by more than chance."""
+    lines = [
+        "| run | seeds | episodes | crashes | crash % (95 % CI) | successes "
+        "| success % (95 % CI) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        if not row.runs:
+            continue
+        sums = [evaluate_run(r, scenarios, 0) for r in row.runs]
+        n = len(scenarios) * len(row.runs)
+        cells = [row.name, str(len(row.runs)), f"{n:,}"]
+        for key in ("crash_pct", "success_pct"):
+            k = round(sum(s[key] for s in sums) * len(scenarios) / 100)
+            lo, hi = wilson(k, n)
+            cells += [str(k), f"{100 * k / n:.2f} ({lo:.2f}–{hi:.2f})"]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def speed_lines(rows: list[Row], version: str, scenarios: list) -> list[str]:
+    """The partially observable rows' speeds while the pedestrian is hidden, references
+    first: does a policy slow where it cannot see?"""
+    from guidedrl.envs.driving.policies import reference_policies
+    from guidedrl.envs.driving.register import driving_task_id, task_spec
+
+    env_id = driving_task_id("partial", version)
+    lines = [
+        "| policy | seeds | " + " | ".join(h for _, h in SPEEDS) + " |",
+        "|---|---|" + "---|" * len(SPEEDS),
+    ]
+    for ref, policy in reference_policies(task_spec(env_id)[0]).items():
+        sp = hidden_speeds(policy, env_id, scenarios)
+        lines.append(f"| {ref} | 1 | " + " | ".join(fmt([sp[k]]) for k, _ in SPEEDS) + " |")
+    for row in rows:
+        if row.observability != "partial" or not row.runs:
+            continue
+        sps = [cached_hidden_speeds(r, scenarios) for r in row.runs]
+        cells = " | ".join(fmt([sp[k] for sp in sps]) for k, _ in SPEEDS)
+        lines.append(f"| {row.name} | {len(row.runs)} | {cells} |")
+    return lines
+
+
+def run_time(run: Path) -> tuple[float, int, int]:
+    """(training seconds, episodes, steps) from the run's last progress row."""
+    with open(run / "progress.csv", newline="") as f:
+        last = list(csv.DictReader(f))[-1]
+    return float(last["time_elapsed"]), int(last["episodes"]), int(last["step"])
+
+
+def markdown(rows: list) -> list[str]:
+    head = "| policy | observability | seeds | " + " | ".join(h for _, h in METRICS) + " |"
+    lines = [head, "|" + "---|" * (3 + len(METRICS))]
+    return lines + [
+        f"| {n} | {o} | {s} | " + " | ".join(c[k] for k, _ in METRICS) + " |" for n, o, s, c in rows
+    ]
+
+
+def write_csv(rows: list, path: Path) -> Path:
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["policy", "observability", "seeds", *(k for k, _ in METRICS)])
+        for n, o, s, c in rows:
+            w.writerow([n, o, s, *(c[k] for k, _ in METRICS)])
+    return path
+
+
+def _header(study, version: str, n: int, command: str) -> list[str]:
+    seeds = study.seeds
+    span = f"{seeds[0]}–{seeds[-1]}" if len(seeds) > 1 else f"{seeds[0]}"
+    episodes = {r.config.episodes for r in study.runs}
+    budget = f"{episodes.pop():,} episodes per run" if len(episodes) == 1 else "episodes vary"
+    tuned = all(r.config.sac.tune_alpha or r.config.algo == "guided-sac" for r in study.runs)
+    return [
+        f"# Pedestrian crossing {version}: {n} fixed test scenarios (seed 0)",
+        "",
+        f"Command: `{command}`  ",
+        f"Training: {budget} (the original's budget), seeds {span}"
+        + (", tuned temperatures" if tuned else "")
+        + ", every other flag at its default.  ",
+        f"Machine: {platform.machine()}, 2 cores, one XLA thread per run.  ",
+        "Learned rows: mean ± std over the finished seeds (column *seeds*); reference "
+        "controllers are deterministic given the scenarios.",
+        "",
+    ]
+
+
+def make_driving_report(
+    out: str | Path, report_dir: str | Path, *, scenarios: int = 1000, command: str = ""
+) -> list[Path]:
+    """Write the driving report of the study whose output is ``out`` into ``report_dir``;
+    returns the paths of ``table.md``, ``table.csv`` and ``collision_course.csv``."""
+    from guidedrl.envs.driving import collision_course_scenarios, fixed_scenarios
+    from guidedrl.envs.driving.register import variant
+
+    rows, study = study_rows(out)
+    version = variant(rows[0].env_id)[1]
+    fixed = fixed_scenarios(scenarios, 0)
+    table = suite_rows(rows, version, fixed, "summary")
+    for obs, ref in ORIGINAL.items():
+        table.append(("original guided SAC", obs, 10, {k: f"{ref.get(k, '')}" for k, _ in METRICS}))
+    course = suite_rows(rows, version, collision_course_scenarios(), "collision-course")
+    times = [(row.name, *run_time(r)) for row in rows for r in row.runs]
+    timing = [
+        f"- `{n}`: {t / 60:.0f} min for {e:,} episodes ({st:,} decisions)" for n, t, e, st in times
+    ]
+    text = [
+        *_header(study, version, scenarios, command),
+        *markdown(table),
+        "",
+        "Pooled over seeds (every episode of every finished seed; intervals that do not "
+        "overlap mark a difference beyond chance, overlapping ones do not rule one out):",
+        "",
+        *pooled_lines(rows, fixed),
+        "",
+        "Training time of each finished run:",
+        "",
+        *(timing or ["- none finished yet"]),
+        "",
+        "## Slowing where the pedestrian may be hidden (partially observable)",
+        "",
+        "Mean speed at the decisions of the same scenarios while the pedestrian is not "
+        "seen, with a spawn gap between the parked cars less than 25 m ahead and with none: "
+        "only a car that has slowed past an occluded gap can stop for a late pedestrian.",
+        "",
+        *speed_lines(rows, version, fixed),
+        "",
+        "## Collision course (`collision_course.csv`)",
+        "",
+        f"The {len(collision_course_scenarios())} AEB-style scenarios of "
+        "`guidedrl eval-driving --suite collision-course`: a "
+        "pedestrian steps out from behind the parked cars on a collision course (a car "
+        "holding its speed reaches the crossing line when the pedestrian reaches the lane "
+        "centre), car 10–70 km/h, pedestrian 1.4 / 2.5 / 4.0 m/s, both kerbs. Outside the "
+        "training distribution on purpose; the same runs, no retraining.",
+        "",
+        *markdown(course),
+        "",
+    ]
+    report = Path(report_dir)
+    report.mkdir(parents=True, exist_ok=True)
+    (report / "table.md").write_text("\n".join(text))
+    return [
+        report / "table.md",
+        write_csv(table, report / "table.csv"),
+        write_csv(course, report / "collision_course.csv"),
+    ]

@@ -1,0 +1,301 @@
+"""The report's files: ``table.md``, ``table.csv`` (its column names are a public
+contract) and ``curves.png``."""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+from guidedrl.experiments.plots import Curve, Panel, line_styles, plot_panels, seeds_label
+from guidedrl.experiments.report.cells import Cell, algo_order, task_key
+from guidedrl.experiments.report.collection import Collection, cell_name, shown
+from guidedrl.experiments.report.reference import REFERENCE_BUDGET
+from guidedrl.experiments.report.statistics import CONFIDENCE, N_RESAMPLES
+
+OBS_NAMES = {
+    "partial": "partially observable",
+    "full": "fully observable",
+    "custom": "custom",  # an id that is not one of guidedrl's tasks (envs.ids.parse_id)
+}
+
+
+CSV_COLUMNS = (
+    "task",
+    "observability",
+    "version",
+    "algorithm",
+    "algo",
+    "history",
+    "budget",
+    "seeds",
+    "seed_list",
+    "max_avg_mean",
+    "max_avg_std",
+    "final_mean",
+    "final_std",
+    "iqm_final",
+    "iqm_final_ci_low",
+    "iqm_final_ci_high",
+    "best_baseline",
+    "gain_pct",
+    "same_temperature_baseline",
+    "same_temperature_gain_pct",
+    "reference_mean",
+    "reference_std",
+)
+
+
+def _pm(x: np.ndarray) -> str:
+    return f"{x.mean():.2f} ± {x.std():.2f}"
+
+
+def _csv_value(v) -> str:
+    if isinstance(v, float):
+        return "" if math.isnan(v) else repr(v)
+    return "" if v is None else str(v)
+
+
+def write_csv(cells: list[Cell], path: Path) -> Path:
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(CSV_COLUMNS)
+        for c in cells:
+            point, lo, hi = c.iqm_ci()
+            ref_mean, ref_std = c.reference if c.reference else (None, None)
+            row = (
+                c.task,
+                c.observability,
+                c.version,
+                c.algorithm,
+                c.algo,
+                c.history,
+                c.budget,
+                len(c.runs),
+                " ".join(map(str, c.seeds)),
+                float(c.max_avgs.mean()),
+                float(c.max_avgs.std()),
+                float(c.finals.mean()),
+                float(c.finals.std()),
+                point,
+                lo,
+                hi,
+                c.best_baseline,
+                float(c.gain_pct),
+                c.same_temperature_baseline,
+                float(c.same_temperature_gain_pct),
+                ref_mean,
+                ref_std,
+            )
+            w.writerow([_csv_value(v) for v in row])
+    return path
+
+
+def _temperature_text(t: tuple) -> str:
+    if t[0] == "fixed":
+        return f"fixed α {t[1]:g}"
+    _, alpha, lr, target, scale, start = t
+    aim = (
+        f"{target:g}" if target is not None else ("−dim(A)" if scale == 1 else f"−{scale:g}·dim(A)")
+    )
+    return f"tuned from α {alpha:g} (lr {lr:g}) toward {aim}, from {start}"
+
+
+def _cis(a: Cell, b: Cell) -> str:
+    """``apart`` or ``overlap``: the final-return IQM CIs of two cells; ``—`` without one."""
+    (_, lo_a, hi_a), (_, lo_b, hi_b) = a.iqm_ci(), b.iqm_ci()
+    if any(math.isnan(x) for x in (lo_a, hi_a, lo_b, hi_b)):
+        return "—"
+    return "apart" if hi_a < lo_b or hi_b < lo_a else "overlap"
+
+
+def write_markdown(cells: list[Cell], found: Collection, path: Path) -> Path:
+    """``table.md``: the results table, guided SAC's gains, the reference numbers and
+    where the runs came from."""
+    lines = [
+        *_results_table(cells, found),
+        *_gain_tables(cells),
+        *_reference_notes(cells),
+        *_provenance(found),
+    ]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _results_table(cells: list[Cell], found: Collection) -> list[str]:
+    runs = found.complete
+    budgets = sorted({c.budget for c in cells})
+    lines = [
+        "# Results",
+        "",
+        f"{len(runs)} complete runs; budget{'s' * (len(budgets) > 1)} "
+        f"{', '.join(f'{b:,}' for b in budgets)} environment steps per run (printed on "
+        "every row). Max. average return: the best deterministic evaluation mean of each "
+        "run, then mean ± std over seeds (the original work's statistic, biased upward). "
+        "Final: the last evaluation's mean, mean ± std over seeds. IQM: interquartile mean "
+        f"of the final returns over seeds with a {CONFIDENCE:.0%} percentile-bootstrap CI "
+        f"({N_RESAMPLES:,} resamples; a cell is one stratum). Std with ddof = 0.",
+        "",
+    ]
+    show_ref = any(c.reference for c in cells)
+    header = "| task | obs. | algorithm | budget | seeds | max. average return | final return "
+    header += "| IQM final [95% CI] | Δ vs best baseline |"
+    sep = "|---|---|---|---:|---:|---:|---:|---:|---:|"
+    if show_ref:
+        header += " original (−v2, 1M steps) |"
+        sep += "---:|"
+    lines += [header, sep]
+    for c in cells:
+        point, lo, hi = c.iqm_ci()
+        ci = f"[{lo:.2f}, {hi:.2f}]" if not math.isnan(lo) else "[—]"
+        gain = f"{c.gain_pct:+.1f}% vs {c.best_baseline}" if c.best_baseline else ""
+        task = f"{c.task} ({c.version})" if c.version else c.task
+        row = (
+            f"| {task} | {c.observability} | {c.algorithm} | {c.budget:,} | {len(c.runs)} | "
+            f"{_pm(c.max_avgs)} | {_pm(c.finals)} | {point:.2f} {ci} | {gain} |"
+        )
+        if show_ref:
+            if c.reference:
+                mean, std = c.reference
+                row += f" {mean:.2f}" + (f" ± {std:.2f}" if std is not None else "") + " |"
+            else:
+                row += " |"
+        lines.append(row)
+
+    return lines
+
+
+def _gain_tables(cells: list[Cell]) -> list[str]:
+    lines: list[str] = []
+    gains = [c for c in cells if c.best_baseline]
+    lines += ["", "## Relative gain of guided SAC", ""]
+    if gains:
+        lines += [
+            "Δ = (guided max. average return − best baseline's) / |best baseline's|, "
+            "baselines = the sac and td3 rows of the same task, observability and budget.",
+            "",
+            "| task | obs. | budget | guided | max. avg. | best baseline | max. avg. | Δ |",
+            "|---|---|---:|---|---:|---|---:|---:|",
+        ]
+        index = {(c.task, c.observability, c.version, c.budget, c.algorithm): c for c in cells}
+        for c in gains:
+            b = index[(c.task, c.observability, c.version, c.budget, c.best_baseline)]
+            lines.append(
+                f"| {c.task} | {c.observability} | {c.budget:,} | {c.algorithm} | "
+                f"{c.max_avgs.mean():.2f} | {b.algorithm} | {b.max_avgs.mean():.2f} | "
+                f"{c.gain_pct:+.1f}% |"
+            )
+    else:
+        lines.append("No task has both a guided-sac and a sac/td3 cell at the same budget.")
+    matched = [c for c in gains if c.same_temperature_baseline]
+    if matched:
+        lines += [
+            "",
+            "At the same temperature: Δ against the best sac row (any history) whose "
+            "entropy temperature is fixed at the same α or tuned the same way (initial α, "
+            "its learning rate, target entropy, when tuning starts), so that the gain is not "
+            "a temperature effect. CIs: whether the final-return IQM CIs overlap.",
+            "",
+            "| task | obs. | budget | guided | temperature | max. avg. | sac at the same "
+            "temperature | max. avg. | Δ | CIs |",
+            "|---|---|---:|---|---|---:|---|---:|---:|---|",
+        ]
+        for c in matched:
+            b = index[(c.task, c.observability, c.version, c.budget, c.same_temperature_baseline)]
+            lines.append(
+                f"| {c.task} | {c.observability} | {c.budget:,} | {c.algorithm} | "
+                f"{_temperature_text(c.temperature)} | {c.max_avgs.mean():.2f} | "
+                f"{b.algorithm} | {b.max_avgs.mean():.2f} | "
+                f"{c.same_temperature_gain_pct:+.1f}% | {_cis(c, b)} |"
+            )
+
+    return lines
+
+
+def _reference_notes(cells: list[Cell]) -> list[str]:
+    show_ref = any(c.reference for c in cells)
+    lines: list[str] = []
+    lines += ["", "## Reference numbers", ""]
+    protocol = (
+        "the original's protocol: a `-v4` task, 1,000,000 steps, 10 seeds, baselines with "
+        "H = 0 and guided SAC with H = 4, every other setting at the spec's value (the "
+        "default: evaluation every 10,000 steps over 10 episodes, γ 0.99, batch 100, "
+        "[256, 256], ...)"
+    )
+    if show_ref:
+        lines.append(
+            "The column *original* is the original work's maximum average return (mean ± "
+            "std over 10 seeds, 1,000,000 steps, the `-v2` tasks on mujoco-py), shown only "
+            f"beside cells of the same algorithm that follow {protocol}."
+        )
+    else:
+        lines.append(
+            "The original work's numbers are not shown: they are shown only beside cells "
+            f"that follow {protocol}, and no cell here does."
+        )
+    near = [c for c in cells if c.off_protocol and c.budget == REFERENCE_BUDGET]
+    if near:
+        lines += ["", "Cells at 1,000,000 steps shown without the original's numbers:", ""]
+        lines += [f"- {cell_name(c)}: {'; '.join(c.off_protocol)}" for c in near]
+    if any(c.version == "v5" for c in cells):
+        lines.append(
+            "`-v5` tasks change dynamics and rewards: their returns are not comparable "
+            "with the original's (`-v2`) or with `-v4`."
+        )
+    return lines
+
+
+def _provenance(found: Collection) -> list[str]:
+    skipped = found.incomplete
+    lines: list[str] = []
+    lines += ["", "## Where the runs came from", ""]
+    lines += [f"- {src.describe()}" for src in found.sources]
+    lines += [f"\n**Warning:** {w}." for w in found.warnings]
+    if skipped:
+        lines += ["", f"## Incomplete runs (left out: {len(skipped)})", ""]
+        for r in skipped:
+            last = int(r.steps[-1]) if len(r.steps) else 0
+            lines.append(f"- `{shown(r.path)}`: {last:,} of {r.budget:,} steps")
+    return lines
+
+
+def plot_curves(cells: list[Cell], path: Path) -> Path:
+    """One panel per task and observability (partial left, full right, then custom; a task run under
+    one observability only has its panel across the row): the mean over seeds of the
+    evaluation return vs. environment steps, shaded ± 1 std. Each algorithm keeps one
+    colour and line style in every panel."""
+    tasks = sorted({c.task for c in cells}, key=task_key)
+    observabilities = [o for o in OBS_NAMES if any(c.observability == o for c in cells)]
+    labels = sorted(
+        {(c.algo, c.algorithm, c.version) for c in cells},
+        key=lambda a: (algo_order(a[0], a[1]), a[2]),
+    )
+    styles = line_styles([lab[1:] for lab in labels])
+    grid: list[list[Panel | None]] = []
+    for task in tasks:
+        row: list[Panel | None] = []
+        for obs in observabilities:
+            cell_list = [c for c in cells if c.task == task and c.observability == obs]
+            if not cell_list:  # the task's other panel spans the row
+                continue
+            budgets = sorted({c.budget for c in cell_list})
+            seeds = sorted({len(c.runs) for c in cell_list})
+            seed_text = f"{seeds[0]}" if len(seeds) == 1 else f"{seeds[0]}–{seeds[-1]}"
+            seed_text += " seed" if seeds == [1] else " seeds"
+            versions = "/".join(sorted({c.version for c in cell_list if c.version}))
+            panel = Panel(
+                f"{task}{f' ({versions})' if versions else ''} — {OBS_NAMES[obs]}\n"
+                f"{' / '.join(f'{b:,}' for b in budgets)} steps, {seed_text}, mean ± std"
+            )
+            for c in cell_list:
+                steps = c.runs[0].steps
+                ret = np.stack([np.interp(steps, r.steps, r.returns) for r in c.runs])
+                label = c.algorithm if len(budgets) == 1 else f"{c.algorithm}, {c.budget:,}"
+                label += f" ({c.version})" if "/" in versions else ""
+                label = seeds_label(label, len(c.runs))
+                panel.curves.append(Curve(label, steps, ret, *styles[(c.algorithm, c.version)]))
+            row.append(panel)
+        grid.append(row)
+    return plot_panels(grid, path)

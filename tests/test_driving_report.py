@@ -1,0 +1,94 @@
+"""The driving result set is a study (studies/driving-v2.toml) and ``guidedrl report
+--driving`` tabulates it: the committed runs are that study's runs, its tables come back
+from them digit for digit, its intervals are the textbook's, and bad input is one line."""
+
+from pathlib import Path
+
+import pytest
+
+from guidedrl.cli import main
+from guidedrl.experiments.report.driving import (
+    learned_rows,
+    markdown,
+    pooled_lines,
+    study_rows,
+)
+from guidedrl.experiments.report.statistics import wilson
+
+ROOT = Path(__file__).resolve().parent.parent
+STUDY_OUT = ROOT / "results" / "driving" / "v2" / "study"
+TABLE = (ROOT / "results" / "driving" / "v2" / "table.md").read_text()
+
+
+def test_wilson_interval_matches_the_textbook_values():
+    # 4 crashes in 1,000 episodes: (0.156 %, 1.024 %), e.g. statsmodels' proportion_confint.
+    lo, hi = wilson(4, 1000)
+    assert (round(lo, 3), round(hi, 3)) == (0.156, 1.024)
+    assert wilson(0, 10)[0] == 0.0 and wilson(10, 10)[1] == 100.0
+    lo, hi = wilson(500, 1000)
+    assert lo < 50.0 < hi and hi - 50.0 == pytest.approx(50.0 - lo)
+    with pytest.raises(ValueError, match="n must be positive"):
+        wilson(0, 0)
+
+
+def test_the_committed_runs_are_the_driving_studys_runs_and_all_finished():
+    from guidedrl.experiments.study import check_finished_runs
+    from guidedrl.experiments.study_file import load_study
+
+    study = load_study(ROOT / "studies" / "driving-v2.toml", out=STUDY_OUT)
+    check_finished_runs(study)  # each committed run is the same run as the study's
+    assert (STUDY_OUT / "driving-v2.toml").read_text() == study.path.read_text()
+    rows, _ = study_rows(STUDY_OUT)
+    assert [(r.name, len(r.runs)) for r in rows] == [
+        ("guided-sac-partial", 3),
+        ("guided-sac-full", 3),
+        ("sac-partial", 3),
+        ("sac-full", 3),
+        ("asym-sac-partial", 3),
+    ]
+
+
+def test_the_learned_rows_and_pooled_crashes_come_back_digit_for_digit():
+    """From the committed runs' cached evaluations (driving-eval/), as the table says."""
+    from guidedrl.envs.driving import fixed_scenarios
+
+    rows, _ = study_rows(STUDY_OUT)
+    fixed = fixed_scenarios(1000, 0)
+    for line in markdown(learned_rows(rows, fixed, "summary"))[2:]:
+        assert line in TABLE, line
+    for line in pooled_lines(rows, fixed)[2:]:
+        assert line in TABLE, line
+
+
+def test_a_small_driving_study_is_reported_with_its_rows(tmp_path, capsys):
+    study = tmp_path / "tiny.toml"
+    study.write_text(
+        'env = { "guidedrl/PedestrianCrossing-PO-v2" = "partial" }\n'
+        f'seeds = 1\nbudget = 300\nout = "{tmp_path / "out"}"\n'
+        "[eval]\nevery = 300\nepisodes = 1\n"
+        "[defaults]\nstart-steps = 100\nupdate-after = 100\nhidden-sizes = [16]\n"
+        '[algorithms.sac]\nalgo = "sac"\n'
+    )
+    assert main(["study", str(study), "--workers", "1"]) == 0
+    assert "guidedrl report --driving" in capsys.readouterr().out
+    report = tmp_path / "report"
+    args = ["report", "--driving", str(tmp_path / "out"), "--out", str(report)]
+    assert main([*args, "--scenarios", "5"]) == 0
+    text = (report / "table.md").read_text()
+    assert "| sac-partial | partial | 1 |" in text and "5 fixed test scenarios" in text
+    assert (report / "collision_course.csv").read_text().count("sac-partial") == 1
+    cached = tmp_path / "out" / "guidedrl-PedestrianCrossing-PO-v2-partial" / "sac" / "seed0"
+    assert (cached / "driving-eval" / "summary.json").is_file()
+
+
+@pytest.mark.parametrize(
+    "args,named",
+    [
+        (["--scenarios", "0"], "--scenarios"),
+        (["--out", "elsewhere"], "not the output of one study"),
+    ],
+)
+def test_bad_driving_report_input_is_one_line(tmp_path, capsys, args, named):
+    code = main(["report", "--driving", str(tmp_path), *args])
+    err = capsys.readouterr().err
+    assert code != 0 and named in err and "Traceback" not in err
