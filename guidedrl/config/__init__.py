@@ -441,8 +441,10 @@ class TrainConfig:
     4 for guided-sac/asym-sac."""
     history_actions: bool = True
     """Include the previous actions in the history."""
-    policy_input: Literal["observation", "state"] = "observation"
-    """What the actor and critic see: the (history of) observations, or the full state."""
+    policy_input: Literal["history", "observation", "state"] = "observation"
+    """What the actor and critic see: the history of observations (``history``; its
+    earlier spelling ``observation`` is kept and is what config.json records), or the full
+    state."""
 
     gamma: float | None = None
     """Discount factor; default 0.99, and 0.98 for the pedestrian-crossing task (its spec)."""
@@ -494,6 +496,8 @@ class TrainConfig:
         _choice("algo", self.algo, ALGOS)
         if self.history is None:
             object.__setattr__(self, "history", ALGORITHMS[self.algo].default_history)
+        if self.policy_input == "history":  # the name that says what it is; saved as before
+            object.__setattr__(self, "policy_input", "observation")
         if self.algo in PRIVILEGED_ALGOS and self.policy_input != "observation":
             raise ConfigError(
                 f"--algo {self.algo} trains a control actor on observations; "

@@ -56,12 +56,12 @@ def _train(cfg: TrainConfig, resume: bool) -> Path:
             since = (s.step, tr.started)  # for steps_per_second
             for t in range(s.step + 1, cfg.steps + 1):
                 s.step = t
-                who = tr.schedule.actor(s.episode, ep_step, t)
-                a = tr.action(t, who, obs, info)
+                acting = tr.schedule.actor(s.episode, ep_step, t)
+                a = tr.action(t, acting, obs, info)
                 next_obs, reward, terminated, truncated, next_info = tr.env.step(tr.to_env(a))
                 tr.buffer.add(
                     obs, info["state"], a, reward, terminated, next_obs, next_info["state"],
-                    ep_step, who,
+                    ep_step, acting,
                 )  # fmt: skip
                 tr.actors[0].push(obs, a, float(reward))
                 obs, info = next_obs, next_info

@@ -174,13 +174,13 @@ class Training:
         self.actors[0].reset()
         return self.env.reset(seed=episode_seed(self.cfg.seed, self.state.episode))
 
-    def action(self, t: int, who: int, obs, info) -> np.ndarray:
-        """The action in [-1, 1] of step ``t``: uniform for ``start_steps``, then actor ``who``'s
-        exploration."""
+    def action(self, t: int, acting: int, obs, info) -> np.ndarray:
+        """The action in [-1, 1] of step ``t``: uniform for ``start_steps``, then the acting
+        actor's exploration."""
         rng = self.state.rng["act"]
         if t <= self.cfg.start_steps:
             return rng.uniform(-1.0, 1.0, self.env.action_space.shape[0]).astype(np.float32)
-        return self.actors[who].explore(obs, info, rng).astype(np.float32)
+        return self.actors[acting].explore(obs, info, rng).astype(np.float32)
 
     def to_env(self, action: np.ndarray) -> np.ndarray:
         return self.actors[0].policy.to_env(action)
