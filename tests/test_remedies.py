@@ -123,6 +123,23 @@ def test_tuned_beta_moves_toward_its_target(target, direction):
     assert m["beta"] == pytest.approx(np.mean(np.exp(0.0 + direction * 0.01 * np.arange(20))), 0.1)
 
 
+def test_tuned_beta_stops_at_its_cap_when_the_target_is_out_of_reach():
+    """A target below every divergence (the imitation gap makes it infeasible) would grow
+    beta without bound until it overflowed (the driving pilot's cosil arm: inf after
+    109,900 steps); it stops at --imitation-weight-max, and a resumed value never
+    exceeds it."""
+    algo = algo_for(
+        imitation_target=1e-6, imitation_weight=1.0, imitation_weight_lr=0.5,
+        imitation_weight_max=2.0,
+    )  # fmt: skip
+    st = algo.init(jax.random.key(0), OBS, STATE)
+    st, m = algo.update(st, batch(3, lead=(20,)))
+    assert float(jnp.exp(st.log_beta)) == pytest.approx(2.0, rel=1e-6)
+    assert np.isfinite(m["beta"]) and m["beta"] <= 2.0 + 1e-5
+    with pytest.raises(ConfigError, match="exceeds --imitation-weight-max 2.0"):
+        GuidedSACConfig(imitation_target=0.1, imitation_weight=3.0, imitation_weight_max=2.0)
+
+
 def objective_parts(algo, st, b, control=None):
     h, hs = Source.HISTORY.select(b), Source.HISTORY_STATE.select(b)
     cx = algo.core.critic_input.select(b)

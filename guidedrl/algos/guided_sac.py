@@ -32,7 +32,9 @@ so that the published update is unchanged (bit for bit: the goldens pin it):
   below it. COSIL's code also adds ``+beta D`` to the critic's target, a bonus for
   diverging that contradicts its own actor penalty; we add no divergence to the target:
   the critic is shared with the guide, whose values must not price the control actor's
-  divergence.
+  divergence. Neither paper bounds ``beta``; where the target is out of reach (our guide
+  sees what the control actor cannot) it grows until it overflows, so it is held at
+  ``--imitation-weight-max`` (default 100).
 - ``--guide-trust-region eps`` (Li et al. 2025, GPO): on the samples where the guide's
   reparameterised action ``a_g`` has a log-ratio ``log pi_g(a_g) - log pi_f(a_g)``
   outside ``[log(1 - eps), log(1 + eps)]``, the guide also minimises
@@ -45,6 +47,7 @@ so that the published update is unchanged (bit for bit: the goldens pin it):
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any
 
 import jax
@@ -196,6 +199,7 @@ class GuidedSAC(Algorithm):
         self.tuned_beta = guided.imitation_target is not None
         self.trust = guided.guide_trust_region is not None
         self.beta_tx = optax.adam(guided.imitation_weight_lr)
+        self.log_beta_max = float(math.log(guided.imitation_weight_max))
         self.split = None  # (name, index into h) of a 0/1 entry to split the weight by
         self.update = jax.jit(self._update, donate_argnums=0)
 
@@ -390,6 +394,7 @@ class GuidedSAC(Algorithm):
                 agent.log_beta, imitation, self.g.imitation_target
             )
             log_beta, beta_opt = adam_step(self.beta_tx, agent.log_beta, agent.beta_opt, g_beta)
+            log_beta = jnp.minimum(log_beta, self.log_beta_max)  # an infeasible target
             actors |= {"log_beta": log_beta, "beta_opt": beta_opt}
         agent = core.advance(agent, critic, critic_opt, log_alpha, alpha_opt, key, **actors)
         metrics = {

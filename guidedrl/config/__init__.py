@@ -123,6 +123,7 @@ ADDED_SINCE_0_4 = {
         "advisor_rl",
         "imitation_target",
         "imitation_weight_lr",
+        "imitation_weight_max",
         "guide_trust_region",
         "guide_trust_weight",
     ),
@@ -311,6 +312,12 @@ class GuidedSACConfig:
     start (default: beta fixed). 0.1 is the pilot's value for --imitation mse."""
     imitation_weight_lr: float = 1e-3
     """Adam learning rate of log beta with --imitation-target (COSIL's CarFlag: 1e-3)."""
+    imitation_weight_max: float = 100.0
+    """With --imitation-target: beta is held at or below this. Where the target is out of
+    reach (a guide that sees what the control actor cannot keeps D above it) the dual
+    variable would otherwise grow without bound, as COSIL's does, until it overflows
+    (on the driving task: beta 1e9 after 50,000 steps, inf after 109,900); at 100 times
+    the published weight, imitation already dominates the control actor's loss."""
     guide_trust_region: float | None = None
     """GPO's trust region (Li et al. 2025): on samples whose log-ratio log pi_g(a) - log
     pi_f(a) of the guide's action leaves [log(1 - eps), log(1 + eps)], the guide also
@@ -328,6 +335,7 @@ class GuidedSACConfig:
         _positive("advisor_kappa", self.advisor_kappa)
         _unit_interval("advisor_floor", self.advisor_floor)
         _positive("imitation_weight_lr", self.imitation_weight_lr)
+        _positive("imitation_weight_max", self.imitation_weight_max)
         _positive("guide_trust_weight", self.guide_trust_weight)
         if self.guide_trust_region is not None:
             ok = isinstance(self.guide_trust_region, int | float) and not isinstance(
@@ -350,6 +358,11 @@ class GuidedSACConfig:
         if self.imitation_target is not None:
             _positive("imitation_target", self.imitation_target)
             _positive("imitation_weight", self.imitation_weight)  # beta starts here; log beta
+            if self.imitation_weight > self.imitation_weight_max:
+                raise ConfigError(
+                    f"--imitation-weight {self.imitation_weight} (where beta starts) exceeds "
+                    f"--imitation-weight-max {self.imitation_weight_max}"
+                )
             if self.imitation_normalize:
                 raise ConfigError(
                     f"--imitation-target {self.imitation_target} tunes beta and "
