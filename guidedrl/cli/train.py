@@ -122,7 +122,14 @@ def add_parsers(sub) -> None:
         "episodes on the run's environment.",
     )
     p.add_argument("run_dir", metavar="RUN_DIR")
-    p.add_argument("--episodes", type=int, default=10, help="episodes (default: 10)")
+    p.add_argument(
+        "--eval-episodes",
+        "--episodes",  # the earlier spelling, kept: in train it is the training budget
+        dest="episodes",
+        type=int,
+        default=10,
+        help="evaluation episodes (default: 10; --episodes is the same flag)",
+    )
     p.add_argument("--seed", type=int, default=12345, help="first reset seed (default: 12345)")
     p.add_argument("--env", default=None, help="environment id (default: the run's)")
     p.set_defaults(func=cmd_eval)
@@ -170,7 +177,7 @@ def cmd_eval(ns: argparse.Namespace, argv: list[str]) -> int:
     from guidedrl.envs import make
     from guidedrl.training.evaluation import evaluate
 
-    check_count("--episodes", ns.episodes)
+    check_count("--eval-episodes (--episodes)", ns.episodes)
     run = Path(ns.run_dir)
     if not run.is_dir():
         raise GuidedRLError(f"run directory not found: {run}")

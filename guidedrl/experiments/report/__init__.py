@@ -48,7 +48,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from guidedrl.errors import GuidedRLError
-from guidedrl.experiments.report.cells import Cell, Run, build_cells, temperature
+from guidedrl.experiments.report.cells import Cell, CellRun, build_cells, temperature
 from guidedrl.experiments.report.collection import (
     Collection,
     Source,
@@ -100,7 +100,7 @@ __all__ = [
     "Cell",
     "Collection",
     "REFERENCE",
-    "Run",
+    "CellRun",
     "Source",
     "build_cells",
     "collect",

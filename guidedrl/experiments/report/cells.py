@@ -13,6 +13,7 @@ import numpy as np
 
 from guidedrl.experiments.report.reference import REFERENCE, off_protocol
 from guidedrl.experiments.report.statistics import iqm_ci
+from guidedrl.experiments.runs import RunDir
 
 BASELINE_ALGOS = ("sac", "td3")
 GUIDED_ALGO = "guided-sac"
@@ -21,15 +22,31 @@ TASK_ORDER = ("HalfCheetah", "Hopper", "InvertedDoublePendulum", "Walker2d", "Sw
 
 
 @dataclass
-class Run:
-    path: Path
-    config: dict
+class CellRun:
+    """A run directory (:class:`~guidedrl.experiments.runs.RunDir`) as a report places
+    it: its task, observability, task version and the algorithm's row name."""
+
+    dir: RunDir
     task: str
     observability: str
     version: str
     algorithm: str
-    steps: np.ndarray
-    returns: np.ndarray
+
+    @property
+    def path(self) -> Path:
+        return self.dir.path
+
+    @property
+    def config(self) -> dict:
+        return self.dir.config
+
+    @property
+    def steps(self) -> np.ndarray:
+        return self.dir.steps
+
+    @property
+    def returns(self) -> np.ndarray:
+        return self.dir.returns
 
     @property
     def budget(self) -> int:
@@ -55,7 +72,7 @@ class Cell:
     version: str
     algorithm: str
     budget: int
-    runs: list[Run] = field(default_factory=list)
+    runs: list[CellRun] = field(default_factory=list)
     best_baseline: str = ""
     gain_pct: float = math.nan
     same_temperature_baseline: str = ""
@@ -135,7 +152,7 @@ def _best(c: Cell, rows: list[Cell]) -> Cell:
     return max((b for b in rows if len(b.runs) >= enough), key=lambda b: b.max_avgs.mean())
 
 
-def build_cells(runs: list[Run]) -> list[Cell]:
+def build_cells(runs: list[CellRun]) -> list[Cell]:
     """Group complete runs into cells; compute Δ and attach reference numbers."""
     groups: dict[tuple, Cell] = {}
     for r in runs:

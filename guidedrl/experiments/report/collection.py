@@ -11,7 +11,7 @@ from pathlib import Path
 
 from guidedrl.envs.ids import STUDY_OBSERVABILITIES, env_dir, parse_id
 from guidedrl.errors import GuidedRLError
-from guidedrl.experiments.report.cells import Cell, Run, task_key
+from guidedrl.experiments.report.cells import Cell, CellRun, task_key
 from guidedrl.experiments.report.reference import flat, given_text
 from guidedrl.experiments.runs import find_runs, read_run
 
@@ -28,13 +28,13 @@ def _study_observability(path: Path, env: str, task: str, obs: str) -> str | Non
     return next((o for o in STUDY_OBSERVABILITIES if cell == f"{env_dir(env)}-{o}"), None)
 
 
-def _read_run(path: Path) -> Run:
+def _read_run(path: Path) -> CellRun:
     run = read_run(path)
     task, obs, version = parse_id(run.config["env"])
     said = _study_observability(path, run.config["env"], task, obs)
     label = run.label if said is None else path.parent.name
     obs = said or obs
-    return Run(path, run.config, task, obs, version, label, run.steps, run.returns)
+    return CellRun(run, task, obs, version, label)
 
 
 def shown(path: Path) -> str:
@@ -66,7 +66,7 @@ class Source:
 
     path: Path
     study: bool
-    runs: list[Run] = field(default_factory=list)
+    runs: list[CellRun] = field(default_factory=list)
 
     def describe(self) -> str:
         complete = sum(r.complete for r in self.runs)
@@ -85,17 +85,17 @@ class Source:
 class Collection:
     """The runs under some directories, where they came from, and what to warn about."""
 
-    runs: list[Run]
+    runs: list[CellRun]
     sources: list[Source]
     warnings: list[str]
     nested: dict[Path, int] = field(default_factory=dict)  # left-out study -> its runs
 
     @property
-    def complete(self) -> list[Run]:
+    def complete(self) -> list[CellRun]:
         return [r for r in self.runs if r.complete]
 
     @property
-    def incomplete(self) -> list[Run]:
+    def incomplete(self) -> list[CellRun]:
         return [r for r in self.runs if not r.complete]
 
     def summary(self) -> list[str]:
@@ -133,7 +133,7 @@ def mixing_error(cells: list[Cell]) -> str | None:
                     + (f" (and {len(diff) - 1} more)" if len(diff) > 1 else "")
                     + ". Report each on its own, or name their algorithms apart"
                 )
-        seen: dict[int, Run] = {}
+        seen: dict[int, CellRun] = {}
         for r in c.runs:
             seed = int(r.config["seed"])
             if seed in seen:
@@ -161,7 +161,7 @@ def collect(dirs: list[str | Path]) -> Collection:
         raise GuidedRLError(f"no run directories (config.json + progress.csv) under {shown}")
     named = [Path(d).resolve() for d in dirs]
     studies = [d for d in named if (d / "status.json").is_file()]
-    runs: list[Run] = []
+    runs: list[CellRun] = []
     sources: dict[Path, Source] = {}
     nested: dict[Path, int] = defaultdict(int)
     for p in paths:
