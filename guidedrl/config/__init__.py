@@ -455,9 +455,8 @@ class TrainConfig:
     history_actions: bool = True
     """Include the previous actions in the history."""
     policy_input: Literal["history", "observation", "state"] = "observation"
-    """What the actor and critic see: the history of observations (``history``; its
-    earlier spelling ``observation`` is kept and is what config.json records), or the full
-    state."""
+    """What the actor and critic see: the history of observations (history; its earlier
+    spelling observation is kept and is what config.json records), or the full state."""
 
     gamma: float | None = None
     """Discount factor; default 0.99, and 0.98 for the pedestrian-crossing task (its spec)."""
