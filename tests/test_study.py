@@ -421,3 +421,19 @@ def test_study_scripts_name_what_their_study_files_have(script):
             observability=flag("--observability"),
         )
         assert study.runs, line
+
+
+def test_an_algorithm_may_limit_itself_to_some_observabilities(tmp_path):
+    """``observability = [...]`` in an algorithm's table keeps it to those cells; a value
+    that is no observability is one line naming file, line and key."""
+    text = (
+        'tasks = ["Hopper"]\nobservability = ["partial", "full"]\nbudget = 1000\n'
+        '[algorithms.sac]\nalgo = "sac"\nobservability = ["full"]\n'
+        '[algorithms.td3]\nalgo = "td3"\n'
+    )
+    study = load_study(write_study(tmp_path, text), out=tmp_path / "out")
+    cells = sorted((r.algorithm, r.observability) for r in study.runs)
+    assert cells == [("sac", "full"), ("td3", "full"), ("td3", "partial")]
+    bad = write_study(tmp_path, text.replace('["full"]\n[', '["blurry"]\n['), "bad.toml")
+    with pytest.raises(ConfigError, match=r"bad.toml:6: algorithms.sac.observability: .*'blurry'"):
+        load_study(bad, out=tmp_path / "out")
