@@ -17,13 +17,9 @@ from guidedrl.config import TrainConfig
 from guidedrl.config.algorithms import ALGORITHMS
 
 
-def settings(cfg: TrainConfig) -> Settings:
-    return Settings.of(cfg)
-
-
 def make_algorithm(cfg: TrainConfig, act_dim: int) -> Algorithm:
     """The algorithm named by ``cfg.algo``, for an action space of ``act_dim`` dimensions."""
     return ALGORITHMS[cfg.algo].load().from_config(cfg, act_dim)
 
 
-__all__ = ["Algorithm", "Batch", "Settings", "make_algorithm", "settings", "tune_from"]
+__all__ = ["Algorithm", "Batch", "Settings", "make_algorithm", "tune_from"]

@@ -125,9 +125,9 @@ def cmd_study(ns: argparse.Namespace, argv: list[str]) -> int:
         command=shlex.join(["guidedrl", *argv]),
     )
     print(summary)
-    driving = summary.study.runs and all(
-        r.config.env.startswith("guidedrl/PedestrianCrossing") for r in summary.study.runs
-    )
+    from guidedrl.envs.driving.register import DRIVING_IDS
+
+    driving = summary.study.runs and all(r.config.env in DRIVING_IDS for r in summary.study.runs)
     print(f"report: guidedrl report {'--driving ' if driving else ''}{summary.study.out}")
     return 0 if summary.ok else 1
 

@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from guidedrl.config import ALWAYS_TUNED
 from guidedrl.errors import GuidedRLError
 from guidedrl.experiments.report.statistics import wilson
 from guidedrl.lock import is_finished
@@ -279,7 +280,7 @@ def _header(study, version: str, n: int, command: str) -> list[str]:
     span = f"{seeds[0]}–{seeds[-1]}" if len(seeds) > 1 else f"{seeds[0]}"
     episodes = {r.config.episodes for r in study.runs}
     budget = f"{episodes.pop():,} episodes per run" if len(episodes) == 1 else "episodes vary"
-    tuned = all(r.config.sac.tune_alpha or r.config.algo == "guided-sac" for r in study.runs)
+    tuned = all(r.config.sac.tune_alpha or r.config.algo in ALWAYS_TUNED for r in study.runs)
     return [
         f"# Pedestrian crossing {version}: {n} fixed test scenarios (seed 0)",
         "",
