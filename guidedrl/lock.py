@@ -10,12 +10,18 @@ cannot block a resume; the file says who holds it (pid and host) and is removed 
 release. Studies use it to share work: a run another process holds is skipped
 (``skipped (in use ...)``), so two study processes over one ``--out`` split its runs
 between them. Where ``fcntl`` does not exist (Windows) runs are not locked. On a network
-filesystem the lock is as good as that filesystem's ``flock`` (NFSv4: yes).
+filesystem the lock is as good as that filesystem's ``flock``: NFSv4 (and NFSv3 with the
+lock manager) hold it across hosts; NFS mounted ``nolock`` or ``local_lock=all``, and
+some FUSE filesystems, hold it on one host only. There the study runner's claims
+(:mod:`guidedrl.experiments.claims`) still keep one process per run. Where ``flock``
+fails outright (``ENOLCK``) the error says so; ``GUIDEDRL_FLOCK=0`` in the environment
+turns the lock off, leaving the claims.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import socket
 from collections.abc import Iterator
@@ -54,10 +60,18 @@ def lock_path(run_dir: str | Path) -> Path:
     return run.parent / f".{run.name}.lock"
 
 
+FLOCK_SWITCH = "GUIDEDRL_FLOCK"
+
+
+def locking() -> bool:
+    """Whether run locks are taken here (``fcntl`` exists and ``GUIDEDRL_FLOCK`` is not 0)."""
+    return fcntl is not None and os.environ.get(FLOCK_SWITCH, "1") != "0"
+
+
 @contextlib.contextmanager
 def hold_run(run_dir: str | Path) -> Iterator[None]:
     """Hold ``run_dir`` for this process while inside; :class:`RunInUse` if another does."""
-    if fcntl is None:
+    if not locking():
         yield
         return
     path = lock_path(run_dir)
@@ -70,6 +84,14 @@ def hold_run(run_dir: str | Path) -> Iterator[None]:
             holder = os.pread(fd, 200, 0).decode(errors="replace").strip() or "unknown"
             os.close(fd)
             raise RunInUse(run_dir, holder) from None
+        except OSError as e:
+            os.close(fd)
+            if e.errno not in (errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOSYS):
+                raise
+            raise GuidedRLError(
+                f"cannot lock {path}: the filesystem does not support flock ({e.strerror}); "
+                f"set {FLOCK_SWITCH}=0 to train without run locks"
+            ) from None
         try:  # a holder that released between our open and flock unlinked this file
             current = os.stat(path).st_ino == os.fstat(fd).st_ino
         except FileNotFoundError:
@@ -89,7 +111,7 @@ def hold_run(run_dir: str | Path) -> Iterator[None]:
 
 def holder(run_dir: str | Path) -> str | None:
     """Who holds ``run_dir`` now (``"pid N on HOST"``), or None when nobody does."""
-    if fcntl is None or not lock_path(run_dir).exists():
+    if not locking() or not lock_path(run_dir).exists():
         return None
     try:
         with hold_run(run_dir):
@@ -98,4 +120,13 @@ def holder(run_dir: str | Path) -> str | None:
         return e.holder
 
 
-__all__ = ["RunFinished", "RunInUse", "hold_run", "holder", "is_finished", "lock_path"]
+__all__ = [
+    "FLOCK_SWITCH",
+    "locking",
+    "RunFinished",
+    "RunInUse",
+    "hold_run",
+    "holder",
+    "is_finished",
+    "lock_path",
+]

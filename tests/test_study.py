@@ -1,5 +1,5 @@
-"""Studies: a TOML file becomes validated runs; the local and Ray backends give the same
-runs; an interrupted study completes only what is missing; a failing run is reported
+"""Studies: a TOML file becomes validated runs (the Ray backend's runs equal these:
+``test_cluster.py``); an interrupted study completes only what is missing; a failing run is reported
 without stopping the others; bad files are rejected before any run directory exists."""
 
 import csv
@@ -105,20 +105,6 @@ def test_local_study_trains_every_run_and_reports_the_failing_ones(local_study):
     status = json.loads((out / "status.json").read_text())
     assert status == {str(Path(k).relative_to(out)): v for k, v in summary.status.items()}
     assert (out / "study.toml").read_text() == path.read_text()
-
-
-@pytest.mark.slow  # starts a Ray instance: about a minute
-@pytest.mark.skipif(
-    __import__("importlib").util.find_spec("ray") is None, reason="ray is not installed"
-)
-def test_ray_backend_gives_the_same_runs_as_local(local_study, tmp_path):
-    path, local_out, local_summary = local_study
-    out = tmp_path / "ray"
-    block(out)
-    summary = run_study(path, out=out, backend="ray", workers=2, progress=False)
-    assert len(summary.done) == 4 and len(summary.failed) == 2
-    for run in GOOD_RUNS:
-        assert progress_rows(out / CELL / run) == progress_rows(local_out / CELL / run), run
 
 
 def test_ray_backend_without_ray_says_how_to_install_it(tmp_path, monkeypatch):

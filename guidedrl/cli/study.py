@@ -68,6 +68,15 @@ def add_parsers(subparsers) -> None:
         metavar="ADDR",
         help="Ray cluster to join (e.g. auto, ray://head:10001); default: start a local one",
     )
+    p.add_argument(
+        "--retries",
+        type=int,
+        default=None,
+        metavar="N",
+        help="with --backend ray: submit a run again, from its last checkpoint, at most N "
+        "times when its worker or node is lost (default 2; a run that fails by itself is "
+        "never retried)",
+    )
     p.set_defaults(func=cmd_study)
     _add_report_parser(subparsers)
 
@@ -119,6 +128,7 @@ def cmd_study(ns: argparse.Namespace, argv: list[str]) -> int:
         backend=ns.backend,
         workers=ns.workers,
         address=ns.address,
+        retries=ns.retries,
         tasks=ns.tasks,
         algorithms=ns.algorithms,
         observability=ns.observability,

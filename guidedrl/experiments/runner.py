@@ -15,11 +15,14 @@ Backends:
 - ``local``: at most ``workers`` spawned processes at a time, one per run. A run process
   dies with the process that started it (Linux ``PR_SET_PDEATHSIG``, and a watchdog
   thread elsewhere), so killing a study leaves no orphan writing into its run dirs.
-- ``ray``: every run is a Ray task with one CPU and a fresh worker process
-  (``max_calls=1``), on the cluster at ``address`` or on a local Ray instance with
-  ``workers`` CPUs. Run directories must be on a filesystem the driver and every node
-  share, and guidedrl must be installed on every node (and a user's environment module,
-  unless the nodes share the driver's working directory, which workers search).
+- ``ray``: every run is a Ray task with one CPU and a fresh worker process, on the
+  cluster at ``address`` or on a local Ray instance with ``workers`` CPUs; a run whose
+  worker or node is lost is retried from its last checkpoint, a node that does not see
+  the run directories as the driver does trains nothing (:mod:`.cluster`).
+
+Before it starts a run the driver claims it (:mod:`.claims`): a run another driver
+claims, or another process holds (:mod:`guidedrl.lock`), is skipped, so one run is
+trained by one process even on a filesystem whose ``flock`` does not hold across hosts.
 
 Runs are single-threaded (bit-reproducible); on a 2-core machine two of them side by
 side were as fast as one two-threaded run after the other (``benchmarks/README.md`` has
@@ -41,7 +44,8 @@ from multiprocessing.connection import wait
 from pathlib import Path
 
 from guidedrl.config import TrainConfig, results_of, without_provenance
-from guidedrl.errors import GuidedRLError, check_count
+from guidedrl.errors import ConfigError, GuidedRLError, check_count
+from guidedrl.experiments.claims import Claims
 from guidedrl.lock import RunFinished, RunInUse, holder, is_finished
 
 BACKENDS = ("local", "ray")
@@ -74,36 +78,35 @@ def config_differences(cfg: TrainConfig) -> list[str] | None:
     return [f"{k} {saved.get(k)!r} -> {want.get(k)!r}" for k in keys if saved.get(k) != want.get(k)]
 
 
-def _run_one(cfg: TrainConfig) -> str:
+def _run_one(cfg: TrainConfig, lock_wait: float = 0.0) -> str:
+    """Train one run in this process; its status. A run another process holds is
+    skipped, after waiting up to ``lock_wait`` seconds for it to be let go (a retry on a
+    new node waits for the lost node's worker, which can outlive its node briefly)."""
     import warnings
 
     from guidedrl.training import train
 
     # -v4 tasks are deliberate (cli.py filters the same notice).
     warnings.filterwarnings("ignore", message=r".*is out of date", category=DeprecationWarning)
+    deadline = time.monotonic() + lock_wait
     try:
-        # An interrupted run of this very config continues from its last checkpoint
-        # (train starts it over when it has none); anything else starts over.
-        resume = config_differences(cfg) == []
-        train(dataclasses.replace(cfg, overwrite=True, progress=False, threads=1), resume=resume)
-        return "done"
-    except RunInUse as e:  # another study process took it first
-        return in_use(e.holder)
+        while True:
+            # An interrupted run of this very config continues from its last checkpoint
+            # (train starts it over when it has none); anything else starts over.
+            resume = config_differences(cfg) == []
+            run = dataclasses.replace(cfg, overwrite=True, progress=False, threads=1)
+            try:
+                train(run, resume=resume)
+                return "done"
+            except RunInUse as e:  # another study process took it first
+                if time.monotonic() >= deadline:
+                    return in_use(e.holder)
+                time.sleep(0.5)
     except RunFinished:  # ... and finished it
         return FINISHED
     except Exception as e:  # reported per run; the study goes on
         status = f"failed: {type(e).__name__}: {e}\n{traceback.format_exc(limit=3)}"
         return status[:_MAX_STATUS]
-
-
-def _run_on_node(cfg: TrainConfig, cwd: str) -> str:
-    """:func:`_run_one` on a Ray worker, with the driver's working directory (where a
-    user's environment module usually is) on the module search path when this node has
-    it, so that a ``module:id`` imports on the worker as it does in the driver. On
-    other nodes the module must be installed, or shipped with Ray's ``runtime_env``."""
-    if os.path.isdir(cwd) and cwd not in sys.path:
-        sys.path.append(cwd)
-    return _run_one(cfg)
 
 
 def _die_with_parent(parent_pid: int) -> None:
@@ -141,6 +144,7 @@ class _LocalPool:
         self.slots = workers
         self._ctx = mp.get_context("spawn")
         self._procs: dict[int, list] = {}  # pid -> [process, connection, config, status]
+        self.notify = print
 
     def free(self) -> bool:
         return len(self._procs) < self.slots
@@ -190,66 +194,6 @@ class _LocalPool:
                 proc.join()
             conn.close()
         self._procs.clear()
-
-
-def require_ray():
-    """Import Ray or say how to install it."""
-    try:
-        import ray
-    except ImportError:
-        raise GuidedRLError(
-            "the ray backend needs Ray, which is not installed: pip install 'guidedrl[ray]'"
-        ) from None
-    return ray
-
-
-class _RayPool:
-    """Every run a Ray task; Ray queues them by CPU, so every run is submitted at once."""
-
-    def __init__(self, workers: int, address: str | None):
-        ray = self._ray = require_ray()
-        self._owned = not ray.is_initialized()
-        if self._owned:
-            try:
-                if address is None:
-                    ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-                else:
-                    ray.init(address=address, log_to_driver=False)
-            except (ConnectionError, RuntimeError, ValueError) as e:
-                where = f"the Ray cluster at {address}" if address else "a local Ray instance"
-                raise GuidedRLError(f"cannot start or join {where}: {e}") from None
-        self.slots = int(ray.cluster_resources().get("CPU", workers))
-        self._remote = ray.remote(num_cpus=1, max_calls=1, max_retries=0)(_run_on_node)
-        self._refs: dict = {}  # ObjectRef -> config
-
-    def free(self) -> bool:
-        return True
-
-    def start(self, cfg: TrainConfig) -> None:
-        self._refs[self._remote.remote(cfg, os.getcwd())] = cfg
-
-    def wait(self, timeout: float) -> list[tuple[TrainConfig, str]]:
-        if not self._refs:
-            return []
-        ready, _ = self._ray.wait(
-            list(self._refs), num_returns=len(self._refs), timeout=timeout, fetch_local=False
-        )
-        finished = []
-        for ref in ready:
-            cfg = self._refs.pop(ref)
-            try:
-                status = self._ray.get(ref)
-            except Exception as e:  # a worker that died, a lost node
-                status = f"failed: {type(e).__name__}: {str(e).splitlines()[0]}"
-            finished.append((cfg, status))
-        return finished
-
-    def close(self) -> None:
-        for ref in self._refs:
-            self._ray.cancel(ref, force=True)
-        self._refs.clear()
-        if self._owned:
-            self._ray.shutdown()
 
 
 def _logged_step(cfg: TrainConfig, since: float) -> int | None:
@@ -344,42 +288,87 @@ def run_all(
     backend: str = "local",
     address: str | None = None,
     progress: bool = False,
+    retries: int | None = None,
+    notes: list[str] | None = None,
 ) -> dict[str, str]:
     """Train every config not yet finished; returns ``{run_dir: status}`` where status is
     ``done``, ``skipped (finished)``, ``skipped (in use by ...)`` (another process trains
-    it) or ``failed: <reason>``."""
+    it, or another study's driver claims it) or ``failed: <reason>``.
+
+    ``retries``: how often the Ray backend submits a run again whose worker or node was
+    lost (default :data:`~.cluster.DEFAULT_RETRIES`). ``notes`` gets a line for each
+    thing the summary should say that no run's status does (a node that did not see the
+    run directories)."""
     if backend not in BACKENDS:
         raise GuidedRLError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
     check_workers(workers)
+    if retries is not None:
+        check_count("--retries", retries, minimum=0)
+    _check_distinct(configs)
     status = {c.run_dir: FINISHED for c in configs if is_finished(c.run_dir)}
     todo = [c for c in configs if not is_finished(c.run_dir)]
     where = f"{workers} local workers" if backend == "local" else "Ray"
     log(f"{len(configs)} runs: {len(status)} finished, {len(todo)} to run on {where}")
     if not todo:
         return status
-    pool = _LocalPool(workers) if backend == "local" else _RayPool(workers, address)
+    pool = _open_pool(backend, workers, address, todo, retries)
     monitor = _Monitor(todo, log, progress, pool.slots)
+    pool.notify = monitor.emit
+    claims = Claims()
     queue = deque(todo)
     pending: dict[str, TrainConfig] = {}
+
+    def ended(cfg: TrainConfig, st: str) -> None:
+        status[cfg.run_dir] = st
+        pending.pop(cfg.run_dir, None)
+        claims.release(cfg.run_dir)
+        monitor.finished(cfg, st, list(pending.values()))
+
     try:
         while queue or pending:
             while queue and pool.free():
                 cfg = queue.popleft()
-                # Another study process over the same runs may have finished or be
-                # training this one since the list was made: skip it (it checks again).
-                held = holder(cfg.run_dir)
-                if is_finished(cfg.run_dir) or held is not None:
-                    status[cfg.run_dir] = FINISHED if held is None else in_use(held)
-                    monitor.finished(cfg, status[cfg.run_dir], list(pending.values()))
+                # Another study process over the same runs may have claimed, finished
+                # or be training this one since the list was made: skip it.
+                try:
+                    other = claims.take(cfg.run_dir)
+                except OSError as e:  # a file stands where its directory goes
+                    ended(cfg, f"failed: {type(e).__name__}: {e}")
+                    continue
+                held = holder(cfg.run_dir) if other is None else other
+                if held is not None or is_finished(cfg.run_dir):
+                    ended(cfg, FINISHED if held is None else in_use(held))
                     continue
                 pool.start(cfg)
                 pending[cfg.run_dir] = cfg
             for cfg, st in pool.wait(timeout=1.0):
-                status[cfg.run_dir] = st
-                del pending[cfg.run_dir]
-                monitor.finished(cfg, st, list(pending.values()))
+                ended(cfg, st)
+            claims.refresh()
             monitor.refresh(list(pending.values()))
     finally:
+        if notes is not None and hasattr(pool, "notes"):
+            notes.extend(pool.notes())
         pool.close()
+        claims.release_all()
         monitor.close()
     return status
+
+
+def _check_distinct(configs: list[TrainConfig]) -> None:
+    """One run directory, one run: a list naming one twice is refused before any starts."""
+    seen: set[str] = set()
+    for c in configs:
+        key = str(Path(c.run_dir).resolve())
+        if key in seen:
+            raise ConfigError(f"run directory {c.run_dir} is named by two runs of one call")
+        seen.add(key)
+
+
+def _open_pool(backend: str, workers: int, address, todo: list[TrainConfig], retries):
+    if backend == "local":
+        return _LocalPool(workers)
+    from guidedrl.experiments.cluster import DEFAULT_RETRIES, RayPool
+
+    if retries is None:
+        retries = DEFAULT_RETRIES
+    return RayPool(workers, address, todo, retries)

@@ -11,6 +11,7 @@ runs at a time: ``benchmarks/README.md`` (section "Studies: runs side by side").
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import time
 from collections.abc import Iterator
@@ -30,6 +31,7 @@ class StudySummary:
 
     study: Study
     status: dict[str, str]
+    notes: list[str] = dataclasses.field(default_factory=list)  # from the runner
 
     @property
     def done(self) -> list[str]:
@@ -59,7 +61,7 @@ class StudySummary:
             + (f"{len(self.elsewhere)} in use by another process, " if self.elsewhere else "")
             + f"{len(self.failed)} failed"
         ]
-        lines += [f"  note: {note}" for note in self.study.skipped]
+        lines += [f"  note: {note}" for note in [*self.study.skipped, *self.notes]]
         lines += [f"  FAILED {d}: {s.splitlines()[0]}" for d, s in self.failed.items()]
         return "\n".join(lines)
 
@@ -87,6 +89,7 @@ def run_study(
     workers: int = 2,
     address: str | None = None,
     *,
+    retries: int | None = None,
     tasks: list[str] | None = None,
     algorithms: list[str] | None = None,
     observability: list[str] | None = None,
@@ -98,21 +101,26 @@ def run_study(
 
     ``backend="local"`` trains ``workers`` single-threaded runs at a time on this
     machine; ``backend="ray"`` makes each run a Ray task (``ray.init(address=address)``,
-    or a local Ray instance with ``workers`` CPUs when no address is given). Failed runs
-    are reported in the summary; they do not stop the others. ``tasks``, ``algorithms``
+    or a local Ray instance with ``workers`` CPUs when no address is given); a run whose
+    Ray worker or node is lost is submitted again up to ``retries`` times
+    (:mod:`~guidedrl.experiments.cluster`). Failed runs are reported in the summary;
+    they do not stop the others. ``tasks``, ``algorithms``
     and ``observability`` run a slice of the file (:func:`load_study`).
 
     OUT keeps a copy of the study file (under its own name), ``status.json`` (every run
     this or an earlier call of a study into OUT ran, with its status) and, when
     ``command`` is given, the command line appended to ``commands.txt``.
     """
-    from guidedrl.experiments.runner import BACKENDS, check_workers, require_ray, run_all
+    from guidedrl.experiments.cluster import require_ray
+    from guidedrl.experiments.runner import BACKENDS, check_workers, run_all
 
     if backend not in BACKENDS:
         raise ConfigError(f"--backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     check_workers(workers)
     if address is not None and backend != "ray":
         raise ConfigError("--address needs --backend ray")
+    if retries is not None and backend != "ray":
+        raise ConfigError("--retries needs --backend ray (a local run is not retried)")
     if backend == "ray":
         require_ray()
     study = load_study(
@@ -126,6 +134,7 @@ def run_study(
     if command is not None:
         with open(study.out / "commands.txt", "a") as f:
             f.write(command + "\n")
+    notes: list[str] = []
     status = run_all(
         [r.config for r in study.runs],
         workers,
@@ -133,8 +142,12 @@ def run_study(
         backend=backend,
         address=address,
         progress=progress,
+        retries=retries,
+        notes=notes,
     )
-    summary = StudySummary(study, {r.config.run_dir: status[r.config.run_dir] for r in study.runs})
+    summary = StudySummary(
+        study, {r.config.run_dir: status[r.config.run_dir] for r in study.runs}, notes
+    )
     _record_status(study.out, summary)
     return summary
 
