@@ -159,8 +159,12 @@ class RayPool:
         self.token = uuid.uuid4().hex
         self.root = str(_seeing_root(runs))
         self._mark = Path(self.root) / f"{TOKEN_PREFIX}{self.token}"
-        self._mark.parent.mkdir(parents=True, exist_ok=True)
-        self._mark.write_text(self.token + "\n")
+        try:
+            self._mark.parent.mkdir(parents=True, exist_ok=True)
+            self._mark.write_text(self.token + "\n")
+        except OSError as e:
+            self.close()
+            raise GuidedRLError(f"cannot write the driver's token in {self.root}: {e}") from None
 
     def free(self) -> bool:
         return True
