@@ -210,7 +210,7 @@ def test_a_node_lost_mid_study_costs_nothing(cluster, local_reference, tmp_path)
 
 
 def test_retries_are_for_lost_workers_only_and_capped(cluster, tmp_path):
-    """``guidedrl study --backend ray --address ... --retries 1``, as the README writes it:
+    """``guidedrl study --backend ray --address auto --retries 1``, as the README has it:
     a worker that exits hard every time ends failed after 2 tries; a run that raises is
     failed at once; the user's module, on the driver's path only, reaches the workers."""
     mods = tmp_path / "mods"
@@ -218,8 +218,9 @@ def test_retries_are_for_lost_workers_only_and_capped(cluster, tmp_path):
     (mods / "userpend.py").write_text(MODULE.replace("STARTS_DIR", str(mods / "starts")))
     (tmp_path / "user.toml").write_text(USER)
     env = {**os.environ, "PYTHONPATH": str(mods)}  # the driver's; workers have the raylet's
+    # --address auto, as the README: the newest cluster started on this machine (this one)
     cmd = [sys.executable, "-m", "guidedrl", "study", "user.toml", "--backend", "ray",
-           "--address", cluster.address, "--retries", "1", "--out", "out"]  # fmt: skip
+           "--address", "auto", "--retries", "1", "--out", "out"]  # fmt: skip
     r = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
     assert r.returncode == 1, r.stderr[-3000:]  # failed runs: exit status 1
     assert "lost its worker or node (try 1 of 2" in r.stdout + r.stderr
