@@ -45,6 +45,9 @@ ARMS: dict[str, dict | None] = {  # name: GuidedSACConfig fields (None: the comm
     "cosil": {"imitation_target": 0.1},  # the value --imitation-target documents
     "gpo": {"guide_trust_region": 0.2},  # GPO's code's eps
     "guide-decay": GUIDE_DECAY,
+    # BEST = cosil by RULE.md's fallback (session 13: no imitation arm eligible; cosil the
+    # only one with success >= 97 %), with the cap its restart runs under (RULE.md's note)
+    "guide-decay+cosil": GUIDE_DECAY | {"imitation_target": 0.1},
 }
 IMITATION_ARMS = ("imitation-none", "advisor", "cosil", "gpo")  # candidates for BEST
 
@@ -121,9 +124,27 @@ def verdict(scores: dict[str, dict]) -> list[str]:
             and scores[a]["summary"]["success_pct"] >= pub["success_pct"] - 0.5
         ]
         lines.append("Beat the published setting: " + (", ".join(beats) or "none"))
-    best = [a for a in order if a in IMITATION_ARMS]
-    lines.append("BEST imitation remedy so far: " + (best[0] if best else "none finished"))
+    lines.append(best_line(scores, order, crashes))
     return lines
+
+
+def best_line(scores: dict[str, dict], order: list[str], crashes) -> str:
+    """RULE.md's BEST: the stage-1 winner among the four imitation arms, once all four
+    are scored; without an eligible one, the fewest crashes among success >= 97 %."""
+    missing = [a for a in IMITATION_ARMS if a not in scores]
+    if missing:
+        return f"BEST imitation remedy: not yet ({', '.join(missing)} unfinished)"
+    eligible = [a for a in order if a in IMITATION_ARMS]
+    if eligible:
+        return f"BEST imitation remedy: {eligible[0]} (the first eligible in stage-1 order)"
+    fallback = [a for a in IMITATION_ARMS if scores[a]["summary"]["success_pct"] >= 97.0]
+    if not fallback:
+        return "BEST imitation remedy: none (no imitation arm eligible or with success >= 97 %)"
+    best = min(fallback, key=crashes)
+    return (
+        f"BEST imitation remedy: {best} (no imitation arm is eligible; RULE.md's fallback, "
+        "the fewest validation crashes among those with success >= 97 %)"
+    )
 
 
 def table(scores: dict[str, dict]) -> list[str]:
