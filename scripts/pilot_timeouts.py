@@ -33,6 +33,14 @@ def main() -> None:
             timeouts[s["pedestrian_behaviour"]] += e.timeout
             crashes[s["pedestrian_behaviour"]] += e.collision
         print(f"{run}: time-outs {dict(+timeouts)}, crashes {dict(+crashes)}", flush=True)
+        # the task's own objective on the scenarios whose pedestrian stops at the lane edge
+        stop = [e for s, e in zip(scenarios, episodes, strict=True)
+                if s["pedestrian_behaviour"] == "stop"]  # fmt: skip
+        for name, group in (("waits (time-out)", [e for e in stop if e.timeout]),
+                            ("passes (success)", [e for e in stop if e.success])):  # fmt: skip
+            if group:
+                mean = sum(e.discounted_return for e in group) / len(group)
+                print(f"  stop scenarios, {name}: {len(group)}, mean discounted return {mean:.2f}")
 
 
 if __name__ == "__main__":
