@@ -26,6 +26,7 @@ from guidedrl.training.logger import TIMING_COLUMNS
 
 pytestmark = [
     pytest.mark.slow,  # a simulated cluster: a few minutes in all
+    pytest.mark.xdist_group("ray"),  # one Ray at a time: --address auto finds this one
     pytest.mark.skipif(
         __import__("importlib").util.find_spec("ray") is None, reason="ray is not installed"
     ),

@@ -210,6 +210,7 @@ def test_study_and_report_of_a_user_env_from_the_cli(user_dir):
     }
 
 
+@pytest.mark.xdist_group("ray")  # one Ray at a time (test_cluster.py joins with auto)
 @pytest.mark.skipif(
     __import__("importlib").util.find_spec("ray") is None, reason="ray is not installed"
 )
