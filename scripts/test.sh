@@ -13,5 +13,6 @@ pip install -q -e ".[test]" -c constraints.txt
 ruff check guidedrl tests benchmarks scripts
 ruff format --check guidedrl tests benchmarks scripts
 # Every test, the slow learning checks included (a plain `pytest` skips them: see
-# pyproject.toml, which also has pytest list the 15 slowest).
-python -m pytest -q -p no:cacheprovider -m "slow or not slow"
+# pyproject.toml, which also has pytest list the 15 slowest), in one pytest-xdist worker
+# per core (at most 4); tests that start Ray share one worker (xdist_group "ray").
+python -m pytest -q -p no:cacheprovider -m "slow or not slow" -n auto --maxprocesses 4 --dist loadgroup

@@ -107,6 +107,7 @@ def test_local_study_trains_every_run_and_reports_the_failing_ones(local_study):
     assert (out / "study.toml").read_text() == path.read_text()
 
 
+@pytest.mark.xdist_group("ray")  # names the Ray backend: kept with the tests that start it
 def test_ray_backend_without_ray_says_how_to_install_it(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
     path = write_study(tmp_path, SMOKE)
