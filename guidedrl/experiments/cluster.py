@@ -152,7 +152,7 @@ class RayPool:
         self.slots = int(ray.cluster_resources().get("CPU", workers))
         self.retries, self.notify = retries, notify
         self._remote = ray.remote(num_cpus=1, max_calls=1, max_retries=0)(run_on_node)
-        self._lost = tuple(getattr(ray.exceptions, name) for name in _LOST)
+        self._lost = tuple(getattr(ray.exceptions, n) for n in _LOST if hasattr(ray.exceptions, n))
         self._refs: dict = {}  # ObjectRef -> (config, tries)
         self.blind: dict[str, str] = {}  # node id -> its refusal
         self.refused: dict[str, int] = {}  # node id -> runs it refused
