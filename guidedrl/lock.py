@@ -55,9 +55,15 @@ def is_finished(run_dir: str | Path) -> bool:
     return (Path(run_dir) / "policy.safetensors").is_file()
 
 
-def lock_path(run_dir: str | Path) -> Path:
+def beside(run_dir: str | Path, kind: str) -> Path:
+    """``.<name>.<kind>`` beside ``run_dir``: where a run's lock and its study's claim live
+    (not inside the run: starting a run over deletes its directory)."""
     run = Path(run_dir)
-    return run.parent / f".{run.name}.lock"
+    return run.parent / f".{run.name}.{kind}"
+
+
+def lock_path(run_dir: str | Path) -> Path:
+    return beside(run_dir, "lock")
 
 
 FLOCK_SWITCH = "GUIDEDRL_FLOCK"
@@ -128,5 +134,6 @@ __all__ = [
     "hold_run",
     "holder",
     "is_finished",
+    "beside",
     "lock_path",
 ]

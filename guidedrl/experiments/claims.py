@@ -28,13 +28,14 @@ import time
 import uuid
 from pathlib import Path
 
+from guidedrl.lock import beside
+
 HEARTBEAT_S = 60.0
 STALE_S = 600.0
 
 
 def claim_path(run_dir: str | Path) -> Path:
-    run = Path(run_dir)
-    return run.parent / f".{run.name}.claim"
+    return beside(run_dir, "claim")
 
 
 def _read(path: Path) -> dict | None:
@@ -64,10 +65,7 @@ def describe(info: dict | None) -> str:
 
 def is_stale(path: Path, info: dict | None, now: float | None = None) -> bool:
     """Whether the claim at ``path`` (with contents ``info``) belongs to a driver that is gone."""
-    try:
-        age = (time.time() if now is None else now) - path.stat().st_mtime
-    except FileNotFoundError:
-        return True
+    age = (time.time() if now is None else now) - _mtime(path)  # gone: 0, so stale
     if age > STALE_S:
         return True
     if info and info.get("host") == socket.gethostname() and isinstance(info.get("pid"), int):

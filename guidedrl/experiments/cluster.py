@@ -135,7 +135,7 @@ class RayPool:
     ):
         ray = self._ray = require_ray()
         self._owned = not ray.is_initialized()
-        modules = sorted({m for c in runs for m in shipped_modules(c.env)})
+        modules = sorted({m for env in {c.env for c in runs} for m in shipped_modules(env)})
         if self._owned:
             options = {"log_to_driver": False}
             if modules:  # Ray uploads them once; every worker of this job imports them

@@ -89,12 +89,13 @@ def _run_one(cfg: TrainConfig, lock_wait: float = 0.0) -> str:
     # -v4 tasks are deliberate (cli.py filters the same notice).
     warnings.filterwarnings("ignore", message=r".*is out of date", category=DeprecationWarning)
     deadline = time.monotonic() + lock_wait
+    run = dataclasses.replace(cfg, overwrite=True, progress=False, threads=1)
     try:
         while True:
             # An interrupted run of this very config continues from its last checkpoint
-            # (train starts it over when it has none); anything else starts over.
+            # (train starts it over when it has none); anything else starts over. Asked
+            # again after a wait: the process that held it may have written config.json.
             resume = config_differences(cfg) == []
-            run = dataclasses.replace(cfg, overwrite=True, progress=False, threads=1)
             try:
                 train(run, resume=resume)
                 return "done"
@@ -144,7 +145,6 @@ class _LocalPool:
         self.slots = workers
         self._ctx = mp.get_context("spawn")
         self._procs: dict[int, list] = {}  # pid -> [process, connection, config, status]
-        self.notify = print
 
     def free(self) -> bool:
         return len(self._procs) < self.slots
@@ -179,6 +179,9 @@ class _LocalPool:
                 finished.append((cfg, status))
                 del self._procs[pid]
         return finished
+
+    def notes(self) -> list[str]:
+        return []  # nothing beyond the runs' statuses
 
     def close(self) -> None:
         # SIGTERM first: a run stops at its next episode end with a checkpoint to resume.
@@ -311,9 +314,9 @@ def run_all(
     log(f"{len(configs)} runs: {len(status)} finished, {len(todo)} to run on {where}")
     if not todo:
         return status
-    pool = _open_pool(backend, workers, address, todo, retries)
+    # the pool's lines go through the monitor, made once the pool knows its slots
+    pool = _open_pool(backend, workers, address, todo, retries, lambda line: monitor.emit(line))
     monitor = _Monitor(todo, log, progress, pool.slots)
-    pool.notify = monitor.emit
     claims = Claims()
     queue = deque(todo)
     pending: dict[str, TrainConfig] = {}
@@ -346,7 +349,7 @@ def run_all(
             claims.refresh()
             monitor.refresh(list(pending.values()))
     finally:
-        if notes is not None and hasattr(pool, "notes"):
+        if notes is not None:
             notes.extend(pool.notes())
         pool.close()
         claims.release_all()
@@ -364,11 +367,11 @@ def _check_distinct(configs: list[TrainConfig]) -> None:
         seen.add(key)
 
 
-def _open_pool(backend: str, workers: int, address, todo: list[TrainConfig], retries):
+def _open_pool(backend: str, workers: int, address, todo: list[TrainConfig], retries, notify):
     if backend == "local":
         return _LocalPool(workers)
     from guidedrl.experiments.cluster import DEFAULT_RETRIES, RayPool
 
     if retries is None:
         retries = DEFAULT_RETRIES
-    return RayPool(workers, address, todo, retries)
+    return RayPool(workers, address, todo, retries, notify)
