@@ -5,7 +5,7 @@ At HalfCheetah's sizes (batch 100, [256, 256], H = 4), the gradient steps/s of t
 per step to the published update's, measured in the same run with the arms interleaved
 (round-robin, ``--repeats`` rounds, medians), so a load that comes and goes hits every
 arm alike. Issue 26's targets: at most 1.3x for an arm without a third network, 1.7x for
-ADVISOR's (an auxiliary imitator).
+ADVISOR's (an auxiliary imitator) and TGRL's (a reference actor).
 
     python benchmarks/remedy_cost.py [--repeats 7]
 """
@@ -36,6 +36,7 @@ ARMS = {  # name: (GuidedSACConfig fields, target ratio)
     "gpo": ({"guide_trust_region": 0.2}, 1.3),
     "advisor": ({"imitation_weighting": "advisor"}, 1.7),
     "advisor complement": ({"imitation_weighting": "advisor", "advisor_rl": "complement"}, 1.7),
+    "tgrl": ({"tgrl": True}, 1.7),  # a third actor: the reward-only reference
     "all three": (
         {"imitation_weighting": "advisor", "imitation_target": 0.1, "guide_trust_region": 0.2},
         1.7,

@@ -48,8 +48,20 @@ ARMS: dict[str, dict | None] = {  # name: GuidedSACConfig fields (None: the comm
     # BEST = cosil by RULE.md's fallback (session 13: no imitation arm eligible; cosil the
     # only one with success >= 97 %), with the cap its restart runs under (RULE.md's note)
     "guide-decay+cosil": GUIDE_DECAY | {"imitation_target": 0.1},
+    # Only if no other arm meets the driving targets on validation (RULE.md, session 14)
+    "tgrl": {"tgrl": True},
 }
 IMITATION_ARMS = ("imitation-none", "advisor", "cosil", "gpo")  # candidates for BEST
+CONDITIONAL_ARMS = ("tgrl",)  # ordered only if no other arm meets the targets
+
+
+def meets_targets(summary: dict) -> bool:
+    """Issue 26's driving targets read on the validation scenarios (RULE.md, session 14)."""
+    return (
+        summary["crash_pct"] <= 0.6
+        and summary["success_pct"] >= 98.5
+        and summary["timeout_pct"] <= 2.0
+    )
 
 
 def configs(arms: dict[str, dict | None]) -> dict[str, object]:
@@ -112,8 +124,22 @@ def verdict(scores: dict[str, dict]) -> list[str]:
             -s["summary"]["mean_discounted_return"],
         )
 
+    met = [
+        a
+        for a in scores
+        if a not in (*CONDITIONAL_ARMS, "published") and meets_targets(scores[a]["summary"])
+    ]
+    lines = []
+    if met:
+        held = [a for a in CONDITIONAL_ARMS if a in scores]
+        scores = {a: sc for a, sc in scores.items() if a not in CONDITIONAL_ARMS}
+        if held:
+            lines.append(
+                f"{', '.join(met)} meet the targets on validation: {', '.join(held)} "
+                "is not ordered (RULE.md, session 14)"
+            )
     order = sorted((a for a in scores if eligible(a)), key=key)
-    lines = ["Stage-1 order (eligible arms): " + (", ".join(order) or "none eligible")]
+    lines.insert(0, "Stage-1 order (eligible arms): " + (", ".join(order) or "none eligible"))
     if "published" in scores:
         pub = scores["published"]["summary"]
         beats = [

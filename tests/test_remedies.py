@@ -3,8 +3,10 @@
 Each loss on small hand-computed arrays; ADVISOR's weight learned against a guide whose
 action depends on a bit the history does not hold; COSIL's beta moving toward its target
 from both sides; GPO's trust region only where the log-ratio leaves its interval; the
-decaying guide share; the privileged state never reaching the control actor or the
-auxiliary imitator; flags and their errors; diagnostics in progress.csv; exact resume.
+decaying guide share; TGRL's multiplier step, its reference actor's episodes and its
+reward-only loss; the privileged state never reaching the control actor, the auxiliary
+imitator or the reference; flags and their errors; diagnostics in progress.csv; exact
+resume.
 """
 
 import csv
@@ -30,11 +32,12 @@ from guidedrl.algos.guided_sac import (
     kl_per_sample,
     mse_imitation,
     mse_per_sample,
+    tgrl_weight_update,
     trust_region_loss,
 )
 from guidedrl.config import ConfigError, GuidedSACConfig, SACConfig, TrainConfig
 from guidedrl.inputs import Source
-from guidedrl.training.schedule import GUIDE, Schedule
+from guidedrl.training.schedule import CONTROL, GUIDE, REFERENCE, Schedule, WithReference
 
 OBS, STATE, ACT = 6, 4, 2
 SMALL = Settings(hidden_sizes=(32, 32))
@@ -140,11 +143,62 @@ def test_tuned_beta_stops_at_its_cap_when_the_target_is_out_of_reach():
         GuidedSACConfig(imitation_target=0.1, imitation_weight=3.0, imitation_weight_max=2.0)
 
 
-def objective_parts(algo, st, b, control=None):
+def test_tgrl_weight_moves_up_when_the_control_actor_wins_and_down_to_zero_otherwise():
+    assert tgrl_weight_update(1.0, 10.0, 9.0, 0.1) == pytest.approx(1.1)
+    assert tgrl_weight_update(1.0, 9.0, 10.0, 0.1) == pytest.approx(0.9)
+    assert tgrl_weight_update(1.0, 9.0, 9.0, 0.1) == pytest.approx(0.9)  # a tie: not better
+    assert tgrl_weight_update(0.05, 0.0, 1.0, 0.1) == 0.0
+
+
+def test_tgrl_reference_learns_by_reward_alone_and_leaves_the_other_actors_as_they_were():
+    """The reference's gradient is that of its own SAC loss at the control actor's
+    temperature; the control actor's and the guide's are those of the published update
+    at the same beta (the reference adds a third block to the critic's batch only)."""
+    b = batch(6, lead=())
+    algo = algo_for(tgrl=True)
+    st = algo.init(jax.random.key(0), OBS, STATE)
+    published = algo_for()
+    core = algo.core
+    h, cx = Source.HISTORY.select(b), core.critic_input.select(b)
+    alpha = jnp.exp(st.log_alpha)
+
+    def ref_only(ref):
+        a, logp, _, _ = core.sample_with_stats(ref, h, jax.random.fold_in(jax.random.key(1), 1))
+        q = core.critic_net.apply(st.critic, cx, a)
+        return jnp.mean(alpha[0] * logp - jnp.min(q, axis=0))
+
+    g_all = jax.grad(lambda actors: objective_parts(algo, st, b, actors=actors)[0])(
+        (st.control, st.guide, st.ref)
+    )
+    g_pub = jax.grad(lambda actors: objective_parts(published, st, b, actors=actors)[0])(
+        (st.control, st.guide)
+    )
+    for got, want in ((g_all[2], jax.grad(ref_only)(st.ref)), (g_all[:2], g_pub)):
+        for x, y in zip(jax.tree.leaves(got), jax.tree.leaves(want), strict=True):
+            np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=2e-4, atol=1e-6)
+    stats = objective_parts(algo, st, b)[1][5]
+    np.testing.assert_allclose(stats["ref_actor_loss"], ref_only(st.ref), rtol=1e-5)
+    assert float(stats["beta"]) == 1.0  # --imitation-weight is where beta starts
+
+
+def test_the_reference_drives_every_other_episode_whole():
+    """Odd episodes are the reference's; the even ones keep the base schedule, under
+    alternate-episode as guided episodes of their own count."""
+    step = WithReference(Schedule("alternate-step", None, np.random.default_rng(0)))
+    assert [step.actor(1, k) for k in range(5)] == [REFERENCE] * 5
+    assert [step.actor(2, k) for k in range(4)] == [GUIDE, CONTROL, GUIDE, CONTROL]
+    ep = WithReference(Schedule("alternate-episode", None, np.random.default_rng(0)))
+    assert [ep.actor(e, 0) for e in range(6)] == [GUIDE, REFERENCE, CONTROL, REFERENCE,
+                                                   GUIDE, REFERENCE]  # fmt: skip
+
+
+def objective_parts(algo, st, b, control=None, actors=None):
     h, hs = Source.HISTORY.select(b), Source.HISTORY_STATE.select(b)
     cx = algo.core.critic_input.select(b)
-    actors = (control or st.control, st.guide) + ((st.aux,) if algo.advisor else ())
-    beta = jnp.exp(st.log_beta) if algo.tuned_beta else None
+    if actors is None:
+        actors = (control or st.control, st.guide) + ((st.aux,) if algo.advisor else ())
+        actors += (st.ref,) if algo.tgrl else ()
+    beta = jnp.exp(st.log_beta) if algo.tuned_beta else st.tgrl_beta
     alpha = jnp.exp(st.log_alpha)
     k_f, k_g = jax.random.key(1), jax.random.key(2)
     return algo.actors_objective(actors, st.critic, alpha, beta, h, hs, cx, k_f, k_g)
@@ -215,13 +269,15 @@ def test_the_advisor_weight_learns_where_imitation_is_impossible():
 
 
 def test_the_state_reaches_neither_the_control_actor_nor_the_auxiliary_imitator():
-    """With every remedy on, the gradient of the control actor's and the auxiliary
-    imitator's own losses with respect to the state is exactly zero: they read h alone."""
+    """With every remedy on, the gradient of the control actor's, the auxiliary
+    imitator's and TGRL's reference's outputs with respect to the state is exactly zero:
+    they read h alone."""
     algo = algo_for(imitation_weighting="advisor", imitation_target=0.1, guide_trust_region=0.2)
     st = algo.init(jax.random.key(0), OBS, STATE)
     b = batch(5, lead=())
     net = algo.core.actor_net
-    for params in (st.control, st.aux):
+    ref = algo_for(tgrl=True).init(jax.random.key(0), OBS, STATE).ref
+    for params in (st.control, st.aux, ref):
         g = jax.grad(
             lambda s, p=params: net.apply(p, Source.HISTORY.select(b._replace(state=s)))[0].sum()
         )(jnp.asarray(b.state))
@@ -262,11 +318,13 @@ def test_the_guide_share_decays_linearly_to_its_floor():
 def test_every_remedy_defaults_to_the_published_update():
     g = GuidedSACConfig()
     assert (g.imitation_weighting, g.imitation_target, g.guide_trust_region) == ("none", None, None)
+    assert (g.tgrl, g.tgrl_weight_step) == (False, None)
     assert g.guide_prob_final is None and g.guide_prob_decay is None
     algo = algo_for()
     assert algo.metric_names == GuidedSAC.base_metrics
     st = algo.init(jax.random.key(0), OBS, STATE)
-    assert st.aux is None and st.log_beta is None
+    assert st.aux is None and st.log_beta is None and st.ref is None and st.tgrl_beta is None
+    assert algo.actor_names == ("control", "guide")
     assert (
         TrainConfig(algo="guided-sac").fingerprint()
         == TrainConfig(algo="guided-sac", guided=GuidedSACConfig(advisor_kappa=20.0)).fingerprint()
@@ -294,6 +352,10 @@ def test_every_remedy_defaults_to_the_published_update():
             {"schedule": "guide-prob", "guide_prob_final": 0.1, "guide_prob_decay": 0.0},
             "--guide-prob-decay must be in (0, 1], got 0.0",
         ),
+        ({"tgrl": True, "imitation": "none"}, "--tgrl weights an imitation term"),
+        ({"tgrl": True, "imitation_target": 0.1}, "both tune beta: choose one"),
+        ({"tgrl": True, "tgrl_weight_step": -0.01}, "--tgrl-weight-step must be a positive"),
+        ({"tgrl_weight_step": 0.01}, "--tgrl-weight-step 0.01 needs --tgrl"),
     ],
 )
 def test_bad_remedy_flags_are_one_line_errors(fields, message):
@@ -363,6 +425,46 @@ def test_sigkill_then_resume_reproduces_a_run_with_every_remedy_on(tmp_path):
     ref = tmp_path / "ref"
     r = tr.cli(*args, "--out", str(ref))
     assert r.returncode == 0, r.stderr
+    out = tmp_path / "killed"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "guidedrl", *args, "--out", str(out)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+    )  # fmt: skip
+    tr.wait_for(lambda: tr.newest_step(out) >= 400, proc)
+    proc.kill()
+    proc.wait()
+    assert not (out / "policy.safetensors").exists()
+    r = tr.cli("train", "--resume", str(out), "--no-progress")
+    assert r.returncode == 0, r.stderr
+    assert tr.rows(out) == tr.rows(ref)
+
+
+TGRL = ["--tgrl", "--imitation-weighting", "advisor", "--guide-trust-region", "0.2",
+        "--schedule", "guide-prob", "--guide-prob-final", "0.1"]  # fmt: skip
+
+
+def test_tgrl_moves_beta_by_each_evaluation_and_resumes_exactly(tmp_path):
+    """A TGRL run (with the other remedies it combines with): the reference is evaluated
+    beside the control actor, beta in each row is the previous row's moved by 0.01 per
+    1,000 steps toward the verdict of that row's evaluation; killed after its first
+    checkpoint and resumed, the run writes the uninterrupted run's progress.csv."""
+    import test_resume as tr
+
+    args = ["train", "--algo", "guided-sac", "--env", "guidedrl/POMDP-Hopper-v4", "--steps",
+            "1600", "--checkpoint-every", "400", "--eval-every", "400", "--eval-episodes", "2",
+            "--start-steps", "300", "--update-after", "300", "--hidden-sizes", "16",
+            "--no-progress", "--no-tensorboard", "--seed", "2", "--tgrl-weight-step", "0.5",
+            *TGRL]  # fmt: skip
+    ref = tmp_path / "ref"
+    r = tr.cli(*args, "--out", str(ref))
+    assert r.returncode == 0, r.stderr
+    rows = list(csv.DictReader(open(ref / "progress.csv")))
+    assert float(rows[0]["beta"]) == pytest.approx(1.0)
+    for prev, row in zip(rows[:-1], rows[1:], strict=True):
+        control, reference = float(prev["eval_return_mean"]), float(prev["eval_ref_return_mean"])
+        want = tgrl_weight_update(float(prev["beta"]), control, reference, 0.5 * 400 / 1000)
+        assert float(row["beta"]) == pytest.approx(want, abs=1e-6)
+    assert all(row["ref_actor_loss"] != "" for row in rows)
     out = tmp_path / "killed"
     proc = subprocess.Popen(
         [sys.executable, "-m", "guidedrl", *args, "--out", str(out)],

@@ -105,6 +105,12 @@ class Algorithm:
         """The NumPy policy that acts (and is deployed) with actor parameters ``params``."""
         return Policy(self.policy_kind, params, input, low, high, meta=meta)
 
+    def after_evaluation(self, agent: Any, row: dict[str, Any], steps: int) -> Any:
+        """The agent after the progress row ``row`` of an evaluation, ``steps`` environment
+        steps after the previous one (TGRL moves its imitation weight here); by default
+        the agent unchanged."""
+        return agent
+
     def split_metrics_by(self, name: str, index: int) -> None:
         """Entry ``index`` of the history input is a 0/1 entry of the observation called
         ``name`` (the driving task's ``seen``): an algorithm may log metrics split by it.

@@ -43,6 +43,20 @@ so that the published update is unchanged (bit for bit: the goldens pin it):
   control actor cannot follow. Adapted: GPO is PPO with stored actions; ours is
   off-policy, so the ratio is taken at the guide's fresh sample (the tanh corrections of
   the two log-densities cancel, so it is exact in pre-squash space).
+- ``--tgrl`` (Shenfeld et al. 2023, TGRL): ``beta`` is the multiplier of the constraint
+  "the control actor does at least as well as a reward-only learner of the same input".
+  The reference ``pi_ref(h)`` is a third actor trained by SAC alone on the shared critic
+  (the control actor's temperature, as TGRL's two actors share one) and drives every
+  other episode whole; after each evaluation ``beta`` moves by ``--tgrl-weight-step`` per
+  1,000 steps, up when the control actor's deterministic return beats the reference's on
+  the same seeds and down when it does not, never below 0. Adapted: TGRL compares the
+  last 20 training returns of each every 1,000 steps; our control actor shares its
+  episodes with the guide, so its own return is its evaluation's, which is paired with
+  the reference's on the same seeds (the step is scaled to keep TGRL's rate). TGRL's
+  second critic for the discounted teacher divergence is not built: the imitation term
+  stays the published one-step ``D`` (that critic bootstraps from the reward critic's
+  target in TGRL's code, and would cost a second twin critic). The teacher is fixed in
+  the paper; ours trains alongside.
 """
 
 from __future__ import annotations
@@ -93,6 +107,9 @@ class GuidedSACAgent(struct.PyTreeNode):
     aux_opt: Any = None
     log_beta: Any = None  # --imitation-target: the tuned imitation weight, log
     beta_opt: Any = None
+    ref: Any = None  # --tgrl: the reward-only reference actor on the history
+    ref_opt: Any = None
+    tgrl_beta: Any = None  # --tgrl: the imitation weight, moved after each evaluation
 
 
 def mse_imitation(mean_f, log_std_f, mean_g, log_std_g) -> jax.Array:
@@ -168,6 +185,14 @@ def trust_region_loss(u, mean_g, log_std_g, mean_f, log_std_f, eps: float):
     return jnp.mean(m * gaussian_kl_mean(mean_g, log_std_g, mean_f, log_std_f)), jnp.mean(m)
 
 
+def tgrl_weight_update(
+    beta: float, control_return: float, reference_return: float, step: float
+) -> float:
+    """TGRL's multiplier step: ``beta + step`` when the control actor's return beats the
+    reference's, else ``beta - step``; never below 0."""
+    return max(0.0, beta + step if control_return > reference_return else beta - step)
+
+
 class GuidedSAC(Algorithm):
     name = "guided-sac"
     policy_kind = "gaussian"
@@ -198,6 +223,10 @@ class GuidedSAC(Algorithm):
         self.advisor = guided.imitation_weighting == "advisor"
         self.tuned_beta = guided.imitation_target is not None
         self.trust = guided.guide_trust_region is not None
+        self.tgrl = guided.tgrl
+        if self.tgrl:  # the reference acts too: a third acting policy, on the history
+            self.actor_names = (*self.actor_names, "ref")
+            self.actor_inputs = (*self.actor_inputs, CONTROL_INPUT)
         self.beta_tx = optax.adam(guided.imitation_weight_lr)
         self.log_beta_max = float(math.log(guided.imitation_weight_max))
         self.split = None  # (name, index into h) of a 0/1 entry to split the weight by
@@ -218,7 +247,7 @@ class GuidedSAC(Algorithm):
     def metric_names(self) -> tuple[str, ...]:
         """The published update's metrics, then those of each remedy that is on."""
         extra = ()
-        if self.advisor or self.tuned_beta or self.trust:
+        if self.remedied:
             extra += ("beta",)
         if self.advisor:
             extra += ("imitation_weight", "aux_imitation_loss")
@@ -226,7 +255,14 @@ class GuidedSAC(Algorithm):
                 extra += tuple(f"imitation_weight_{self.split[0]}{b}" for b in (0, 1))
         if self.trust:
             extra += ("guide_trust_loss", "guide_trust_fraction")
+        if self.tgrl:
+            extra += ("ref_actor_loss", "ref_entropy")
         return self.base_metrics + extra
+
+    @property
+    def remedied(self) -> bool:
+        """Whether any remedy that logs beta is on."""
+        return self.advisor or self.tuned_beta or self.trust or self.tgrl
 
     def init(self, key: jax.Array, history_dim: int, state_dim: int) -> GuidedSACAgent:
         k_f, k_g, k_c, key = jax.random.split(key, 4)
@@ -239,16 +275,31 @@ class GuidedSAC(Algorithm):
         if self.advisor:  # its own key, derived so that the published keys are unchanged
             k_aux = jax.random.fold_in(k_f, 1)
             extra["aux"] = core.init_actor(k_aux, CONTROL_INPUT.width(history_dim, state_dim))
+        if self.tgrl:
+            k_ref = jax.random.fold_in(k_f, 2)
+            extra["ref"] = core.init_actor(k_ref, CONTROL_INPUT.width(history_dim, state_dim))
         agent = core.fresh_agent(
             GuidedSACAgent, critic, log_alpha, key, control=control, guide=guide, **extra
         )
         if self.tuned_beta:
             log_beta = jnp.log(jnp.asarray(self.g.imitation_weight, jnp.float32))
             agent = agent.replace(log_beta=log_beta, beta_opt=self.beta_tx.init(log_beta))
+        if self.tgrl:
+            agent = agent.replace(tgrl_beta=jnp.asarray(self.g.imitation_weight, jnp.float32))
         return agent
 
     def actor_params(self, agent: GuidedSACAgent) -> list[Any]:
-        return [agent.control, agent.guide]
+        return [agent.control, agent.guide] + ([agent.ref] if self.tgrl else [])
+
+    def after_evaluation(self, agent: GuidedSACAgent, row: dict, steps: int) -> GuidedSACAgent:
+        """TGRL: move beta by the constraint's verdict on this evaluation."""
+        if not self.tgrl:
+            return agent
+        step = self.g.tgrl_weight_step * steps / 1000.0
+        beta = tgrl_weight_update(
+            float(agent.tgrl_beta), row["eval_return_mean"], row["eval_ref_return_mean"], step
+        )
+        return agent.replace(tgrl_beta=jnp.asarray(beta, jnp.float32))
 
     # --- pieces --------------------------------------------------------------------------
 
@@ -266,11 +317,13 @@ class GuidedSAC(Algorithm):
         guide detached (each sample's ``D`` weighted by ADVISOR's ``w``), and, with
         ADVISOR, the auxiliary imitator's ``D(pi_aux, pi_g)``.
 
-        ``actors`` is ``(control, guide)`` or ``(control, guide, aux)``; ``beta`` is the
-        tuned weight (``--imitation-target``) or None. The losses share no parameters (the
-        imitation targets and weights are stop-gradient), so the gradient of the sum with
-        respect to ``actors`` is each actor's own gradient. Computing them together lets
-        the critic score both actors' actions in one call on a double batch: this CPU's
+        ``actors`` is ``(control, guide)``, then ``aux`` with ADVISOR, then ``ref`` with
+        TGRL (its SAC loss at the control actor's temperature joins the sum); ``beta`` is
+        the tuned weight (``--imitation-target``, ``--tgrl``) or None. The losses share no
+        parameters (the imitation targets and weights are stop-gradient), so the gradient
+        of the sum with respect to ``actors`` is each actor's own gradient. Computing them
+        together lets the critic score every actor's actions in one call on a double (with
+        TGRL, triple) batch: this CPU's
         matmuls run faster per row at 200 rows than at 100 (benchmarks/update_ceiling.py),
         and the guided update gained 1.05x (benchmarks/README.md). Returns the sum and
         ``(logp_f, logp_g, control SAC loss, imitation, guide loss, diagnostics)``.
@@ -279,12 +332,20 @@ class GuidedSAC(Algorithm):
         control, guide = actors[:2]
         a_f, logp_f, mean_f, log_std_f = core.sample_with_stats(control, h, k_f)
         a_g, logp_g, mean_g, log_std_g = core.sample_with_stats(guide, hs, k_g)
-        q = core.critic_net.apply(critic, jnp.concatenate([cx, cx]), jnp.concatenate([a_f, a_g]))
-        q_f, q_g = jnp.split(q, 2, axis=-1)
+        acted = [a_f, a_g]
+        if self.tgrl:  # its own key, derived so that the published keys are unchanged
+            a_r, logp_r, _, _ = core.sample_with_stats(actors[-1], h, jax.random.fold_in(k_f, 1))
+            acted.append(a_r)
+        n = len(acted)
+        q = core.critic_net.apply(critic, jnp.concatenate([cx] * n), jnp.concatenate(acted))
+        q_f, q_g, *q_r = jnp.split(q, n, axis=-1)
         guide_loss = sac_actor_loss(alpha[1], logp_g, q_g)
         control_loss = sac_actor_loss(alpha[0], logp_f, q_f)
         target = jax.lax.stop_gradient(mean_g), jax.lax.stop_gradient(log_std_g)
         stats = {}
+        if self.tgrl:
+            stats["ref_actor_loss"] = sac_actor_loss(alpha[0], logp_r, q_r[0])
+            stats["ref_entropy"] = -jnp.mean(logp_r)
         if g.imitation == "none":
             imitation, beta = jnp.zeros(()), 0.0
         elif self.advisor:
@@ -319,6 +380,8 @@ class GuidedSAC(Algorithm):
             )  # fmt: skip
             stats |= {"guide_trust_loss": trust, "guide_trust_fraction": outside}
             total = total + g.guide_trust_weight * trust
+        if self.tgrl:
+            total = total + stats["ref_actor_loss"]
         return total, (logp_f, logp_g, control_loss, imitation, guide_loss, stats)
 
     def temperature_loss(self, log_alpha, logp_f, logp_g):
@@ -335,7 +398,7 @@ class GuidedSAC(Algorithm):
     def _diagnostics(self, stats: dict, h: jax.Array) -> dict[str, jax.Array]:
         """The remedies' metrics of one gradient step (NaN where a split is empty)."""
         out = {}
-        if not (self.advisor or self.tuned_beta or self.trust):
+        if not self.remedied:
             return out
         out["beta"] = jnp.asarray(stats["beta"], jnp.float32)
         if self.advisor:
@@ -352,6 +415,9 @@ class GuidedSAC(Algorithm):
         if self.trust:
             out["guide_trust_loss"] = stats["guide_trust_loss"]
             out["guide_trust_fraction"] = stats["guide_trust_fraction"]
+        if self.tgrl:
+            out["ref_actor_loss"] = stats["ref_actor_loss"]
+            out["ref_entropy"] = stats["ref_entropy"]
         return out
 
     # --- the update ----------------------------------------------------------------------
@@ -371,7 +437,8 @@ class GuidedSAC(Algorithm):
         # Every actor's step; the guide's forward pass (pre-update parameters) also gives
         # the imitation target, so the guide is not run twice.
         actors = (agent.control, agent.guide) + ((agent.aux,) if self.advisor else ())
-        beta = jnp.exp(agent.log_beta) if self.tuned_beta else None
+        actors += (agent.ref,) if self.tgrl else ()
+        beta = jnp.exp(agent.log_beta) if self.tuned_beta else agent.tgrl_beta
         grad_fn = jax.value_and_grad(self.actors_objective, has_aux=True)
         (_, (logp_f, logp_g, control_loss, imitation, guide_loss, stats)), grads = grad_fn(
             actors, critic, alpha, beta, h, hs, cx, k_f, k_g
@@ -389,6 +456,9 @@ class GuidedSAC(Algorithm):
         if self.advisor:
             aux, aux_opt = adam_step(core.actor_tx, agent.aux, agent.aux_opt, grads[2])
             actors |= {"aux": aux, "aux_opt": aux_opt}
+        if self.tgrl:
+            ref, ref_opt = adam_step(core.actor_tx, agent.ref, agent.ref_opt, grads[-1])
+            actors |= {"ref": ref, "ref_opt": ref_opt}
         if self.tuned_beta:
             g_beta = jax.grad(imitation_weight_loss)(
                 agent.log_beta, imitation, self.g.imitation_target

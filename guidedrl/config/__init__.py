@@ -126,6 +126,8 @@ ADDED_SINCE_0_4 = {
         "imitation_weight_max",
         "guide_trust_region",
         "guide_trust_weight",
+        "tgrl",
+        "tgrl_weight_step",
     ),
 }
 
@@ -324,6 +326,16 @@ class GuidedSACConfig:
     minimises KL(pi_g || stop-grad pi_f). eps; 0.2 in GPO's code (default: off)."""
     guide_trust_weight: float = 1.0
     """Weight of the guide's trust-region KL (1 in GPO's code)."""
+    tgrl: bool = False
+    """TGRL (Shenfeld et al. 2023): beta is the multiplier of the constraint "the control
+    actor does at least as well as a reward-only actor on the same history". A third,
+    history-only actor, trained by SAC alone on the shared critic, drives every other
+    episode; at each evaluation beta moves up by --tgrl-weight-step per 1,000 steps when
+    the control actor's deterministic return beats the reference's on the same seeds, and
+    down when it does not (never below 0). --imitation-weight is the start."""
+    tgrl_weight_step: float | None = None
+    """With --tgrl: beta's step per 1,000 environment steps (TGRL's code: 0.01 every
+    1,000 steps; the default)."""
 
     def __post_init__(self) -> None:
         _choice("critic_input", self.critic_input, ("history+state", "state", "history"))
@@ -368,6 +380,7 @@ class GuidedSACConfig:
                     f"--imitation-target {self.imitation_target} tunes beta and "
                     "--imitation-normalize scales it: choose one"
                 )
+        self._check_tgrl()
         _choice("schedule", self.schedule, ("alternate-step", "alternate-episode", "guide-prob"))
         _choice("imitation", self.imitation, ("mse", "kl", "none"))
         _choice("alpha_mode", self.alpha_mode, ("per-actor", "shared"))
@@ -393,6 +406,21 @@ class GuidedSACConfig:
             )
         if self.guide_prob_decay is not None:
             _unit_interval("guide_prob_decay", self.guide_prob_decay, open_low=True)
+
+    def _check_tgrl(self) -> None:
+        if not self.tgrl:
+            if self.tgrl_weight_step is not None:
+                raise ConfigError(f"--tgrl-weight-step {self.tgrl_weight_step} needs --tgrl")
+            return
+        if self.imitation == "none":
+            raise ConfigError("--tgrl weights an imitation term; --imitation is none")
+        if self.imitation_target is not None:
+            raise ConfigError(
+                f"--tgrl and --imitation-target {self.imitation_target} both tune beta: choose one"
+            )
+        if self.tgrl_weight_step is None:
+            object.__setattr__(self, "tgrl_weight_step", 0.01)
+        _positive("tgrl_weight_step", self.tgrl_weight_step)
 
 
 @dataclass(frozen=True)

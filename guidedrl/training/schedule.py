@@ -9,13 +9,17 @@
   ``final`` over the first ``decay`` of the training budget and stays there: the guide,
   which brakes late because it can see, drives less of the buffer as the control actor
   learns.
+
+With ``--tgrl`` a third actor, the reward-only reference, drives every odd episode whole
+(TGRL's alternation of whole episodes); the even ones follow the schedule above, as the
+guided episodes ``0, 1, 2, ...`` of their own count under ``alternate-episode``.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-CONTROL, GUIDE = 0, 1
+CONTROL, GUIDE, REFERENCE = 0, 1, 2
 
 
 class Schedule:
@@ -63,6 +67,19 @@ class Schedule:
         if self.kind == "alternate-episode":
             return GUIDE if episode % 2 == 0 else CONTROL
         return GUIDE if self.rng.random() < self.prob(step, episode) else CONTROL
+
+
+class WithReference:
+    """``base`` on even episodes, the reference actor (``REFERENCE``, 2) on odd ones."""
+
+    def __init__(self, base: Schedule):
+        self.base = base
+
+    def actor(self, episode: int, episode_step: int, step: int = 0) -> int:
+        if episode % 2 == 1:
+            return REFERENCE
+        own = episode // 2 if self.base.kind == "alternate-episode" else episode
+        return self.base.actor(own, episode_step, step)
 
 
 class SingleActor:

@@ -23,7 +23,7 @@ import guidedrl
 from guidedrl.config import PRIVILEGED_ALGOS, TrainConfig, provenance
 from guidedrl.errors import GuidedRLError
 from guidedrl.runtime import PRNG_IMPL
-from guidedrl.training.schedule import Schedule, SingleActor
+from guidedrl.training.schedule import Schedule, SingleActor, WithReference
 
 if TYPE_CHECKING:  # JAX-importing modules: imported only once threads are configured
     from guidedrl.algos.base import Algorithm
@@ -108,7 +108,7 @@ class Training:
     algo: Algorithm
     agent: Any  # the algorithm's agent: a pytree of parameters, optimiser states, key
     actors: list[HistoryActor | RecurrentActor]  # what acts for each acting policy
-    schedule: Schedule | SingleActor  # which actor acts at each step
+    schedule: Schedule | WithReference | SingleActor  # which actor acts at each step
     buffer: ReplayBuffer
     logger: ProgressLogger
     state: LoopState  # step and episode counters, random streams, what the next row averages
@@ -231,6 +231,9 @@ class Training:
                 raise GuidedRLError(f"{k} became {v} at step {s.step}; stopping the run")
         self.logger.write(row)
         s.next_row_done()
+        # Steps since the previous row, from the cadence (a resumed sitting starts between).
+        since_row = s.step - (s.step - 1) // cfg.eval_every * cfg.eval_every
+        self.agent = self.algo.after_evaluation(self.agent, row, since_row)
         return row
 
     def checkpoint(self) -> None:
@@ -290,12 +293,15 @@ def acting_actors(cfg: TrainConfig, algo: Algorithm, agent, env, hist: HistorySp
     return actors
 
 
-def make_schedule(cfg: TrainConfig, n_actors: int, state: LoopState) -> Schedule | SingleActor:
-    """Which actor acts at each step: guided SAC's schedule, or the one actor."""
+def make_schedule(
+    cfg: TrainConfig, n_actors: int, state: LoopState
+) -> Schedule | WithReference | SingleActor:
+    """Which actor acts at each step: guided SAC's schedule (with TGRL's reference actor on
+    every other episode), or the one actor."""
     if n_actors == 1:
         return SingleActor()
     g = cfg.guided
-    return Schedule(
+    schedule = Schedule(
         g.schedule,
         g.guide_prob,
         state.rng["schedule"],
@@ -304,6 +310,7 @@ def make_schedule(cfg: TrainConfig, n_actors: int, state: LoopState) -> Schedule
         steps=cfg.steps,
         episodes=cfg.episodes,
     )
+    return WithReference(schedule) if g.tgrl else schedule
 
 
 def restore(cfg: TrainConfig, run: Path, found, agent, buffer: ReplayBuffer, state: LoopState):
