@@ -50,7 +50,11 @@ ARMS: dict[str, dict | None] = {  # name: GuidedSACConfig fields (None: the comm
     "guide-decay+cosil": GUIDE_DECAY | {"imitation_target": 0.1},
     # Only if no other arm meets the driving targets on validation (RULE.md, session 14)
     "tgrl": {"tgrl": True},
+    # The memory hypothesis of the diagnosis (README.md; RULE.md, session 14): a history of
+    # 16 decisions (3.2 s) outlasts every hesitation of 0.5-3.0 s
+    "gpo+history-16": {"guide_trust_region": 0.2, "history": 16},
 }
+TRAIN_FIELDS = ("history",)  # TrainConfig fields an arm may set; the rest are GuidedSACConfig's
 IMITATION_ARMS = ("imitation-none", "advisor", "cosil", "gpo")  # candidates for BEST
 CONDITIONAL_ARMS = ("tgrl",)  # ordered only if no other arm meets the targets
 
@@ -76,7 +80,8 @@ def configs(arms: dict[str, dict | None]) -> dict[str, object]:
             out=str(OUT / "runs" / name / "seed0"),
             progress=False,
             sac=SACConfig(tune_alpha=True),
-            guided=GuidedSACConfig(**arm),
+            guided=GuidedSACConfig(**{k: v for k, v in arm.items() if k not in TRAIN_FIELDS}),
+            **{k: v for k, v in arm.items() if k in TRAIN_FIELDS},
         )
         for name, arm in arms.items()
         if arm is not None
