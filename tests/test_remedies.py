@@ -412,20 +412,19 @@ REMEDIES = [
 ]  # fmt: skip
 
 
-def test_sigkill_then_resume_reproduces_a_run_with_every_remedy_on(tmp_path):
-    """The auxiliary imitator, the tuned beta and its optimiser, and the decaying guide
-    share are all in the checkpoint: killed after its first checkpoint and resumed, the
-    run writes the uninterrupted run's progress.csv digit for digit."""
+def small_hopper(episodes: int, *flags: str) -> list[str]:
+    """``guidedrl train`` argv of a 1,600-step guided Hopper run, a checkpoint every 400."""
+    return ["train", "--algo", "guided-sac", "--env", "guidedrl/POMDP-Hopper-v4", "--steps",
+            "1600", "--checkpoint-every", "400", "--eval-every", "400", "--eval-episodes",
+            str(episodes), "--start-steps", "300", "--update-after", "300", "--hidden-sizes",
+            "16", "--no-progress", "--no-tensorboard", "--seed", "2", *flags]  # fmt: skip
+
+
+def assert_kill_and_resume_reproduce(args: list[str], ref, out) -> None:
+    """Run ``args`` into ``out``, SIGKILL it after its first checkpoint, resume it: its
+    progress.csv is the uninterrupted run's (``ref``), digit for digit."""
     import test_resume as tr
 
-    args = ["train", "--algo", "guided-sac", "--env", "guidedrl/POMDP-Hopper-v4", "--steps",
-            "1600", "--checkpoint-every", "400", "--eval-every", "400", "--eval-episodes", "1",
-            "--start-steps", "300", "--update-after", "300", "--hidden-sizes", "16",
-            "--no-progress", "--no-tensorboard", "--seed", "2", *REMEDIES]  # fmt: skip
-    ref = tmp_path / "ref"
-    r = tr.cli(*args, "--out", str(ref))
-    assert r.returncode == 0, r.stderr
-    out = tmp_path / "killed"
     proc = subprocess.Popen(
         [sys.executable, "-m", "guidedrl", *args, "--out", str(out)],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
@@ -439,22 +438,32 @@ def test_sigkill_then_resume_reproduces_a_run_with_every_remedy_on(tmp_path):
     assert tr.rows(out) == tr.rows(ref)
 
 
+def test_sigkill_then_resume_reproduces_a_run_with_every_remedy_on(tmp_path):
+    """The auxiliary imitator, the tuned beta and its optimiser, and the decaying guide
+    share are all in the checkpoint: killed after its first checkpoint and resumed, the
+    run writes the uninterrupted run's progress.csv digit for digit."""
+    import test_resume as tr
+
+    args = small_hopper(1, *REMEDIES)
+    ref = tmp_path / "ref"
+    r = tr.cli(*args, "--out", str(ref))
+    assert r.returncode == 0, r.stderr
+    assert_kill_and_resume_reproduce(args, ref, tmp_path / "killed")
+
+
 TGRL = ["--tgrl", "--imitation-weighting", "advisor", "--guide-trust-region", "0.2",
         "--schedule", "guide-prob", "--guide-prob-final", "0.1"]  # fmt: skip
 
 
 def test_tgrl_moves_beta_by_each_evaluation_and_resumes_exactly(tmp_path):
     """A TGRL run (with the other remedies it combines with): the reference is evaluated
-    beside the control actor, beta in each row is the previous row's moved by 0.01 per
-    1,000 steps toward the verdict of that row's evaluation; killed after its first
+    beside the control actor, beta in each row is the previous row's moved by
+    --tgrl-weight-step per 1,000 steps toward the verdict of that row's evaluation; killed
+    after its first
     checkpoint and resumed, the run writes the uninterrupted run's progress.csv."""
     import test_resume as tr
 
-    args = ["train", "--algo", "guided-sac", "--env", "guidedrl/POMDP-Hopper-v4", "--steps",
-            "1600", "--checkpoint-every", "400", "--eval-every", "400", "--eval-episodes", "2",
-            "--start-steps", "300", "--update-after", "300", "--hidden-sizes", "16",
-            "--no-progress", "--no-tensorboard", "--seed", "2", "--tgrl-weight-step", "0.5",
-            *TGRL]  # fmt: skip
+    args = small_hopper(2, "--tgrl-weight-step", "0.5", *TGRL)
     ref = tmp_path / "ref"
     r = tr.cli(*args, "--out", str(ref))
     assert r.returncode == 0, r.stderr
@@ -465,15 +474,4 @@ def test_tgrl_moves_beta_by_each_evaluation_and_resumes_exactly(tmp_path):
         want = tgrl_weight_update(float(prev["beta"]), control, reference, 0.5 * 400 / 1000)
         assert float(row["beta"]) == pytest.approx(want, abs=1e-6)
     assert all(row["ref_actor_loss"] != "" for row in rows)
-    out = tmp_path / "killed"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "guidedrl", *args, "--out", str(out)],
-        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-    )  # fmt: skip
-    tr.wait_for(lambda: tr.newest_step(out) >= 400, proc)
-    proc.kill()
-    proc.wait()
-    assert not (out / "policy.safetensors").exists()
-    r = tr.cli("train", "--resume", str(out), "--no-progress")
-    assert r.returncode == 0, r.stderr
-    assert tr.rows(out) == tr.rows(ref)
+    assert_kill_and_resume_reproduce(args, ref, tmp_path / "killed")
