@@ -459,8 +459,8 @@ def test_tgrl_moves_beta_by_each_evaluation_and_resumes_exactly(tmp_path):
     """A TGRL run (with the other remedies it combines with): the reference is evaluated
     beside the control actor, beta in each row is the previous row's moved by
     --tgrl-weight-step per 1,000 steps toward the verdict of that row's evaluation; killed
-    after its first
-    checkpoint and resumed, the run writes the uninterrupted run's progress.csv."""
+    after its first checkpoint and resumed, the run writes the uninterrupted run's
+    progress.csv."""
     import test_resume as tr
 
     args = small_hopper(2, "--tgrl-weight-step", "0.5", *TGRL)
