@@ -32,12 +32,16 @@ def test_the_order_keeps_eligible_arms_by_crashes_and_names_those_that_beat_publ
 
 
 def test_tgrl_is_ordered_only_while_no_other_arm_meets_the_targets():
-    none_met = {"published": PUBLISHED, "tgrl": score(0.9, 98.6, 0.5), "a": score(1.0, 98.2, 1)}
-    assert pilot.verdict(none_met)[0] == "Stage-1 order (eligible arms): tgrl, a, published"
+    # tgrl itself meets them, and so would a published setting that did: neither counts
+    tgrl = score(0.5, 99.0, 0.5)
+    none_met = {"published": score(0.5, 99.0, 0.4), "tgrl": tgrl, "a": score(1.0, 98.2, 1)}
+    assert pilot.verdict(none_met)[0] == "Stage-1 order (eligible arms): published, tgrl, a"
     met = none_met | {"b": score(0.6, 98.5, 2.0)}  # on the targets' bounds: meets them
     lines = pilot.verdict(met)
-    assert lines[0] == "Stage-1 order (eligible arms): b, a, published"
+    assert lines[0] == "Stage-1 order (eligible arms): published, b, a"
     assert any("tgrl is not ordered" in line for line in lines)
+    missed = none_met | {"c": score(0.61, 98.5, 2.0)}  # just above the crash target
+    assert "tgrl" in pilot.verdict(missed)[0]
 
 
 def test_the_memory_arm_sets_the_history_and_the_remedy():

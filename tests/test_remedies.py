@@ -157,7 +157,9 @@ def test_tgrl_reference_learns_by_reward_alone_and_leaves_the_other_actors_as_th
     b = batch(6, lead=())
     algo = algo_for(tgrl=True)
     st = algo.init(jax.random.key(0), OBS, STATE)
-    published = algo_for()
+    # Two temperatures apart, and a beta away from --imitation-weight: a mix-up shows.
+    st = st.replace(log_alpha=jnp.log(jnp.array([0.1, 0.5])), tgrl_beta=jnp.float32(0.3))
+    published = algo_for(imitation_weight=0.3)
     core = algo.core
     h, cx = Source.HISTORY.select(b), core.critic_input.select(b)
     alpha = jnp.exp(st.log_alpha)
@@ -178,7 +180,37 @@ def test_tgrl_reference_learns_by_reward_alone_and_leaves_the_other_actors_as_th
             np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=2e-4, atol=1e-6)
     stats = objective_parts(algo, st, b)[1][5]
     np.testing.assert_allclose(stats["ref_actor_loss"], ref_only(st.ref), rtol=1e-5)
-    assert float(stats["beta"]) == 1.0  # --imitation-weight is where beta starts
+    assert float(stats["beta"]) == pytest.approx(0.3)  # the agent's, not the flag's
+    assert float(algo.init(jax.random.key(0), OBS, STATE).tgrl_beta) == 1.0  # where it starts
+
+
+def test_a_gradient_step_moves_the_reference_by_its_own_gradient_beside_advisors_imitator():
+    """With ADVISOR's imitator and TGRL's reference both on, the reference after one
+    gradient step is one Adam step on its own SAC loss (at the new critic), not on the
+    imitator's gradient."""
+    algo = algo_for(tgrl=True, imitation_weighting="advisor")
+    st = algo.init(jax.random.key(0), OBS, STATE)
+    b = batch(7, lead=())
+    new, _ = algo._gradient_step(st, b)
+    core = algo.core
+    key, k_target, k_f, k_g = jax.random.split(st.key, 4)
+    y = algo.critic_target(st, b, k_target)
+    critic = core.critic_step(st.critic, st.critic_opt, b, y)[0]
+    h, hs = Source.HISTORY.select(b), Source.HISTORY_STATE.select(b)
+    cx = core.critic_input.select(b)
+    actors = (st.control, st.guide, st.aux, st.ref)
+    alpha = jnp.exp(st.log_alpha)
+    grads = jax.grad(lambda a: algo.actors_objective(a, critic, alpha, st.tgrl_beta, h, hs, cx,
+                                                      k_f, k_g)[0])(actors)  # fmt: skip
+    for k, (params, opt) in {3: (st.ref, st.ref_opt), 2: (st.aux, st.aux_opt)}.items():
+        want = optax.apply_updates(params, core.actor_tx.update(grads[k], opt, params)[0])
+        got = new.ref if k == 3 else new.aux
+        for x, y_ in zip(jax.tree.leaves(got), jax.tree.leaves(want), strict=True):
+            np.testing.assert_allclose(np.asarray(x), np.asarray(y_), rtol=1e-5, atol=1e-7)
+    assert not all(
+        np.allclose(np.asarray(x), np.asarray(y_))
+        for x, y_ in zip(jax.tree.leaves(grads[2]), jax.tree.leaves(grads[3]), strict=True)
+    )
 
 
 def test_the_reference_drives_every_other_episode_whole():
@@ -354,6 +386,7 @@ def test_every_remedy_defaults_to_the_published_update():
         ),
         ({"tgrl": True, "imitation": "none"}, "--tgrl weights an imitation term"),
         ({"tgrl": True, "imitation_target": 0.1}, "both tune beta: choose one"),
+        ({"tgrl": True, "imitation_normalize": True}, "--imitation-normalize scales it"),
         ({"tgrl": True, "tgrl_weight_step": -0.01}, "--tgrl-weight-step must be a positive"),
         ({"tgrl_weight_step": 0.01}, "--tgrl-weight-step 0.01 needs --tgrl"),
     ],

@@ -418,6 +418,8 @@ class GuidedSACConfig:
             raise ConfigError(
                 f"--tgrl and --imitation-target {self.imitation_target} both tune beta: choose one"
             )
+        if self.imitation_normalize:
+            raise ConfigError("--tgrl tunes beta and --imitation-normalize scales it: choose one")
         if self.tgrl_weight_step is None:
             object.__setattr__(self, "tgrl_weight_step", 0.01)
         _positive("tgrl_weight_step", self.tgrl_weight_step)
