@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import shlex
 import sys
@@ -231,9 +232,10 @@ def main(argv: list[str] | None = None) -> None:
     text = [
         "# Imitation-gap pilot: validation scores (5,000 scenarios, seed 1)",
         "",
-        f"Command: `{command}`  ",
+        f"Last written by: `{command}` (any command of this script rescores every finished "
+        "arm from its committed policy; `--eval-only` trains nothing).  ",
         f"Training: {ENV}, seed 0, 10,000 episodes per arm, tuned temperatures.  ",
-        f"Machine: {platform.machine()}, 2 cores, one XLA thread per run.  ",
+        f"Machine: {platform.machine()}, {os.cpu_count()} cores, one XLA thread per run.  ",
         "Rule (written before the pilot ran): `RULE.md`. Finished arms only.",
         "",
         *table(scores),

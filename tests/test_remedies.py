@@ -150,6 +150,18 @@ def test_tgrl_weight_moves_up_when_the_control_actor_wins_and_down_to_zero_other
     assert tgrl_weight_update(0.05, 0.0, 1.0, 0.1) == 0.0
 
 
+def test_tgrl_weight_waits_for_the_first_gradient_step():
+    """Before any update both actors are their initial weights: an evaluation then moves
+    no beta; after one, it moves by --tgrl-weight-step per 1,000 steps."""
+    algo = algo_for(tgrl=True, tgrl_weight_step=0.1)
+    st = algo.init(jax.random.key(0), OBS, STATE)
+    row = {"eval_return_mean": 2.0, "eval_ref_return_mean": 1.0}
+    assert float(algo.after_evaluation(st, row, 1000).tgrl_beta) == pytest.approx(1.0)
+    moved = algo.after_evaluation(st.replace(step=st.step + 1), row, 2000)
+    assert float(moved.tgrl_beta) == pytest.approx(1.2)
+    assert float(algo_for().after_evaluation(st, row, 1000).tgrl_beta) == 1.0  # no TGRL
+
+
 def test_tgrl_reference_learns_by_reward_alone_and_leaves_the_other_actors_as_they_were():
     """The reference's gradient is that of its own SAC loss at the control actor's
     temperature; the control actor's and the guide's are those of the published update

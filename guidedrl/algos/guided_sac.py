@@ -292,8 +292,10 @@ class GuidedSAC(Algorithm):
         return [agent.control, agent.guide] + ([agent.ref] if self.tgrl else [])
 
     def after_evaluation(self, agent: GuidedSACAgent, row: dict, steps: int) -> GuidedSACAgent:
-        """TGRL: move beta by the constraint's verdict on this evaluation."""
-        if not self.tgrl:
+        """TGRL: move beta by the constraint's verdict on this evaluation, once learning
+        has started (before the first gradient step both actors are their initial
+        weights and the verdict means nothing)."""
+        if not self.tgrl or int(agent.step) == 0:
             return agent
         step = self.g.tgrl_weight_step * steps / 1000.0
         beta = tgrl_weight_update(

@@ -231,11 +231,10 @@ class Training:
                 raise GuidedRLError(f"{k} became {v} at step {s.step}; stopping the run")
         self.logger.write(row)
         s.next_row_done()
-        if s.step >= cfg.update_after:  # as TGRL's weight moves only once learning starts
-            # Steps since the previous row, from the cadence (a resumed sitting starts
-            # between rows).
-            since_row = s.step - (s.step - 1) // cfg.eval_every * cfg.eval_every
-            self.agent = self.algo.after_evaluation(self.agent, row, since_row)
+        # Steps since the previous row, from the cadence (a resumed sitting starts between
+        # rows).
+        since_row = s.step - (s.step - 1) // cfg.eval_every * cfg.eval_every
+        self.agent = self.algo.after_evaluation(self.agent, row, since_row)
         return row
 
     def checkpoint(self) -> None:
