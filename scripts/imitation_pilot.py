@@ -54,6 +54,7 @@ ARMS: dict[str, dict | None] = {  # name: GuidedSACConfig fields (None: the comm
     # The memory hypothesis of the diagnosis (README.md; RULE.md, session 14): a history of
     # 16 decisions (3.2 s) outlasts every hesitation of 0.5-3.0 s
     "gpo+history-16": {"guide_trust_region": 0.2, "history": 16},
+    "history-16": {"history": 16},  # the memory alone (RULE.md's note of session 15)
 }
 TRAIN_FIELDS = ("history",)  # TrainConfig fields an arm may set; the rest are GuidedSACConfig's
 IMITATION_ARMS = ("imitation-none", "advisor", "cosil", "gpo")  # candidates for BEST
