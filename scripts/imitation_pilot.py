@@ -17,12 +17,15 @@ committed run of the published setting, not retrained.
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import os
 import platform
 import shlex
 import sys
 from pathlib import Path
+
+import numpy as np
 
 from guidedrl.experiments.report.driving import hidden_speeds
 from guidedrl.experiments.report.statistics import wilson
@@ -200,12 +203,111 @@ def table(scores: dict[str, dict]) -> list[str]:
     return lines
 
 
+STAGE2_OUT = Path("results/pomdp/pilots/imitation")  # guidedrl study studies/imitation-pilot.toml
+STAGE2_TASKS = ("HalfCheetah", "Walker2d")
+STAGE2_SEEDS = (100, 101, 102)
+POMDP_REPORT = Path("results/pomdp/report/table.csv")
+
+
+def best_baselines(report: Path = POMDP_REPORT) -> dict[str, tuple[str, float]]:
+    """RULE.md's stage-2 bar per task: the best non-guided partially observable row at
+    100,000 steps by final-return IQM, as ``(algorithm, IQM)``."""
+    best: dict[str, tuple[str, float]] = {}
+    with open(report, newline="") as f:
+        for r in csv.DictReader(f):
+            if (
+                r["task"] not in STAGE2_TASKS
+                or (r["observability"], r["budget"]) != ("partial", "100000")
+                or r["algo"] == "guided-sac"
+            ):
+                continue
+            if r["task"] not in best or float(r["iqm_final"]) > best[r["task"]][1]:
+                best[r["task"]] = (r["algorithm"], float(r["iqm_final"]))
+    return best
+
+
+def final_return(run: Path) -> float:
+    """The last deterministic evaluation's mean return of a finished run."""
+    with open(run / "progress.csv", newline="") as f:
+        return float(list(csv.DictReader(f))[-1]["eval_return_mean"])
+
+
+def stage2(finals: dict[str, dict[str, list[float]]], best: dict[str, tuple[str, float]]):
+    """RULE.md's stage 2: per arm and task, the IQM of the final returns over the pilot
+    seeds against the best baseline's; an arm passes at a ratio >= 0.95 on both tasks,
+    with every seed finished. Returns the table's lines and the arms that pass."""
+    from guidedrl.experiments.report.statistics import iqm
+
+    lines = [
+        "| arm | task | seeds finished | final returns | IQM | best baseline (IQM) | ratio |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    passed = []
+    for arm, tasks in finals.items():
+        ok = True
+        for task in STAGE2_TASKS:
+            got = tasks.get(task, [])
+            name, bar = best[task]
+            done = len(got) == len(STAGE2_SEEDS)
+            value = float(iqm(np.asarray(got, float))) if got else float("nan")
+            ratio = value / bar
+            ok = ok and done and ratio >= 0.95
+            lines.append(
+                f"| {arm} | {task} | {len(got)}/{len(STAGE2_SEEDS)} "
+                f"| {' / '.join(f'{x:.0f}' for x in got) or '—'} | {value:.1f} "
+                f"| {name} ({bar:.1f}) | {ratio:.2f} |"
+            )
+        if ok:
+            passed.append(arm)
+    return lines, passed
+
+
+def score_stage2(arms: list[str]) -> None:
+    from guidedrl.lock import is_finished
+
+    finals = {}
+    for arm in arms:
+        finals[arm] = {}
+        for task in STAGE2_TASKS:
+            runs = [STAGE2_OUT / f"{task}-partial" / arm / f"seed{k}" for k in STAGE2_SEEDS]
+            finals[arm][task] = [final_return(r) for r in runs if is_finished(r)]
+    lines, passed = stage2(finals, best_baselines())
+    text = [
+        "# Imitation-gap pilot, stage 2: MuJoCo (RULE.md)",
+        "",
+        "Training: `guidedrl study studies/imitation-pilot.toml --out results/pomdp/pilots/"
+        "imitation --workers 1`, 100,000 steps, pilot seeds 100–102, every other flag as in "
+        "`results/pomdp`.  ",
+        f"Scored by: `python scripts/imitation_pilot.py --stage-2` on {platform.machine()}, "
+        f"{os.cpu_count()} cores. Bar: the best non-guided row of `{POMDP_REPORT}` by "
+        "final-return IQM; an arm passes at a ratio >= 0.95 on both tasks.",
+        "",
+        *lines,
+        "",
+        "Pass stage 2: " + (", ".join(passed) or "none"),
+        "",
+    ]
+    STAGE2_OUT.mkdir(parents=True, exist_ok=True)
+    (STAGE2_OUT / "stage2.md").write_text("\n".join(text))
+    print("\n".join(text))
+
+
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--only", default=None, help="comma-separated arms to train")
     p.add_argument("--eval-only", action="store_true", help="skip training; score only")
+    p.add_argument(
+        "--stage-2",
+        action="store_true",
+        help="score stage 2 (the MuJoCo runs of studies/imitation-pilot.toml) only",
+    )
     a = p.parse_args(argv)
+    if a.stage_2:
+        import tomllib
+
+        study = tomllib.loads(Path("studies/imitation-pilot.toml").read_text())
+        return score_stage2(list(study["algorithms"]))
     if a.workers < 1:
         p.error(f"--workers must be >= 1, got {a.workers}")
     only = a.only.split(",") if a.only else [n for n, arm in ARMS.items() if arm is not None]

@@ -48,3 +48,32 @@ def test_the_memory_arm_sets_the_history_and_the_remedy():
     cfg = pilot.configs({"gpo+history-16": pilot.ARMS["gpo+history-16"]})["gpo+history-16"]
     assert cfg.history == 16 and cfg.guided.guide_trust_region == 0.2
     assert pilot.configs({"gpo": pilot.ARMS["gpo"]})["gpo"].history == 4
+
+
+def test_stage_2_bars_are_the_best_non_guided_partial_rows_at_100k(tmp_path):
+    report = tmp_path / "table.csv"
+    header = "task,observability,budget,algorithm,algo,iqm_final\n"
+    rows = [
+        "HalfCheetah,partial,100000,sac,sac,4000",
+        "HalfCheetah,partial,100000,sac-tuned-alpha,sac,4200",
+        "HalfCheetah,partial,100000,guided-critic-state,guided-sac,4800",  # guided: not a bar
+        "HalfCheetah,full,100000,sac,sac,9000",  # fully observable: not a bar
+        "HalfCheetah,partial,1000000,sac,sac,9000",  # another budget: not a bar
+        "Walker2d,partial,100000,asym-sac,asym-sac,800",
+        "Hopper,partial,100000,asym-sac,asym-sac,1500",  # not a stage-2 task
+    ]
+    report.write_text(header + "\n".join(rows) + "\n")
+    best = pilot.best_baselines(report)
+    assert best == {"HalfCheetah": ("sac-tuned-alpha", 4200.0), "Walker2d": ("asym-sac", 800.0)}
+
+
+def test_stage_2_passes_an_arm_at_95_percent_of_the_bar_on_both_tasks_with_every_seed():
+    best = {"HalfCheetah": ("sac", 1000.0), "Walker2d": ("asym-sac", 100.0)}
+    finals = {
+        "a": {"HalfCheetah": [950, 950, 950], "Walker2d": [95, 200, 10]},  # IQM of 3 = mean
+        "b": {"HalfCheetah": [949, 949, 949], "Walker2d": [200, 200, 200]},  # just below
+        "c": {"HalfCheetah": [2000, 2000], "Walker2d": [200, 200, 200]},  # a seed unfinished
+    }
+    lines, passed = pilot.stage2(finals, best)
+    assert passed == ["a"]
+    assert "| a | Walker2d | 3/3 | 95 / 200 / 10 | 101.7 | asym-sac (100.0) | 1.02 |" in lines

@@ -298,6 +298,13 @@ def test_presets_derive_every_run():
     assert pilot["guided-alpha-after-random-entropy-3"].sac.target_entropy == -3.0
     assert pilot["guided-alpha-after-random-alpha-1"].sac.alpha == 1.0
 
+    # Issue 26's stage 2: the pilot seeds, not the result set's, and TGRL at its defaults.
+    stage2 = load_study(STUDIES / "imitation-pilot.toml")
+    assert {r.config.seed for r in stage2.runs} == {100, 101, 102}
+    assert {r.config.steps for r in stage2.runs} == {100_000}
+    tgrl = [r.config for r in stage2.runs if r.algorithm == "tgrl"]
+    assert len(tgrl) == 6 and all(c.guided.tgrl and c.history == 4 for c in tgrl)
+
 
 def test_overrides_and_defaults(tmp_path):
     text = SMOKE.replace("tensorboard = false", "tensorboard = false\nalpha = 0.1")
