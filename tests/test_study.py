@@ -388,7 +388,7 @@ def test_a_run_from_other_library_releases_is_the_same_run(tmp_path):
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.mark.parametrize("script", ["pomdp_study.sh", "fair_study.sh"])
+@pytest.mark.parametrize("script", ["pomdp_study.sh", "fair_study.sh", "imitation_result_set.sh"])
 def test_study_scripts_name_what_their_study_files_have(script):
     """Every ``studies/X.toml ... --algorithms A,B --tasks T`` call of the results scripts
     loads: a renamed algorithm or task would otherwise surface hours into a study."""
@@ -405,7 +405,7 @@ def test_study_scripts_name_what_their_study_files_have(script):
             value = words[words.index(name) + 1]
             return None if value.startswith('"$') else value.split(",")
 
-        tasks = ["HalfCheetah", "Walker2d"] if flag("--tasks") is None else flag("--tasks")
+        tasks = flag("--tasks")  # None: every task of the file
         study = load_study(
             ROOT / path,
             budget=1000,
