@@ -337,3 +337,41 @@ def test_a_baseline_of_fewer_seeds_is_not_the_best_while_one_has_enough(tmp_path
     make_report([tmp_path / "s"], tmp_path / "rep2")
     g = read_table(tmp_path / "rep2" / "table.csv")[("partial", "guided-sac")]
     assert g["best_baseline"] == "td3"
+
+
+def test_each_guided_row_meets_the_best_non_guided_row_by_final_return_iqm(tmp_path):
+    """Issue 26's comparison: the best baseline is any non-guided algorithm (here
+    asymmetric SAC, which the Δ table never considers), by final-return IQM among rows
+    with as many seeds; a row of fewer seeds is no candidate."""
+    out, pomdp = tmp_path / "s", "guidedrl/POMDP-Hopper-v4"
+    finals = {
+        "sac": ("sac", [3, 4, 2, 7]),  # IQM 3.5, mean 4.0
+        "asym-sac": ("asym-sac", [5, 6, 5, 6]),  # IQM 5.5: the best
+        "td3": ("td3", [90, 95]),  # best of all, but 2 seeds against 4
+        "guided-sac": ("guided-sac", [8, 7, 7, 8]),  # IQM 7.5
+        "guided-weak": ("guided-sac", [1, 2, 3, 4]),  # IQM 2.5
+    }
+    for name, (algo, fs) in finals.items():
+        for seed, f in enumerate(fs):
+            write_run(out / "Hopper-partial" / name / f"seed{seed}", pomdp, algo, seed, [0, f])
+    make_report([out], tmp_path / "rep")
+    rows = read_table(tmp_path / "rep" / "table.csv")
+    guided, weak = rows[("partial", "guided-sac")], rows[("partial", "guided-weak")]
+    assert guided["iqm_best_baseline"] == weak["iqm_best_baseline"] == "asym-sac"
+    assert float(guided["iqm_ratio"]) == pytest.approx(7.5 / 5.5)
+    assert float(weak["iqm_ratio"]) == pytest.approx(2.5 / 5.5)
+    assert guided["best_baseline"] == "sac"  # the Δ table's baselines are sac and td3
+    assert rows[("partial", "asym-sac")]["iqm_best_baseline"] == ""
+
+    def ci(row):
+        return float(row["iqm_final_ci_low"]), float(row["iqm_final_ci_high"])
+
+    asym = rows[("partial", "asym-sac")]
+    (g_lo, _), (_, w_hi), (a_lo, a_hi) = ci(guided), ci(weak), ci(asym)
+    assert guided["iqm_cis"] == ("above" if g_lo > a_hi else "overlap")
+    assert weak["iqm_cis"] == ("below" if w_hi < a_lo else "overlap")
+    assert {guided["iqm_cis"], weak["iqm_cis"]} == {"above", "below"}  # these seeds are apart
+    md = (tmp_path / "rep" / "table.md").read_text()
+    assert "## Each guided variant against each task's best baseline" in md
+    assert "| Hopper | partial | 200 | guided-weak | 4 | 2.50 [" in md
+    assert "| asym-sac | 4 | 5.50 [" in md and "| 0.45 | below |" in md

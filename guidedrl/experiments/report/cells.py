@@ -79,6 +79,12 @@ class Cell:
     same_temperature_gain_pct: float = math.nan
     reference: tuple[float, float | None] | None = None
     off_protocol: list[str] = field(default_factory=list)  # why no reference is shown
+    # Issue 26's comparison: the best non-guided row by final-return IQM, this row's IQM
+    # over it, and whether this row's IQM CI lies above, below or overlaps that row's.
+    iqm_baseline: str = ""
+    iqm_ratio: float = math.nan
+    iqm_cis: str = ""
+    _iqm_ci: tuple[float, float, float] | None = field(default=None, repr=False)
 
     @property
     def algo(self) -> str:
@@ -101,7 +107,9 @@ class Cell:
         return np.array([r.final for r in self.runs])
 
     def iqm_ci(self) -> tuple[float, float, float]:
-        return iqm_ci([self.finals])
+        if self._iqm_ci is None:  # a bootstrap of 10,000 resamples: once per cell
+            self._iqm_ci = iqm_ci([self.finals])
+        return self._iqm_ci
 
     @property
     def temperature(self) -> tuple:
@@ -152,6 +160,22 @@ def _best(c: Cell, rows: list[Cell]) -> Cell:
     return max((b for b in rows if len(b.runs) >= enough), key=lambda b: b.max_avgs.mean())
 
 
+def _best_iqm(c: Cell, rows: list[Cell]) -> Cell:
+    """The row of highest final-return IQM among those with as many seeds as ``c`` (or as
+    the most seeds any row has, if fewer), as :func:`_best` does for the mean."""
+    enough = min(len(c.runs), max(len(b.runs) for b in rows))
+    return max((b for b in rows if len(b.runs) >= enough), key=lambda b: b.iqm_ci()[0])
+
+
+def compare_cis(a: Cell, b: Cell) -> str:
+    """``above`` or ``below`` when ``a``'s final-return IQM CI lies wholly above or below
+    ``b``'s, ``overlap`` otherwise, ``—`` when either cell has no interval."""
+    (_, lo_a, hi_a), (_, lo_b, hi_b) = a.iqm_ci(), b.iqm_ci()
+    if any(math.isnan(x) for x in (lo_a, hi_a, lo_b, hi_b)):
+        return "—"
+    return "above" if lo_a > hi_b else "below" if hi_a < lo_b else "overlap"
+
+
 def build_cells(runs: list[CellRun]) -> list[Cell]:
     """Group complete runs into cells; compute Δ and attach reference numbers."""
     groups: dict[tuple, Cell] = {}
@@ -172,6 +196,14 @@ def build_cells(runs: list[CellRun]) -> list[Cell]:
     for c in cells:
         by_env[(c.task, c.observability, c.version, c.budget)].append(c)
     for group in by_env.values():
+        others = [c for c in group if c.algo != GUIDED_ALGO]
+        for c in group:
+            if c.algo == GUIDED_ALGO and others:
+                best = _best_iqm(c, others)
+                c.iqm_baseline = best.algorithm
+                point, bar = c.iqm_ci()[0], best.iqm_ci()[0]
+                c.iqm_ratio = point / bar if bar > 0 else math.nan
+                c.iqm_cis = compare_cis(c, best)
         baselines = [c for c in group if c.algo in BASELINE_ALGOS]
         if not baselines:
             continue

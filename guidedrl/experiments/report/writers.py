@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from guidedrl.experiments.plots import Curve, Panel, line_styles, plot_panels, seeds_label
-from guidedrl.experiments.report.cells import Cell, algo_order, task_key
+from guidedrl.experiments.report.cells import Cell, algo_order, compare_cis, task_key
 from guidedrl.experiments.report.collection import Collection, cell_name, shown
 from guidedrl.experiments.report.reference import REFERENCE_BUDGET
 from guidedrl.experiments.report.statistics import CONFIDENCE, N_RESAMPLES
@@ -45,6 +45,9 @@ CSV_COLUMNS = (
     "same_temperature_gain_pct",
     "reference_mean",
     "reference_std",
+    "iqm_best_baseline",
+    "iqm_ratio",
+    "iqm_cis",
 )
 
 
@@ -88,6 +91,9 @@ def write_csv(cells: list[Cell], path: Path) -> Path:
                 float(c.same_temperature_gain_pct),
                 ref_mean,
                 ref_std,
+                c.iqm_baseline,
+                float(c.iqm_ratio),
+                c.iqm_cis,
             )
             w.writerow([_csv_value(v) for v in row])
     return path
@@ -105,10 +111,8 @@ def _temperature_text(t: tuple) -> str:
 
 def _cis(a: Cell, b: Cell) -> str:
     """``apart`` or ``overlap``: the final-return IQM CIs of two cells; ``—`` without one."""
-    (_, lo_a, hi_a), (_, lo_b, hi_b) = a.iqm_ci(), b.iqm_ci()
-    if any(math.isnan(x) for x in (lo_a, hi_a, lo_b, hi_b)):
-        return "—"
-    return "apart" if hi_a < lo_b or hi_b < lo_a else "overlap"
+    side = compare_cis(a, b)
+    return "apart" if side in ("above", "below") else side
 
 
 def write_markdown(cells: list[Cell], found: Collection, path: Path) -> Path:
@@ -117,6 +121,7 @@ def write_markdown(cells: list[Cell], found: Collection, path: Path) -> Path:
     lines = [
         *_results_table(cells, found),
         *_gain_tables(cells),
+        *_iqm_table(cells),
         *_reference_notes(cells),
         *_provenance(found),
     ]
@@ -211,6 +216,40 @@ def _gain_tables(cells: list[Cell]) -> list[str]:
                 f"{c.same_temperature_gain_pct:+.1f}% | {_cis(c, b)} |"
             )
 
+    return lines
+
+
+def _iqm_table(cells: list[Cell]) -> list[str]:
+    rows = [c for c in cells if c.iqm_baseline]
+    if not rows:
+        return []
+    index = {(c.task, c.observability, c.version, c.budget, c.algorithm): c for c in cells}
+    lines = [
+        "",
+        "## Each guided variant against each task's best baseline",
+        "",
+        "The final-return IQM of every guided row against the best of every non-guided row "
+        "(any algorithm, history and temperature) of the same task, observability and "
+        "budget, among rows with as many seeds; ratio = guided IQM / baseline IQM; CIs: "
+        "whether the guided row's 95 % interval lies above or below the baseline's, or "
+        "overlaps it.",
+        "",
+        "| task | obs. | budget | guided | seeds | IQM final [95% CI] | best baseline | seeds "
+        "| IQM final [95% CI] | ratio | CIs |",
+        "|---|---|---:|---|---:|---:|---|---:|---:|---:|---|",
+    ]
+
+    def iqm(cell: Cell) -> str:
+        point, lo, hi = cell.iqm_ci()
+        return f"{point:.2f} " + (f"[{lo:.2f}, {hi:.2f}]" if not math.isnan(lo) else "[—]")
+
+    for c in rows:
+        b = index[(c.task, c.observability, c.version, c.budget, c.iqm_baseline)]
+        lines.append(
+            f"| {c.task} | {c.observability} | {c.budget:,} | {c.algorithm} | {len(c.runs)} | "
+            f"{iqm(c)} | {b.algorithm} | {len(b.runs)} | {iqm(b)} | {c.iqm_ratio:.2f} | "
+            f"{c.iqm_cis} |"
+        )
     return lines
 
 
