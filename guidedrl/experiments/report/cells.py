@@ -79,11 +79,8 @@ class Cell:
     same_temperature_gain_pct: float = math.nan
     reference: tuple[float, float | None] | None = None
     off_protocol: list[str] = field(default_factory=list)  # why no reference is shown
-    # Issue 26's comparison: the best non-guided row by final-return IQM, this row's IQM
-    # over it, and whether this row's IQM CI lies above, below or overlaps that row's.
-    iqm_baseline: str = ""
-    iqm_ratio: float = math.nan
-    iqm_cis: str = ""
+    # Issue 26's comparison: a guided row's best non-guided row by final-return IQM.
+    iqm_rival: Cell | None = field(default=None, repr=False)
     _iqm_ci: tuple[float, float, float] | None = field(default=None, repr=False)
 
     @property
@@ -114,6 +111,21 @@ class Cell:
     @property
     def temperature(self) -> tuple:
         return temperature(self.runs[0].config)
+
+    @property
+    def iqm_baseline(self) -> str:
+        return self.iqm_rival.algorithm if self.iqm_rival else ""
+
+    @property
+    def iqm_ratio(self) -> float:
+        """This row's final-return IQM over its rival's (NaN without one, or at a rival's
+        IQM <= 0)."""
+        bar = self.iqm_rival.iqm_ci()[0] if self.iqm_rival else math.nan
+        return self.iqm_ci()[0] / bar if bar > 0 else math.nan
+
+    @property
+    def iqm_cis(self) -> str:
+        return compare_cis(self, self.iqm_rival) if self.iqm_rival else ""
 
 
 def temperature(config: dict) -> tuple:
@@ -152,19 +164,13 @@ def _gain(c: Cell, base: Cell) -> float:
     return (float(c.max_avgs.mean()) - b) / abs(b) * 100 if b else math.nan
 
 
-def _best(c: Cell, rows: list[Cell]) -> Cell:
-    """The row of highest mean maximum average return among those with as many seeds as
-    ``c`` (or as the most seeds any row has, if fewer): while a study fills in, a row of
-    one or two seeds is not a candidate against five, its mean being the noisier."""
+def _best(c: Cell, rows: list[Cell], score=lambda b: b.max_avgs.mean()) -> Cell:
+    """The row of highest ``score`` (by default the mean maximum average return) among
+    those with as many seeds as ``c`` (or as the most seeds any row has, if fewer): while
+    a study fills in, a row of one or two seeds is not a candidate against five, its mean
+    being the noisier."""
     enough = min(len(c.runs), max(len(b.runs) for b in rows))
-    return max((b for b in rows if len(b.runs) >= enough), key=lambda b: b.max_avgs.mean())
-
-
-def _best_iqm(c: Cell, rows: list[Cell]) -> Cell:
-    """The row of highest final-return IQM among those with as many seeds as ``c`` (or as
-    the most seeds any row has, if fewer), as :func:`_best` does for the mean."""
-    enough = min(len(c.runs), max(len(b.runs) for b in rows))
-    return max((b for b in rows if len(b.runs) >= enough), key=lambda b: b.iqm_ci()[0])
+    return max((b for b in rows if len(b.runs) >= enough), key=score)
 
 
 def compare_cis(a: Cell, b: Cell) -> str:
@@ -199,11 +205,7 @@ def build_cells(runs: list[CellRun]) -> list[Cell]:
         others = [c for c in group if c.algo != GUIDED_ALGO]
         for c in group:
             if c.algo == GUIDED_ALGO and others:
-                best = _best_iqm(c, others)
-                c.iqm_baseline = best.algorithm
-                point, bar = c.iqm_ci()[0], best.iqm_ci()[0]
-                c.iqm_ratio = point / bar if bar > 0 else math.nan
-                c.iqm_cis = compare_cis(c, best)
+                c.iqm_rival = _best(c, others, score=lambda b: b.iqm_ci()[0])
         baselines = [c for c in group if c.algo in BASELINE_ALGOS]
         if not baselines:
             continue

@@ -220,10 +220,9 @@ def _gain_tables(cells: list[Cell]) -> list[str]:
 
 
 def _iqm_table(cells: list[Cell]) -> list[str]:
-    rows = [c for c in cells if c.iqm_baseline]
+    rows = [c for c in cells if c.iqm_rival]
     if not rows:
         return []
-    index = {(c.task, c.observability, c.version, c.budget, c.algorithm): c for c in cells}
     lines = [
         "",
         "## Each guided variant against each task's best baseline",
@@ -244,7 +243,7 @@ def _iqm_table(cells: list[Cell]) -> list[str]:
         return f"{point:.2f} " + (f"[{lo:.2f}, {hi:.2f}]" if not math.isnan(lo) else "[—]")
 
     for c in rows:
-        b = index[(c.task, c.observability, c.version, c.budget, c.iqm_baseline)]
+        b = c.iqm_rival
         lines.append(
             f"| {c.task} | {c.observability} | {c.budget:,} | {c.algorithm} | {len(c.runs)} | "
             f"{iqm(c)} | {b.algorithm} | {len(b.runs)} | {iqm(b)} | {c.iqm_ratio:.2f} | "
