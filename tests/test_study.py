@@ -431,3 +431,18 @@ def test_an_algorithm_may_limit_itself_to_some_observabilities(tmp_path):
     bad = write_study(tmp_path, text.replace('["full"]\n[', '["blurry"]\n['), "bad.toml")
     with pytest.raises(ConfigError, match=r"bad.toml:6: algorithms.sac.observability: .*'blurry'"):
         load_study(bad, out=tmp_path / "out")
+
+
+def test_a_study_marks_its_output_before_its_first_run_ends(tmp_path, monkeypatch):
+    """A study killed during its first call leaves status.json, so that a report of the
+    directory above leaves its runs out (a pilot kept under results/pomdp/pilots/)."""
+    import guidedrl.experiments.runner as runner
+
+    def killed(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(runner, "run_all", killed)
+    out = tmp_path / "out"
+    with pytest.raises(KeyboardInterrupt):
+        run_study(write_study(tmp_path, SMOKE), out=out, backend="local", progress=False)
+    assert json.loads((out / "status.json").read_text()) == {}

@@ -131,6 +131,10 @@ def run_study(
         log(f"note: {note}")
     study.out.mkdir(parents=True, exist_ok=True)
     (study.out / study.path.name).write_text(study.path.read_text())
+    # status.json marks OUT as a study's output from the start: a study inside another
+    # directory (a pilot under results/pomdp/pilots/) stays out of that directory's
+    # report even while, or after, its first call is killed.
+    _record_status(study.out, StudySummary(study, {}))
     if command is not None:
         with open(study.out / "commands.txt", "a") as f:
             f.write(command + "\n")
