@@ -8,6 +8,7 @@ import pytest
 
 from guidedrl.cli import main
 from guidedrl.experiments.report.driving import (
+    beside_row,
     learned_rows,
     markdown,
     pooled_lines,
@@ -80,12 +81,54 @@ def test_a_small_driving_study_is_reported_with_its_rows(tmp_path, capsys):
     cached = tmp_path / "out" / "guidedrl-PedestrianCrossing-PO-v2-partial" / "sac" / "seed0"
     assert (cached / "driving-eval" / "summary.json").is_file()
 
+    # A second study into the same OUT adds its rows after the first's (its runs not
+    # trained yet), and a run directory given after OUT is a row of its own beside them.
+    (tmp_path / "out" / "zz-second.toml").write_text(
+        study.read_text()
+        .replace("seeds = 1", "seeds = [4, 5]")
+        .replace('[algorithms.sac]\nalgo = "sac"', '[algorithms.td3]\nalgo = "td3"')
+    )
+    beside = ["report", "--driving", str(tmp_path / "out"), str(cached), "--out", str(report)]
+    assert main([*beside, "--scenarios", "5"]) == 0
+    text = (report / "table.md").read_text()
+    rows = (report / "table.csv").read_text().splitlines()
+    names = [row.split(",")[0] for row in rows if ",partial," in row]
+    assert names[-4:-1] == ["sac-partial", "td3-partial", f"sac-partial ({cached})"]
+    assert "seeds 0 (tiny.toml), 4–5 (zz-second.toml)" in text
+    assert "The last 1 learned row of each table: one run each" in text
+    assert f"| sac-partial ({cached}) | 1 | 5 |" in text  # its own pooled line
+    assert "| td3-partial | partial | 0 | not run yet |" in text
+
+
+def test_two_study_files_cannot_both_define_a_row(tmp_path):
+    from guidedrl.errors import GuidedRLError
+
+    body = 'env = { "guidedrl/PedestrianCrossing-PO-v2" = "partial" }\nseeds = 1\nbudget = 300\n'
+    (tmp_path / "a.toml").write_text(body + '[algorithms.sac]\nalgo = "sac"\n')
+    (tmp_path / "b.toml").write_text(body + '[algorithms.sac]\nalgo = "sac"\nhistory = 2\n')
+    with pytest.raises(GuidedRLError, match=r"b.toml: algorithm 'sac' \(partial\) is also in"):
+        study_rows(tmp_path)
+
+
+def test_a_run_beside_the_study_is_named_after_its_directory():
+    run = ROOT / "results" / "driving" / "v2" / "pilot" / "runs" / "tgrl" / "seed0"
+    row = beside_row(run)
+    assert (row.name, row.observability, row.runs) == (f"tgrl-partial ({run})", "partial", [run])
+    assert row.env_id == "guidedrl/PedestrianCrossing-PO-v2"
+
+
+def test_a_beside_dir_that_is_not_a_finished_run_is_one_line(tmp_path, capsys):
+    code = main(["report", "--driving", str(STUDY_OUT), str(tmp_path), "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert code != 0 and f"{tmp_path} is not a finished run directory" in err
+    assert "Traceback" not in err
+
 
 @pytest.mark.parametrize(
     "args,named",
     [
         (["--scenarios", "0"], "--scenarios"),
-        (["--out", "elsewhere"], "not the output of one study"),
+        (["--out", "elsewhere"], "not the output of a study"),
     ],
 )
 def test_bad_driving_report_input_is_one_line(tmp_path, capsys, args, named):

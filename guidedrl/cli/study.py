@@ -103,10 +103,12 @@ def _add_report_parser(subparsers) -> None:
     p.add_argument(
         "--driving",
         action="store_true",
-        help="DIR is the output of a pedestrian-crossing study (studies/driving-v2.toml): "
-        "score its finished runs on the fixed test scenarios and the collision course and "
-        "write table.md, table.csv and collision_course.csv (crashes, impact speed, near "
-        "passes, pooled Wilson intervals, speeds while the pedestrian is hidden)",
+        help="the first DIR is the output of pedestrian-crossing studies "
+        "(studies/driving-v2.toml, studies/imitation-gap.toml), any further DIR a finished "
+        "run to report beside them (a row of its own, never pooled): score the finished "
+        "runs on the fixed test scenarios and the collision course and write table.md, "
+        "table.csv and collision_course.csv (crashes, impact speed, near passes, pooled "
+        "Wilson intervals, speeds while the pedestrian is hidden)",
     )
     p.add_argument(
         "--scenarios",
@@ -145,7 +147,7 @@ def cmd_study(ns: argparse.Namespace, argv: list[str]) -> int:
 def cmd_report(ns: argparse.Namespace, argv: list[str]) -> int:
     import sys
 
-    from guidedrl.errors import GuidedRLError, check_count
+    from guidedrl.errors import check_count
     from guidedrl.experiments.report import default_out, make_report
 
     out = ns.out or default_out(ns.dirs)
@@ -153,10 +155,12 @@ def cmd_report(ns: argparse.Namespace, argv: list[str]) -> int:
         from guidedrl.experiments.report.driving import make_driving_report
 
         check_count("--scenarios", ns.scenarios)
-        if len(ns.dirs) != 1:
-            raise GuidedRLError(f"--driving reports one study output, got {len(ns.dirs)} DIRs")
         command = shlex.join(["guidedrl", *argv])
-        for path in make_driving_report(ns.dirs[0], out, scenarios=ns.scenarios, command=command):
+        out_dir, *beside = ns.dirs
+        paths = make_driving_report(
+            out_dir, out, scenarios=ns.scenarios, command=command, beside=beside
+        )
+        for path in paths:
             print(f"wrote {path}")
         return 0
     paths = make_report(

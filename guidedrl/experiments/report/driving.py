@@ -1,8 +1,11 @@
 """The driving report: a study of the pedestrian-crossing task scored on fixed scenarios.
 
-``guidedrl report --driving OUT`` reads the study whose output is ``OUT`` (the copy of
-its study file that ``guidedrl study`` keeps there, e.g. ``studies/driving-v2.toml``),
-evaluates every finished run's deployed control actor on the 1,000 fixed test scenarios
+``guidedrl report --driving OUT [RUN ...]`` reads the studies whose output is ``OUT``
+(the copy of each study file that ``guidedrl study`` keeps there, e.g.
+``studies/driving-v2.toml`` and ``studies/imitation-gap.toml``; one row per algorithm and
+observability, which one study file defines) and the run directories ``RUN`` (a row
+each, beside the studies' rows: e.g. a pilot's seed), evaluates every finished run's
+deployed control actor on the 1,000 fixed test scenarios
 (seed 0) and on the collision-course suite, on the id it was trained on, and writes:
 
 - ``table.md``: one row per algorithm and observability, mean ± std over its finished
@@ -68,32 +71,59 @@ class Row:
     runs: list[Path] = field(default_factory=list)
 
 
-def study_rows(out: str | Path) -> tuple[list[Row], object]:
-    """The rows of the study whose output is ``out``, in the study file's order, and the
-    study (:class:`~guidedrl.experiments.study_file.Study`)."""
-    from guidedrl.envs.driving.register import DRIVING_IDS
+def study_rows(out: str | Path, beside: list | tuple = ()) -> tuple[list[Row], list]:
+    """The rows of every study whose output is ``out``, in each study file's order (the
+    files by name), then one row for each finished run directory in ``beside`` (a run
+    reported beside the study's rows, never pooled with them: e.g. a pilot's seed), and
+    the studies (:class:`~guidedrl.experiments.study_file.Study`)."""
     from guidedrl.experiments.study_file import load_study
 
     out = Path(out)
     copies = sorted(out.glob("*.toml")) if out.is_dir() else []
-    if len(copies) != 1:
+    if not copies:
         raise GuidedRLError(
-            f"{out} is not the output of one study (it holds {len(copies)} study files, "
-            "expected the copy that guidedrl study keeps there)"
+            f"{out} is not the output of a study (it holds no study file; expected the "
+            "copy that guidedrl study keeps there)"
         )
-    study = load_study(copies[0], out=out)
+    studies = [load_study(copy, out=out) for copy in copies]
     rows: dict[tuple[str, str], Row] = {}
-    for run in study.runs:
-        env = run.config.env
-        if env not in DRIVING_IDS:
-            raise GuidedRLError(f"{copies[0]}: {env} is not a pedestrian-crossing id")
-        row = rows.setdefault(
-            (run.algorithm, run.observability),
-            Row(f"{run.algorithm}-{run.observability}", run.observability, env),
-        )
-        if is_finished(run.config.run_dir):
-            row.runs.append(Path(run.config.run_dir))
-    return list(rows.values()), study
+    origin: dict[tuple[str, str], Path] = {}
+    for copy, study in zip(copies, studies, strict=True):
+        for run in study.runs:
+            key = (run.algorithm, run.observability)
+            if origin.setdefault(key, copy) != copy:
+                raise GuidedRLError(
+                    f"{copy}: algorithm {run.algorithm!r} ({run.observability}) is also in "
+                    f"{origin[key]}; one row comes from one study file"
+                )
+            _check_driving(run.config.env, copy)
+            name = f"{run.algorithm}-{run.observability}"
+            rows.setdefault(key, Row(name, run.observability, run.config.env))
+            if is_finished(run.config.run_dir):
+                rows[key].runs.append(Path(run.config.run_dir))
+    extra = [beside_row(run) for run in beside]
+    return [*rows.values(), *extra], studies
+
+
+def _check_driving(env: str, where: Path | str) -> None:
+    from guidedrl.envs.driving.register import DRIVING_IDS
+
+    if env not in DRIVING_IDS:
+        raise GuidedRLError(f"{where}: {env} is not a pedestrian-crossing id")
+
+
+def beside_row(run: str | Path) -> Row:
+    """A finished run directory's own row, named after its parent directory (the
+    algorithm's), its observability and the run itself: ``tgrl-partial (…/tgrl/seed0)``."""
+    from guidedrl.envs.driving.register import variant
+
+    run = Path(run)
+    if not is_finished(run) or not (run / "config.json").is_file():
+        raise GuidedRLError(f"{run} is not a finished run directory (no policy.safetensors)")
+    env = json.loads((run / "config.json").read_text()).get("env", "")
+    _check_driving(env, run / "config.json")
+    obs = variant(env)[0]
+    return Row(f"{run.parent.name}-{obs} ({run})", obs, env, [run])
 
 
 def cached(run: Path, name: str, key: str, scenarios: list, seed: int, compute: Callable):
@@ -275,19 +305,35 @@ def write_csv(rows: list, path: Path) -> Path:
     return path
 
 
-def _header(study, version: str, n: int, command: str) -> list[str]:
-    seeds = study.seeds
-    span = f"{seeds[0]}–{seeds[-1]}" if len(seeds) > 1 else f"{seeds[0]}"
-    episodes = {r.config.episodes for r in study.runs}
+def _span(seeds: list[int]) -> str:
+    return f"{seeds[0]}–{seeds[-1]}" if len(seeds) > 1 else f"{seeds[0]}"
+
+
+def _header(studies: list, beside: int, version: str, n: int, command: str) -> list[str]:
+    runs = [r for study in studies for r in study.runs]
+    if len(studies) == 1:
+        seeds = f"seeds {_span(studies[0].seeds)}"
+    else:
+        seeds = "seeds " + ", ".join(f"{_span(s.seeds)} ({s.path.name})" for s in studies)
+    episodes = {r.config.episodes for r in runs}
     budget = f"{episodes.pop():,} episodes per run" if len(episodes) == 1 else "episodes vary"
-    tuned = all(r.config.sac.tune_alpha or r.config.algo in ALWAYS_TUNED for r in study.runs)
-    return [
+    tuned = all(r.config.sac.tune_alpha or r.config.algo in ALWAYS_TUNED for r in runs)
+    lines = [
         f"# Pedestrian crossing {version}: {n} fixed test scenarios (seed 0)",
         "",
         f"Command: `{command}`  ",
-        f"Training: {budget} (the original's budget), seeds {span}"
+        f"Training: {budget} (the original's budget), {seeds}"
         + (", tuned temperatures" if tuned else "")
         + ", every other flag at its default.  ",
+    ]
+    if beside:
+        lines.append(
+            f"The last {beside} learned row{'s' if beside > 1 else ''} of each table: one "
+            "run each, named with its directory, reported beside the study's rows and "
+            "never pooled with them.  "
+        )
+    return [
+        *lines,
         f"Machine: {platform.machine()}, 2 cores, one XLA thread per run.  ",
         "Learned rows: mean ± std over the finished seeds (column *seeds*); reference "
         "controllers are deterministic given the scenarios.",
@@ -296,15 +342,26 @@ def _header(study, version: str, n: int, command: str) -> list[str]:
 
 
 def make_driving_report(
-    out: str | Path, report_dir: str | Path, *, scenarios: int = 1000, command: str = ""
+    out: str | Path,
+    report_dir: str | Path,
+    *,
+    scenarios: int = 1000,
+    command: str = "",
+    beside: list | tuple = (),
 ) -> list[Path]:
-    """Write the driving report of the study whose output is ``out`` into ``report_dir``;
+    """Write the driving report of the studies whose output is ``out``, and of the run
+    directories ``beside`` (a row each, after the studies' rows), into ``report_dir``;
     returns the paths of ``table.md``, ``table.csv`` and ``collision_course.csv``."""
     from guidedrl.envs.driving import collision_course_scenarios, fixed_scenarios
     from guidedrl.envs.driving.register import variant
 
-    rows, study = study_rows(out)
-    version = variant(rows[0].env_id)[1]
+    rows, studies = study_rows(out, beside)
+    versions = {variant(row.env_id)[1] for row in rows}
+    if len(versions) != 1:
+        raise GuidedRLError(
+            f"{out}: one report covers one task version, got {', '.join(sorted(versions))}"
+        )
+    version = versions.pop()
     fixed = fixed_scenarios(scenarios, 0)
     table = suite_rows(rows, version, fixed, "summary")
     for obs, ref in ORIGINAL.items():
@@ -315,7 +372,7 @@ def make_driving_report(
         f"- `{n}`: {t / 60:.0f} min for {e:,} episodes ({st:,} decisions)" for n, t, e, st in times
     ]
     text = [
-        *_header(study, version, scenarios, command),
+        *_header(studies, len(beside), version, scenarios, command),
         *markdown(table),
         "",
         "Pooled over seeds (every episode of every finished seed; intervals that do not "
