@@ -157,3 +157,28 @@ def test_bad_driving_cli_input(args, named, tmp_path):
     )
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and named in r.stderr
+
+
+def test_drive_video_replays_the_episode_eval_driving_counts(tmp_path, capsys):
+    """Same scenario, same sensor noise: the GIF of scenario 7 is the 8th episode of the
+    fixed test set, frame for step and to the centimetre of its closest approach."""
+    from pathlib import Path
+
+    from guidedrl.cli.driving import ending, load_driving_policy
+    from guidedrl.envs.driving import evaluate_driving, fixed_scenarios
+
+    root = Path(__file__).resolve().parent.parent
+    run = root / "results/driving/v2/study/guidedrl-PedestrianCrossing-PO-v2-partial/sac/seed0"
+    gif = tmp_path / "s7.gif"
+    assert main(["drive-video", "--policy", str(run), "--out", str(gif), "--scenario", "7"]) == 0
+    printed = capsys.readouterr().out
+    _, actor, env_id = load_driving_policy(str(run))
+    episodes, _ = evaluate_driving(actor, fixed_scenarios(8, 0), env_id=env_id, seed=0)
+    seventh = episodes[7]
+    assert f"{seventh.steps + 1} frames written" in printed
+    assert f"closest approach {seventh.min_distance_m:.2f} m" in printed
+    assert ending({"reached_goal": True, "min_distance": 4.0}) == (
+        "success, closest approach 4.00 m"
+    )
+    crash = {"collision": True, "impact_speed_kmh": 23.14, "min_distance": 0.0}
+    assert ending(crash) == "crash at 23.1 km/h, closest approach 0.00 m"

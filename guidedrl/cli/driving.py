@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -175,6 +176,8 @@ def cmd_eval_driving(ns: argparse.Namespace, argv: list[str]) -> int:
 def cmd_drive_video(ns: argparse.Namespace, argv: list[str]) -> int:
     from guidedrl.envs import make
     from guidedrl.envs.driving import fixed_scenarios, record_gif
+    from guidedrl.envs.driving.evaluation import episode_seed
+    from guidedrl.envs.driving.render import episode_frames
 
     check_count("--seed", ns.seed, minimum=0)
     if not 0 <= ns.scenario < 1000:
@@ -184,11 +187,28 @@ def cmd_drive_video(ns: argparse.Namespace, argv: list[str]) -> int:
     _, policy, env_id = _policy_and_id(ns)
     env = make(env_id, render_mode="rgb_array", disable_env_checker=True)
     options = fixed_scenarios(1000, ns.seed)[ns.scenario]
-    n = record_gif(
-        env, ns.out, policy=policy, seed=ns.seed * 1000 + ns.scenario, options=dict(options)
-    )
-    print(f"{n} frames written to {ns.out} ({env_id})")
+    # the episode eval-driving counts: the same scenario and the same sensor noise
+    seed = episode_seed(ns.seed, ns.scenario)
+    frames, info = episode_frames(env, policy, seed, dict(options))
+    n = record_gif(frames, ns.out, fps=env.metadata.get("render_fps"))
+    print(f"{n} frames written to {ns.out} ({env_id}): {ending(info)}")
     return 0
+
+
+def ending(info: dict) -> str:
+    """How an episode ended, from its last step's info: ``crash at 23.1 km/h``,
+    ``success``, ``time-out``, ``off road``; with its closest approach."""
+    if info.get("collision"):
+        what = f"crash at {float(info['impact_speed_kmh']):.1f} km/h"
+    elif info.get("reached_goal"):
+        what = "success"
+    elif info.get("timed_out"):
+        what = "time-out"
+    elif info.get("offroad"):
+        what = "off road"
+    else:
+        what = "not ended"
+    return f"{what}, closest approach {float(info.get('min_distance', math.nan)):.2f} m"
 
 
 def _add_policy_flags(p) -> None:

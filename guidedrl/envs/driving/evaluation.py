@@ -140,7 +140,10 @@ def collision_course_scenarios(
     return scenarios
 
 
-def _episode_seed(seed: int, index: int) -> int:
+def episode_seed(seed: int, index: int) -> int:
+    """The reset seed of scenario ``index`` of a set drawn with ``seed`` in
+    :func:`evaluate_driving` (it drives the sensor noise): ``guidedrl drive-video`` replays
+    the same episode with it."""
     return int(np.random.SeedSequence([seed, 0xE7A1, index]).generate_state(1)[0])
 
 
@@ -184,7 +187,7 @@ def evaluate_driving(
     reset_policy = getattr(policy, "reset", None)  # policies with memory (histories)
     observe_reward = getattr(policy, "observe_reward", None)  # recurrent: r_{t-1} is an input
     for i, scenario in enumerate(scenarios):
-        obs, info = env.reset(seed=_episode_seed(seed, i), options=dict(scenario))
+        obs, info = env.reset(seed=episode_seed(seed, i), options=dict(scenario))
         if reset_policy is not None:
             reset_policy()
         total, discounted, weight, steps = 0.0, 0.0, 1.0, 0

@@ -219,13 +219,16 @@ class TopDownRenderer:
         return img
 
 
-def _episode_frames(
+def episode_frames(
     env: Any,
-    policy: Callable[[np.ndarray], Any] | None,
-    seed: int | None,
-    options: dict[str, Any] | None,
-    max_steps: int | None,
-) -> list[np.ndarray]:
+    policy: Callable[[np.ndarray], Any] | None = None,
+    seed: int | None = None,
+    options: dict[str, Any] | None = None,
+    max_steps: int | None = None,
+) -> tuple[list[np.ndarray], dict[str, Any]]:
+    """One episode of ``env`` (made with ``render_mode="rgb_array"``), reset with ``seed``
+    and ``options`` and driven by ``policy`` (default: constant speed) until it ends or
+    ``max_steps``: its frames, and the info of its last step (or of the reset)."""
     if getattr(env, "render_mode", None) != "rgb_array":
         raise ValueError(
             f"record_gif needs an environment made with render_mode='rgb_array', "
@@ -233,20 +236,20 @@ def _episode_frames(
         )
     if policy is None:
         policy = constant_speed
-    obs, _ = env.reset(seed=seed, options=options)
+    obs, info = env.reset(seed=seed, options=options)
     if hasattr(policy, "reset"):  # a policy with a history starts the episode empty
         policy.reset()
     observe_reward = getattr(policy, "observe_reward", None)  # recurrent: r_{t-1} is an input
     frames = [env.render()]
     steps, done = 0, False
     while not done and (max_steps is None or steps < max_steps):
-        obs, reward, terminated, truncated, _ = env.step(policy(obs))
+        obs, reward, terminated, truncated, info = env.step(policy(obs))
         if observe_reward is not None:
             observe_reward(float(reward))
         frames.append(env.render())
         steps += 1
         done = terminated or truncated
-    return frames
+    return frames, info
 
 
 def record_gif(
@@ -267,9 +270,9 @@ def record_gif(
     or ``max_steps``. ``fps`` defaults to the environment's ``render_fps`` (1/dt), else 10.
     """
     if hasattr(env_or_frames, "step") and hasattr(env_or_frames, "reset"):
-        frames: Sequence[np.ndarray] = _episode_frames(
+        frames: Sequence[np.ndarray] = episode_frames(
             env_or_frames, policy, seed, options, max_steps
-        )
+        )[0]
         if fps is None:
             fps = env_or_frames.metadata.get("render_fps", 10)
     else:
