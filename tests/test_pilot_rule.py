@@ -77,3 +77,20 @@ def test_stage_2_passes_an_arm_at_95_percent_of_the_bar_on_both_tasks_with_every
     lines, passed = pilot.stage2(finals, best)
     assert passed == ["a"]
     assert "| a | Walker2d | 3/3 | 95 / 200 / 10 | 101.7 | asym-sac (100.0) | 1.02 |" in lines
+
+
+def test_the_gif_scenarios_are_where_some_crash_and_none_of_the_safe_runs_do():
+    import contrast_scenarios as cs
+
+    from guidedrl.envs.driving.evaluation import EpisodeOutcome
+
+    def runs(*crashed):  # a run's outcomes on 4 scenarios, crashing where marked
+        return [
+            EpisodeOutcome(c == "x", 20.0, False, c != "x", False, False, 9.0, 2.0, 1.0, 40)
+            for c in crashed
+        ]
+
+    bad = [runs("x", "x", ".", "."), runs(".", "x", ".", "x")]
+    good = [runs(".", "x", ".", "."), runs(".", ".", ".", ".")]
+    assert cs.contrast(bad, good) == [0, 3]  # 1: a safe run crashes too; 2: nobody crashes
+    assert cs.word(bad[0][0]) == "crash 20 km/h" and cs.word(good[1][0]) == "success, 2.0 m"
