@@ -11,6 +11,7 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import asdict
 from pathlib import Path
 
 import psutil
@@ -304,6 +305,22 @@ def test_presets_derive_every_run():
     assert {r.config.steps for r in stage2.runs} == {100_000}
     tgrl = [r.config for r in stage2.runs if r.algorithm == "tgrl"]
     assert len(tgrl) == 6 and all(c.guided.tgrl and c.history == 4 for c in tgrl)
+
+    # Issue 26's result set: the chosen arm as the pilot trained it, on other seeds.
+    assert ablations["guided-tgrl"].guided.tgrl is True and ablations["guided-tgrl"].history == 4
+    gap = load_study(STUDIES / "imitation-gap.toml").runs
+    cells = sorted({(r.algorithm, r.observability) for r in gap})
+    assert cells == [
+        ("guided-no-imitation", "partial"),
+        ("guided-tgrl", "full"),
+        ("guided-tgrl", "partial"),
+    ]
+    assert {r.config.seed for r in gap} == {1, 2, 3}
+    chosen = next(r.config for r in gap if r.algorithm == "guided-tgrl" and r.seed == 1)
+    pilot_run = ROOT / "results/driving/v2/pilot/runs/tgrl/seed0/config.json"
+    trained = json.loads(pilot_run.read_text())
+    assert chosen.guided.tgrl and chosen.sac.tune_alpha and chosen.episodes == trained["episodes"]
+    assert asdict(chosen.guided) == trained["guided"]
 
 
 def test_overrides_and_defaults(tmp_path):
