@@ -40,13 +40,23 @@ def test_the_committed_runs_are_the_driving_studys_runs_and_all_finished():
     check_finished_runs(study)  # each committed run is the same run as the study's
     assert (STUDY_OUT / "driving-v2.toml").read_text() == study.path.read_text()
     rows, _ = study_rows(STUDY_OUT)
-    assert [(r.name, len(r.runs)) for r in rows] == [
+    assert [(r.name, len(r.runs)) for r in rows[:5]] == [
         ("guided-sac-partial", 3),
         ("guided-sac-full", 3),
         ("sac-partial", 3),
         ("sac-full", 3),
         ("asym-sac-partial", 3),
     ]
+    # issue 26's result set (studies/imitation-gap.toml) follows, as far as it has run
+    if (STUDY_OUT / "imitation-gap.toml").is_file():
+        gap = load_study(ROOT / "studies" / "imitation-gap.toml", out=STUDY_OUT)
+        check_finished_runs(gap)
+        assert (STUDY_OUT / "imitation-gap.toml").read_text() == gap.path.read_text()
+        names = [r.name for r in rows[5:]]
+        assert names == ["guided-no-imitation-partial", "guided-tgrl-partial", "guided-tgrl-full"]
+        assert all(len(r.runs) <= 3 for r in rows[5:])
+    else:
+        assert len(rows) == 5
 
 
 def test_the_learned_rows_and_pooled_crashes_come_back_digit_for_digit():
