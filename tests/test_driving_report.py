@@ -64,6 +64,7 @@ def test_the_learned_rows_and_pooled_crashes_come_back_digit_for_digit():
     from guidedrl.envs.driving import fixed_scenarios
 
     rows, _ = study_rows(STUDY_OUT)
+    rows = [r for r in rows if r.runs]  # a row not run yet is a blank line of the table
     fixed = fixed_scenarios(1000, 0)
     for line in markdown(learned_rows(rows, fixed, "summary"))[2:]:
         assert line in TABLE, line
@@ -88,6 +89,7 @@ def test_a_small_driving_study_is_reported_with_its_rows(tmp_path, capsys):
     text = (report / "table.md").read_text()
     assert "| sac-partial | partial | 1 |" in text and "5 fixed test scenarios" in text
     assert (report / "collision_course.csv").read_text().count("sac-partial") == 1
+    assert (report / "curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     cached = tmp_path / "out" / "guidedrl-PedestrianCrossing-PO-v2-partial" / "sac" / "seed0"
     assert (cached / "driving-eval" / "summary.json").is_file()
 
@@ -125,6 +127,7 @@ def test_a_run_beside_the_study_is_named_after_its_directory():
     row = beside_row(run)
     assert (row.name, row.observability, row.runs) == (f"tgrl-partial ({run})", "partial", [run])
     assert row.env_id == "guidedrl/PedestrianCrossing-PO-v2"
+    assert row.label == "tgrl-partial seed0, beside"  # its name in curves.png's legend
 
 
 def test_a_beside_dir_that_is_not_a_finished_run_is_one_line(tmp_path, capsys):

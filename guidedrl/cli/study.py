@@ -107,8 +107,8 @@ def _add_report_parser(subparsers) -> None:
         "(studies/driving-v2.toml, studies/imitation-gap.toml), any further DIR a finished "
         "run to report beside them (a row of its own, never pooled): score the finished "
         "runs on the fixed test scenarios and the collision course and write table.md, "
-        "table.csv and collision_course.csv (crashes, impact speed, near passes, pooled "
-        "Wilson intervals, speeds while the pedestrian is hidden)",
+        "table.csv, collision_course.csv (crashes, impact speed, near passes, pooled "
+        "Wilson intervals, speeds while the pedestrian is hidden) and curves.png",
     )
     p.add_argument(
         "--scenarios",

@@ -27,6 +27,7 @@ class Curve:
 class Panel:
     title: str
     curves: list[Curve] = field(default_factory=list)
+    xlabel: str = "environment steps"
 
 
 def pyplot():
@@ -78,7 +79,7 @@ def plot_panels(grid: list[list[Panel | None]], path: str | Path, *, size=(6.0, 
                 ax.plot(c.steps, mean, color=c.color, linestyle=c.linestyle, label=c.label)
                 ax.fill_between(c.steps, mean - std, mean + std, color=c.color, alpha=band)
             ax.set_title(panel.title, fontsize=10)
-            ax.set_xlabel("environment steps")
+            ax.set_xlabel(panel.xlabel)
             ax.set_ylabel("evaluation return (deterministic)")
             ax.grid(alpha=0.3)
             if crowded:

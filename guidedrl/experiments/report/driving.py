@@ -14,7 +14,8 @@ deployed control actor on the 1,000 fixed test scenarios
   the crashes and successes pooled over seeds with 95 % Wilson intervals; training
   times; the speed while the pedestrian is hidden near and away from the gaps; the
   collision-course table;
-- ``table.csv`` and ``collision_course.csv``: the two tables' rows.
+- ``table.csv`` and ``collision_course.csv``: the two tables' rows;
+- ``curves.png``: each row's evaluation return during training, by observability.
 
 Evaluations are cached in each run's ``driving-eval/`` (``summary.json``,
 ``collision-course.json``, ``hidden-speeds.json``) for the scenarios and seed they were
@@ -69,6 +70,10 @@ class Row:
     observability: str
     env_id: str
     runs: list[Path] = field(default_factory=list)
+    label: str = ""  # the name in a plot's legend (default: the name)
+
+    def __post_init__(self):
+        self.label = self.label or self.name
 
 
 def study_rows(out: str | Path, beside: list | tuple = ()) -> tuple[list[Row], list]:
@@ -123,7 +128,8 @@ def beside_row(run: str | Path) -> Row:
     env = json.loads((run / "config.json").read_text()).get("env", "")
     _check_driving(env, run / "config.json")
     obs = variant(env)[0]
-    return Row(f"{run.parent.name}-{obs} ({run})", obs, env, [run])
+    algorithm = f"{run.parent.name}-{obs}"
+    return Row(f"{algorithm} ({run})", obs, env, [run], f"{algorithm} {run.name}, beside")
 
 
 def cached(run: Path, name: str, key: str, scenarios: list, seed: int, compute: Callable):
@@ -305,6 +311,32 @@ def write_csv(rows: list, path: Path) -> Path:
     return path
 
 
+def plot_driving_curves(rows: list[Row], path: Path) -> Path:
+    """``curves.png``: one panel per observability (partial left), each row's deterministic
+    evaluation return against training episodes, the mean over its finished runs with a
+    ± 1 std band (each run interpolated onto 50 points up to the shortest's last episode)."""
+    from guidedrl.experiments.plots import Curve, Panel, line_styles, plot_panels, seeds_label
+    from guidedrl.experiments.runs import read_run
+
+    styles = line_styles([row.name for row in rows])
+    panels = []
+    for obs in ("partial", "full"):
+        done = [row for row in rows if row.observability == obs and row.runs]
+        if not done:
+            continue
+        seen = "partially" if obs == "partial" else "fully"
+        panel = Panel(f"{done[0].env_id} — {seen} observable", xlabel="training episodes")
+        for row in done:
+            runs = [read_run(r).progress for r in row.runs]
+            last = min(float(np.nanmax(q["episodes"])) for q in runs)
+            grid = np.linspace(0.0, last, 50)
+            ret = np.stack([np.interp(grid, q["episodes"], q["eval_return_mean"]) for q in runs])
+            label = seeds_label(row.label, len(row.runs))
+            panel.curves.append(Curve(label, grid, ret, *styles[row.name]))
+        panels.append(panel)
+    return plot_panels([panels or [Panel("no finished runs yet")]], path)
+
+
 def _span(seeds: list[int]) -> str:
     return f"{seeds[0]}–{seeds[-1]}" if len(seeds) > 1 else f"{seeds[0]}"
 
@@ -351,7 +383,8 @@ def make_driving_report(
 ) -> list[Path]:
     """Write the driving report of the studies whose output is ``out``, and of the run
     directories ``beside`` (a row each, after the studies' rows), into ``report_dir``;
-    returns the paths of ``table.md``, ``table.csv`` and ``collision_course.csv``."""
+    returns the paths of ``table.md``, ``table.csv``, ``collision_course.csv`` and
+    ``curves.png``."""
     from guidedrl.envs.driving import collision_course_scenarios, fixed_scenarios
     from guidedrl.envs.driving.register import variant
 
@@ -411,4 +444,5 @@ def make_driving_report(
         report / "table.md",
         write_csv(table, report / "table.csv"),
         write_csv(course, report / "collision_course.csv"),
+        plot_driving_curves(rows, report / "curves.png"),
     ]
