@@ -107,7 +107,7 @@ def test_a_small_driving_study_is_reported_with_its_rows(tmp_path, capsys):
     names = [row.split(",")[0] for row in rows if ",partial," in row]
     assert names[-4:-1] == ["sac-partial", "td3-partial", f"sac-partial ({cached})"]
     assert "seeds 0 (tiny.toml), 4–5 (zz-second.toml)" in text
-    assert "The last 1 learned row of each table: one run each" in text
+    assert "The last learned row of each table: one run each" in text
     assert f"| sac-partial ({cached}) | 1 | 5 |" in text  # its own pooled line
     assert "| td3-partial | partial | 0 | not run yet |" in text
 

@@ -359,10 +359,10 @@ def _header(studies: list, beside: int, version: str, n: int, command: str) -> l
         + ", every other flag at its default.  ",
     ]
     if beside:
+        which = "The last learned row" if beside == 1 else f"The last {beside} learned rows"
         lines.append(
-            f"The last {beside} learned row{'s' if beside > 1 else ''} of each table: one "
-            "run each, named with its directory, reported beside the study's rows and "
-            "never pooled with them.  "
+            f"{which} of each table: one run each, named with its directory, reported "
+            "beside the study's rows and never pooled with them.  "
         )
     return [
         *lines,
