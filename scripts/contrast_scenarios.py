@@ -12,7 +12,7 @@ the first listed scenario in which the *first* ``--crashes`` run crashes, whatev
 
     PO=results/driving/v2/study/guidedrl-PedestrianCrossing-PO-v2-partial
     python scripts/contrast_scenarios.py --crashes $PO/guided-sac/seed{0,1,2} \\
-        --safe $PO/sac/seed{0,1,2} --show $PO/tgrl/seed1
+        --safe $PO/sac/seed{0,1,2} --show $PO/guided-tgrl/seed1
 """
 
 from __future__ import annotations

@@ -64,7 +64,8 @@ SUITES = ("summary", "collision-course")  # the cache names of the two scenario 
 
 @dataclass
 class Row:
-    """An algorithm of the study on one observability: its finished runs."""
+    """An algorithm of a study on one observability, or a run reported beside the
+    studies (:func:`beside_row`): its finished runs."""
 
     name: str  # "<algorithm>-<observability>", the row's name in every table
     observability: str
@@ -93,15 +94,15 @@ def study_rows(out: str | Path, beside: list | tuple = ()) -> tuple[list[Row], l
     studies = [load_study(copy, out=out) for copy in copies]
     rows: dict[tuple[str, str], Row] = {}
     origin: dict[tuple[str, str], Path] = {}
-    for copy, study in zip(copies, studies, strict=True):
+    for study in studies:
         for run in study.runs:
             key = (run.algorithm, run.observability)
-            if origin.setdefault(key, copy) != copy:
+            if origin.setdefault(key, study.path) != study.path:
                 raise GuidedRLError(
-                    f"{copy}: algorithm {run.algorithm!r} ({run.observability}) is also in "
-                    f"{origin[key]}; one row comes from one study file"
+                    f"{study.path}: algorithm {run.algorithm!r} ({run.observability}) is "
+                    f"also in {origin[key]}; one row comes from one study file"
                 )
-            _check_driving(run.config.env, copy)
+            _check_driving(run.config.env, study.path)
             name = f"{run.algorithm}-{run.observability}"
             rows.setdefault(key, Row(name, run.observability, run.config.env))
             if is_finished(run.config.run_dir):
@@ -124,7 +125,9 @@ def beside_row(run: str | Path) -> Row:
 
     run = Path(run)
     if not is_finished(run) or not (run / "config.json").is_file():
-        raise GuidedRLError(f"{run} is not a finished run directory (no policy.safetensors)")
+        raise GuidedRLError(
+            f"{run} is not a finished run directory (no config.json or policy.safetensors)"
+        )
     env = json.loads((run / "config.json").read_text()).get("env", "")
     _check_driving(env, run / "config.json")
     obs = variant(env)[0]
