@@ -1,4 +1,5 @@
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -8,6 +9,15 @@ os.environ.setdefault(
     "XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
 )
 os.environ.setdefault("MUJOCO_GL", "egl")
+# One persistent XLA compilation cache for the whole suite, shared by its xdist workers,
+# the training processes the CLI tests start and the Ray workers: a program compiled once
+# is loaded, not compiled again, by every later process (it roughly halves the time of the
+# tests that start processes; the results are the same, bit for bit). In the checkout,
+# ignored by git; a fresh clone starts with it empty.
+os.environ.setdefault(
+    "JAX_COMPILATION_CACHE_DIR", str(Path(__file__).resolve().parent.parent / ".jax-cache")
+)
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
 
 
 def small_config(out, **fields):

@@ -131,7 +131,18 @@ def progress_rows(run_dir: Path) -> list[dict]:
 def cluster():
     from ray.cluster_utils import Cluster
 
-    c = Cluster(initialize_head=True, head_node_args={"num_cpus": 0, "include_dashboard": False})
+    # A lost node is found dead in a few seconds, not Ray's default half minute: the head
+    # checks each node every second and gives it up after 5 missed checks of 3 s at most.
+    health = {
+        "health_check_initial_delay_ms": 1000,
+        "health_check_period_ms": 1000,
+        "health_check_timeout_ms": 3000,
+        "health_check_failure_threshold": 5,
+    }
+    c = Cluster(
+        initialize_head=True,
+        head_node_args={"num_cpus": 0, "include_dashboard": False, "_system_config": health},
+    )
     c.add_node(num_cpus=1)
     c.add_node(num_cpus=1)
     c.wait_for_nodes()
