@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from guidedrl.errors import GuidedRLError, PolicyFileError
-from guidedrl.files import atomic_write
+from guidedrl.files import save_safetensors
 from guidedrl.history import HistorySpec, HistoryTracker
 from guidedrl.inputs import Source
 
@@ -168,8 +168,6 @@ class Policy:
     # --- files -----------------------------------------------------------------------
 
     def save(self, path: str | Path) -> None:
-        from safetensors.numpy import save_file
-
         meta = {
             "format": POLICY_FORMAT,
             "format_version": str(POLICY_FORMAT_VERSION),
@@ -181,8 +179,7 @@ class Policy:
             **self._file_metadata(),
         }
         tensors = {k: np.ascontiguousarray(v) for k, v in self.params.items()}
-        with atomic_write(path) as tmp:
-            save_file(tensors, str(tmp), metadata=meta)
+        save_safetensors(path, tensors, meta)
 
     def _file_metadata(self) -> dict[str, str]:
         return {}

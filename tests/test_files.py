@@ -30,3 +30,36 @@ def test_atomic_write_leaves_no_file_when_a_first_write_fails(tmp_path):
     with pytest.raises(OSError), atomic_write(target):
         raise OSError("disk full")
     assert not target.exists() and not list(tmp_path.iterdir())
+
+
+def test_save_safetensors_writes_the_same_bytes_for_the_same_input(tmp_path):
+    """The safetensors library orders its header's metadata differently from one call to
+    the next; save_safetensors does not: a file is a function of its tensors and metadata
+    (so two runs with the same seed write the same SHA-256), and reads back unchanged."""
+    import json
+
+    import numpy as np
+    from safetensors import safe_open
+    from safetensors.numpy import save
+
+    from guidedrl.files import save_safetensors
+
+    rng = np.random.default_rng(0)
+    tensors = {f"t{i}": rng.standard_normal((i + 1, 3)).astype(np.float32) for i in range(6)}
+    tensors["key"] = np.arange(4, dtype=np.uint32)
+    metadata = {f"field_{i}": json.dumps({"i": i}) for i in range(8)}
+    assert len({save(tensors, metadata=metadata) for _ in range(20)}) > 1  # the library's
+    files = [tmp_path / f"{i}.safetensors" for i in range(20)]
+    for f in files:
+        save_safetensors(f, tensors, metadata)
+    assert len({f.read_bytes() for f in files}) == 1
+    data = files[0].read_bytes()
+    n = int.from_bytes(data[:8], "little")
+    assert n % 8 == 0  # the tensors' data starts 8-byte aligned
+    with safe_open(str(files[0]), framework="numpy") as f:
+        assert f.metadata() == metadata
+        assert sorted(f.keys()) == sorted(tensors)
+        for k, v in tensors.items():
+            got = f.get_tensor(k)
+            assert got.dtype == v.dtype and np.array_equal(got, v), k
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f.name for f in files)  # no .tmp

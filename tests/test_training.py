@@ -35,14 +35,24 @@ def test_same_seed_same_progress(small, algo, history):
             eval_every=500,
             eval_episodes=2,
             hidden_sizes=(32, 32),
+            keep_checkpoints=True,
         )
-        return rows(train(cfg))
+        return train(cfg)
 
-    a, b = go("a"), go("b")
+    run_a, run_b = go("a"), go("b")
+    a, b = rows(run_a), rows(run_b)
     assert len(a) == 3
     assert without_timing(a) == without_timing(b)  # every digit of every column
+    # ... and the same files, byte for byte: the policy, and the last checkpoint's agent
+    policy = (run_a / "policy.safetensors").read_bytes()
+    assert policy == (run_b / "policy.safetensors").read_bytes()
+    ckpt_a, ckpt_b = (sorted((r / "checkpoints").glob("step-*"))[-1] for r in (run_a, run_b))
+    assert ckpt_a.name == ckpt_b.name == "step-0000001500"
+    assert (ckpt_a / "agent.safetensors").read_bytes() == (
+        ckpt_b / "agent.safetensors"
+    ).read_bytes()
     c = go("c", seed=1)
-    assert without_timing(a) != without_timing(c)
+    assert without_timing(a) != without_timing(rows(c))
 
 
 def pendulum(small, name, **fields):

@@ -18,7 +18,7 @@ import jax
 import numpy as np
 
 from guidedrl.errors import PolicyFileError
-from guidedrl.files import atomic_write, fsync_dir
+from guidedrl.files import atomic_write, fsync_dir, save_safetensors
 
 CHECKPOINT_FORMAT = "guidedrl-agent"
 CHECKPOINT_VERSION = 1
@@ -73,10 +73,7 @@ def _agent_metadata(agent: Any, meta: dict[str, Any]) -> dict[str, str]:
 
 def save_agent(path: str | Path, agent: Any, meta: dict[str, Any]) -> None:
     """Write ``agent`` atomically: temporary file, fsync, rename."""
-    from safetensors.numpy import save_file
-
-    with atomic_write(path) as tmp:
-        save_file(flatten_agent(agent), str(tmp), metadata=_agent_metadata(agent, meta))
+    save_safetensors(path, flatten_agent(agent), _agent_metadata(agent, meta))
 
 
 def load_agent(path: str | Path, template: Any) -> tuple[Any, dict[str, Any]]:
@@ -148,11 +145,7 @@ def _sha256(path: Path) -> str:
 
 def _write_safetensors(path: Path, tensors: dict[str, np.ndarray], metadata: dict) -> dict:
     """Atomic write (tmp + fsync + rename); returns the file's size and SHA-256."""
-    from safetensors.numpy import save_file
-
-    with atomic_write(path) as tmp:
-        tensors = {k: np.array(v, order="C") for k, v in tensors.items()}
-        save_file(tensors, str(tmp), metadata=metadata)
+    save_safetensors(path, {k: np.array(v, order="C") for k, v in tensors.items()}, metadata)
     return {"bytes": path.stat().st_size, "sha256": _sha256(path)}
 
 
