@@ -13,9 +13,27 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 # the training processes the CLI tests start and the Ray workers: a program compiled once
 # is loaded, not compiled again, by every later process (it roughly halves the time of the
 # tests that start processes; the results are the same, bit for bit). In the checkout,
-# ignored by git; a fresh clone starts with it empty.
+# ignored by git; a fresh clone starts with it empty. JAX's cache key names the platform
+# ("cpu"), not the CPU's instruction set, and XLA compiles for the host's (AVX2 and AVX-512
+# code differ in the last bits, and one does not run on the other): one folder per CPU.
+
+
+def _cpu_id() -> str:
+    import hashlib
+    import platform
+
+    try:
+        with open("/proc/cpuinfo") as f:
+            lines = [ln for ln in f if ln.startswith(("model name", "flags"))]
+        text = "".join(sorted(set(lines)))
+    except OSError:
+        text = platform.processor()
+    return hashlib.sha256(f"{platform.machine()} {text}".encode()).hexdigest()[:12]
+
+
 os.environ.setdefault(
-    "JAX_COMPILATION_CACHE_DIR", str(Path(__file__).resolve().parent.parent / ".jax-cache")
+    "JAX_COMPILATION_CACHE_DIR",
+    str(Path(__file__).resolve().parent.parent / ".jax-cache" / _cpu_id()),
 )
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
 
