@@ -40,7 +40,6 @@ def test_save_safetensors_writes_the_same_bytes_for_the_same_input(tmp_path):
 
     import numpy as np
     from safetensors import safe_open
-    from safetensors.numpy import save
 
     from guidedrl.files import save_safetensors
 
@@ -48,7 +47,8 @@ def test_save_safetensors_writes_the_same_bytes_for_the_same_input(tmp_path):
     tensors = {f"t{i}": rng.standard_normal((i + 1, 3)).astype(np.float32) for i in range(6)}
     tensors["key"] = np.arange(4, dtype=np.uint32)
     metadata = {f"field_{i}": json.dumps({"i": i}) for i in range(8)}
-    assert len({save(tensors, metadata=metadata) for _ in range(20)}) > 1  # the library's
+    # (safetensors 0.8's own `save` gives several byte strings for this input; not asserted:
+    # safetensors is not pinned, and a release that sorts the header would be welcome)
     files = [tmp_path / f"{i}.safetensors" for i in range(20)]
     for f in files:
         save_safetensors(f, tensors, metadata)
