@@ -30,8 +30,7 @@ import numpy as np  # noqa: E402
 from update_ceiling import matmul_rate  # noqa: E402
 
 from guidedrl.algos import make_algorithm  # noqa: E402
-from guidedrl.algos.base import Batch  # noqa: E402
-from guidedrl.algos.recurrent import SequenceBatch  # noqa: E402
+from guidedrl.batches import Batch, SequenceBatch  # noqa: E402
 from guidedrl.config import RecurrentConfig, TrainConfig  # noqa: E402
 
 OBS, ACT, STEPS = 17, 6, 50

@@ -24,7 +24,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 from guidedrl.algos import make_algorithm  # noqa: E402
-from guidedrl.algos.base import Batch  # noqa: E402
+from guidedrl.batches import Batch  # noqa: E402
 from guidedrl.config import GuidedSACConfig, SACConfig, TrainConfig  # noqa: E402
 
 OBS, ACT, STEPS, BATCH, HISTORY = 17, 6, 50, 100, 4  # HalfCheetah; one update phase

@@ -56,6 +56,9 @@ class DeployedPolicy:
         self._rng = np.random.default_rng(seed)  # for predict(deterministic=False)
         self._actors = [policy.actor()]  # one per environment of a batch
         self._owes = [False]  # a reward-reading policy has acted and not been told r
+        self.env_module: dict | None = None
+        """For a user's ``module:id``: the module's file and hash when the run trained
+        (config.json's ``env_module``), named by the error when it cannot be imported."""
 
     @property
     def obs_dim(self) -> int:
@@ -64,6 +67,28 @@ class DeployedPolicy:
     @property
     def act_dim(self) -> int:
         return self.policy.input.act_dim
+
+    @property
+    def last_input(self) -> np.ndarray | None:
+        """The input vector the policy last acted on — the history (or state) vector of an
+        MLP policy, the step input ``[o_t, a_{t-1}, r_{t-1}]`` of a recurrent one — one
+        row per environment after a batched :meth:`predict`: what an exported model
+        (``guidedrl export``, ``docs/deploy.md``) is fed to give the same action."""
+        return self._stacked("last_input")
+
+    @property
+    def last_carry(self) -> np.ndarray | None:
+        """A recurrent policy's state before its last step (the exported model's
+        ``carry``); None for the others."""
+        if not isinstance(self.policy, RecurrentPolicy):
+            return None
+        return self._stacked("last_carry")
+
+    def _stacked(self, name: str) -> np.ndarray | None:
+        values = [getattr(a, name) for a in self._actors]
+        if any(v is None for v in values):
+            return None
+        return values[0].copy() if len(values) == 1 else np.stack(values)
 
     def __repr__(self) -> str:
         return f"DeployedPolicy({self.algo or 'policy'} on {self.env_id})"
@@ -161,8 +186,14 @@ class DeployedPolicy:
         if not self.env_id:
             raise GuidedRLError("this policy does not record its environment id")
         from guidedrl.envs import make
+        from guidedrl.envs.making import module_hint
 
-        return make(self.env_id, **kwargs)
+        try:
+            return make(self.env_id, **kwargs)
+        except GuidedRLError as e:
+            if "cannot import module" not in str(e):
+                raise
+            raise type(e)(f"{e}{module_hint(self.env_module)}") from None
 
     # --- internals -------------------------------------------------------------------
 
@@ -213,11 +244,19 @@ def load_policy(path: str | Path, seed: int = 0) -> DeployedPolicy:
     policy = Policy.load(path)
     env_id = policy.meta.get("env")
     config = path.parent / "config.json"
-    if env_id is None and config.is_file():
+    saved = {}
+    if config.is_file():
         import json
 
-        env_id = json.loads(config.read_text()).get("env")
-    return DeployedPolicy(policy, env_id, seed)
+        try:
+            saved = json.loads(config.read_text())
+        except (OSError, ValueError):  # the policy file is what counts here
+            saved = {}
+    if env_id is None:
+        env_id = saved.get("env")
+    deployed = DeployedPolicy(policy, env_id, seed)
+    deployed.env_module = saved.get("env_module")
+    return deployed
 
 
 __all__ = ["DeployedPolicy", "load_policy"]

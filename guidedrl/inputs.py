@@ -11,7 +11,7 @@ The configuration's public spellings map onto it: ``--policy-input observation``
 ``history`` (the history of observations; ``o_t`` when H = 0), and policy files written
 before 0.3 say ``observation`` / ``observation+state``; :meth:`Source.parse` reads both.
 Selecting an input is written once for NumPy (acting, evaluation) and once for JAX
-(:meth:`Source.select`, on a :class:`~guidedrl.algos.base.Batch`).
+(:meth:`Source.select`, on a :class:`~guidedrl.batches.Batch`).
 """
 
 from __future__ import annotations

@@ -263,10 +263,14 @@ class HistoryActor:
     def reset(self) -> None:
         self.tracker.reset()
 
+    last_input: np.ndarray | None = None
+    """The input vector of the last :meth:`input` (what an exported model is fed)."""
+
     def input(self, obs: np.ndarray, info: dict[str, Any]) -> np.ndarray:
         source = self.policy.input.source
         history = self.tracker.input(obs) if source.reads_history else None
-        return source.select_np(history, info)
+        self.last_input = source.select_np(history, info)
+        return self.last_input
 
     def push(self, obs: np.ndarray, action: np.ndarray, reward: float = 0.0) -> None:
         """Record that ``action`` (in [-1, 1]) was taken after ``obs`` (the reward is not
@@ -390,8 +394,27 @@ class RecurrentActor:
         self.prev_action = np.zeros(p.input.act_dim, np.float32)
         self.prev_reward = 0.0
         self._next: tuple[object, np.ndarray] | None = None  # (obs, carry after it)
+        self._last: tuple | None = None  # (obs, a_{t-1}, r_{t-1}, carry) of the last input
+
+    @property
+    def last_input(self) -> np.ndarray | None:
+        """The step input ``[o_t, a_{t-1}, r_{t-1}]`` of the last :meth:`input` (what an
+        exported model is fed beside :attr:`last_carry`)."""
+        if self._last is None:
+            return None
+        obs, prev_action, prev_reward, _ = self._last
+        parts = [np.asarray(obs, np.float32), prev_action]
+        if self.policy.spec.rew_embed:
+            parts.append(np.asarray([prev_reward], np.float32))
+        return np.concatenate(parts)
+
+    @property
+    def last_carry(self) -> np.ndarray | None:
+        """The carry before the step of :attr:`last_input`."""
+        return None if self._last is None else self._last[3]
 
     def _advance(self, obs) -> np.ndarray:
+        self._last = (obs, self.prev_action, self.prev_reward, self.carry)
         if self._next is None or self._next[0] is not obs:
             self._next = (
                 obs,

@@ -28,3 +28,45 @@ def configure_threads(threads: int) -> None:
     else:  # every XLA flag needs its leading dashes, or XLA reads the string as a file
         extra = f"--xla_cpu_multi_thread_eigen=true intra_op_parallelism_threads={threads}"
     os.environ["XLA_FLAGS"] = f"{flags} {extra}".strip()
+
+
+# --- warnings held off the one-line error path -----------------------------------------
+
+_held: list | None = None
+_shown = None  # warnings.showwarning while held
+
+
+def _hold(message, category, filename, lineno, file=None, line=None) -> None:
+    _held.append((message, category))
+
+
+def hold_warnings() -> None:
+    """Keep warnings back (the CLI's set-up: a user's ``-v4`` MuJoCo task makes Gymnasium
+    say it is out of date while the config is checked); :func:`release_warnings` prints
+    them, one line each, once a run starts or the command ends; a command that fails
+    first drops them, so that its error stays one line."""
+    global _held, _shown
+    import warnings
+
+    if _held is None:
+        _held, _shown = [], warnings.showwarning
+        warnings.showwarning = _hold
+
+
+def release_warnings(drop: bool = False) -> None:
+    """Print the held warnings as ``guidedrl: warning (Category): first line`` (or drop
+    them) and show later ones as Python does."""
+    global _held
+    import re
+    import warnings
+
+    if _held is None:
+        return
+    held, _held = _held, None
+    warnings.showwarning = _shown
+    if drop:
+        return
+    for message, category in held:
+        text = re.sub(r"\x1b\[[0-9;]*m", "", str(message)).strip().splitlines()
+        first = text[0] if text else ""
+        print(f"guidedrl: warning ({category.__name__}): {first}", file=sys.stderr)

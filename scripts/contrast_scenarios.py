@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import argparse
 
-from guidedrl.cli.driving import load_driving_policy
+from guidedrl.driving_policy import load_driving_policy
 from guidedrl.envs.driving import evaluate_driving, fixed_scenarios
 
 

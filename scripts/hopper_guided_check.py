@@ -18,6 +18,7 @@ from pathlib import Path
 from guidedrl.config import TrainConfig
 from guidedrl.experiments.report import make_report
 from guidedrl.experiments.runner import run_all
+from guidedrl.experiments.status import Kind
 
 # Directory names as in studies/thesis.toml (sac, guided-sac) and ablations.toml.
 CONDITIONS = {
@@ -45,7 +46,7 @@ def main() -> None:
         for n, kw in CONDITIONS.items()
     ]
     status = run_all(configs, a.workers)
-    failed = [d for d, s in status.items() if s.startswith("failed")]
+    failed = [d for d, s in status.items() if s.kind is Kind.FAILED]
     if failed:
         print(f"{len(failed)} runs failed: {failed}", file=sys.stderr)
     done = [c.run_dir for c in configs if (Path(c.run_dir) / "policy.safetensors").is_file()]

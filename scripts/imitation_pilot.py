@@ -102,7 +102,7 @@ def validation(run: Path) -> dict:
         saved = json.loads(cache.read_text())
         if (saved.get("scenarios"), saved.get("seed")) == VALIDATION:
             return saved
-    from guidedrl.cli.driving import load_driving_policy
+    from guidedrl.driving_policy import load_driving_policy
     from guidedrl.envs.driving import evaluate_driving, fixed_scenarios
 
     scenarios = fixed_scenarios(n, seed)
@@ -319,9 +319,10 @@ def main(argv: list[str] | None = None) -> None:
     failed = {}
     if not a.eval_only:
         from guidedrl.experiments.runner import run_all
+        from guidedrl.experiments.status import Kind
 
         status = run_all(list(made.values()), a.workers)
-        failed = {run: s for run, s in status.items() if s.startswith("failed")}
+        failed = {run: s for run, s in status.items() if s.kind is Kind.FAILED}
 
     from guidedrl.lock import is_finished
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 from collections import Counter
 
-from guidedrl.cli.driving import load_driving_policy
+from guidedrl.driving_policy import load_driving_policy
 from guidedrl.envs.driving import evaluate_driving, fixed_scenarios
 
 

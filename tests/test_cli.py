@@ -172,6 +172,7 @@ def test_help_texts_are_plain_whole_sentences():
     assert set(helps) == {"guidedrl", "train", "eval", "plot", "study", "report"} | {
         "eval-driving",
         "drive-video",
+        "export",
     }
     for name, text in helps.items():
         assert "``" not in text, name  # no raw reStructuredText
@@ -202,14 +203,23 @@ def test_env_help_names_every_kind_of_id():
     assert "guidedrl/POMDP-<task>-v4|v5" in text and all(t in text for t in LAYOUTS)
 
 
-def test_train_says_how_long_it_takes_and_the_bar_ends_full(small, capsys):
-    from guidedrl.training import train
+def test_train_says_how_long_it_takes_and_the_bar_ends_full(small, capsys, monkeypatch):
+    from guidedrl.training import loop, train
 
+    monkeypatch.setattr(loop, "MEASURE_SECONDS", 0.0)  # estimate at the second learning tick
     train(small(progress=True))
     err = capsys.readouterr().err
     first = err.splitlines()[0]
     assert first.startswith(
-        "guidedrl: training sac on guidedrl/POMDP-Hopper-v4 for 300 steps: under a minute at "
-        "the 420 steps/s of the reference machine"
+        "guidedrl: training sac on guidedrl/POMDP-Hopper-v4 for 300 steps; the time left "
+        "follows once this machine's rate is measured"
     )
+    assert "reference machine" not in err  # no promise from another machine's speed
+    # 300 steps, learning from 100: measured from step 200 to 300 is the last tick, where
+    # nothing is left to estimate; 500 steps say it once, from this machine's rate
+    assert "steps/s here" not in err
+    train(small(steps=500, eval_every=500, progress=True, overwrite=True))
+    said = [ln for ln in capsys.readouterr().err.split("\n") if "steps/s here" in ln]
+    assert len(said) == 1 and "over the first 100 learning steps" in said[0], said
+    assert said[0].rstrip().endswith("left")
     assert "300/300" in err and "200/300" not in err.split("\r")[-1]

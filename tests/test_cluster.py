@@ -287,7 +287,7 @@ assert not locking()
 assert not ray.get(ray.remote(num_cpus=0)(locking).remote()), "workers still lock"
 summary = run_study(sys.argv[2], out=sys.argv[3], backend="ray", progress=False,
                     log=lambda line: None)
-print(json.dumps(summary.status))
+print(json.dumps({run: str(status) for run, status in summary.status.items()}))
 """
 
 

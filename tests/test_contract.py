@@ -127,7 +127,8 @@ def test_training_stops_before_the_bad_transition_reaches_the_buffer(faulty, sma
 def test_the_cli_exits_2_with_one_line(faulty):
     r = subprocess.run(
         [sys.executable, "-m", "guidedrl", "train", "--algo", "sac", "--env",
-         "faulty:faulty/outside-v0", "--steps", "200", "--no-progress", "--out", "run",
+         "faulty:faulty/outside-v0", "--steps", "200", "--start-steps", "100",
+         "--update-after", "100", "--no-progress", "--out", "run",
          "--no-tensorboard"],
         capture_output=True, text=True, cwd=faulty, timeout=300,
     )  # fmt: skip

@@ -164,8 +164,14 @@ def test_drive_video_replays_the_episode_eval_driving_counts(tmp_path, capsys):
     fixed test set, frame for step and to the centimetre of its closest approach."""
     from pathlib import Path
 
-    from guidedrl.cli.driving import ending, load_driving_policy
+    from guidedrl import driving_policy
+    from guidedrl.cli import driving
+    from guidedrl.cli.driving import ending
+    from guidedrl.driving_policy import load_driving_policy
     from guidedrl.envs.driving import evaluate_driving, fixed_scenarios
+
+    assert driving.load_driving_policy is load_driving_policy  # still importable from the CLI
+    assert driving.BUILTIN is driving_policy.BUILTIN
 
     root = Path(__file__).resolve().parent.parent
     run = root / "results/driving/v2/study/guidedrl-PedestrianCrossing-PO-v2-partial/sac/seed0"

@@ -54,16 +54,17 @@ def test_the_installed_libraries_are_the_pinned_ones():
 @pytest.mark.parametrize("name", names())
 def test_golden_progress(tmp_path, name):
     test_the_installed_libraries_are_the_pinned_ones()
-    out = tmp_path / name
-    assert main(golden_argv(name, str(out))) == 0
-    got = rows(out / "progress.csv")
     recorded = {path: rows(path) for path in variants(name) if path.is_file()}
     isa = cpu()["isa"]
     if not variants(name)[0].is_file() and not any(p.parent.name == isa for p in recorded):
+        # before training: a run that nothing recorded here can be compared with is not run
         pytest.skip(
             f"{name} is recorded for {', '.join(p.parent.name for p in recorded)} only, not "
             f"this CPU's {isa}: python scripts/record_goldens.py --variant {name}"
         )
+    out = tmp_path / name
+    assert main(golden_argv(name, str(out))) == 0
+    got = rows(out / "progress.csv")
     assert recorded and all(len(want) == 4 for want in recorded.values())
     if got not in recorded.values():  # diff against this CPU's variant, else the original
         mine = [path for path in recorded if path.parent.name == cpu()["isa"]]

@@ -100,7 +100,7 @@ def test_two_studies_over_one_output_split_its_runs(tmp_path, held):
     (out / "status.json").write_text(json.dumps({f"{CELL}/sac-h2/seed0": "failed: earlier"}))
     p = held(taken)  # as another study process would while training it
     summary = run_study(path, out=out, algorithms=["sac-h2"], workers=1, progress=False)
-    assert summary.status == {
+    assert {k: str(v) for k, v in summary.status.items()} == {
         str(taken): f"skipped (in use by pid {p.pid} on {socket.gethostname()})",
         str(out / CELL / "sac-h2" / "seed1"): "done",
     }

@@ -5,6 +5,7 @@ CLI offers starts with the progress bar on."""
 
 import csv
 import json
+import os
 import re
 import subprocess
 import sys
@@ -72,6 +73,23 @@ def test_module_id_trains_from_the_cli_and_evaluates_in_a_fresh_process(user_dir
     r = guidedrl("eval", "run", "--episodes", "2", cwd=user_dir)
     assert r.returncode == 0, r.stderr
     assert r.stdout.startswith(f"{ID}: mean return")
+    # from another directory: one line naming the file it trained with and what finds it
+    elsewhere = user_dir / "elsewhere"
+    elsewhere.mkdir()
+    run = str(user_dir / "run")
+    r = guidedrl("eval", run, "--episodes", "1", cwd=elsewhere)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1, r.stderr
+    assert "cannot import module 'mypend'" in lines[0]
+    assert f"trained with {user_dir / 'mypend.py'}: run from {user_dir}" in lines[0]
+    assert f"PYTHONPATH={user_dir}" in lines[0] and "changed" not in lines[0]
+    env = {**os.environ, "PYTHONPATH": str(user_dir)}
+    ok = subprocess.run([sys.executable, "-m", "guidedrl", "eval", run, "--episodes", "1"],
+                        capture_output=True, text=True, cwd=elsewhere, env=env)  # fmt: skip
+    assert ok.returncode == 0, ok.stderr
+    (user_dir / "mypend.py").write_text(MODULE + "\n# edited\n")
+    r = guidedrl("eval", run, "--episodes", "1", cwd=elsewhere)
+    assert r.returncode == 2 and "(that file has changed since)" in r.stderr, r.stderr
 
 
 @pytest.mark.parametrize(
@@ -90,6 +108,56 @@ def test_a_module_that_fails_is_one_line_and_exit_2(user_dir, env, message):
     assert r.returncode == 2
     assert message in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+HOPPER_MODULE = textwrap.dedent(
+    """
+    import gymnasium as gym
+    from guidedrl.envs import PrivilegedState
+
+    def make():
+        env = gym.make("Hopper-v4")
+        return PrivilegedState(env)
+
+    gym.register("myhop/Hopper-v0", entry_point=make)
+    """
+)
+
+
+def test_gymnasium_s_v4_notice_stays_out_of_a_one_line_error(user_dir):
+    """A user's own -v4 MuJoCo task: Gymnasium's "out of date" notice is theirs to see
+    (guidedrl silences it for its own -v4 ids only) once the run starts, never in front
+    of a one-line error."""
+    (user_dir / "myhop.py").write_text(HOPPER_MODULE)
+    (user_dir / "taken").mkdir()
+    (user_dir / "taken" / "x").write_text("")
+    args = ("train", "--env", "myhop:myhop/Hopper-v0", *TINY, "--no-progress")
+    r = guidedrl(*args, "--out", "taken", cwd=user_dir)
+    assert r.returncode == 2 and "already exists" in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+    r = guidedrl(*args, "--out", "run", "--steps", "100", "--eval-every", "100", cwd=user_dir)
+    assert r.returncode == 0, r.stderr
+    notice = [ln for ln in r.stderr.splitlines() if "out of date" in ln]
+    assert len(notice) == 1 and notice[0].startswith("guidedrl: warning (DeprecationWarning)")
+
+
+def test_a_budget_the_warm_up_swallows_is_one_warning_naming_the_flags(user_dir):
+    r = guidedrl("train", "--algo", "sac", "--env", ID, "--steps", "300", "--eval-every",
+                 "10000", "--hidden-sizes", "16", "--no-tensorboard", "--no-progress",
+                 "--checkpoint-every", "0", "--out", "run", cwd=user_dir)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    said = [ln for ln in r.stderr.splitlines() if ln.startswith("guidedrl: warning: --steps")]
+    assert said == [
+        "guidedrl: warning: --steps 300 <= --update-after 1,000: no gradient step runs, "
+        "nothing is learned; lower --update-after and --start-steps (and --eval-every "
+        "10,000: one evaluation, at the end)"
+    ], r.stderr
+    r = guidedrl("train", "--algo", "sac", "--env", ID, *TINY, "--start-steps", "300",
+                 "--no-progress", "--out", "run2", cwd=user_dir)  # fmt: skip
+    assert "every action is uniformly random" in r.stderr and "--start-steps" in r.stderr
+    r = guidedrl("train", "--algo", "sac", "--env", ID, *TINY, "--no-progress", "--out",
+                 "run3", cwd=user_dir)  # fmt: skip
+    assert "guidedrl: warning: --steps" not in r.stderr, r.stderr
 
 
 def test_import_env_module_returns_the_registered_id(user_dir, monkeypatch):

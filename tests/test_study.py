@@ -18,7 +18,8 @@ import psutil
 import pytest
 
 from guidedrl.errors import ConfigError, GuidedRLError
-from guidedrl.experiments.study import run_study
+from guidedrl.experiments.status import DONE, FINISHED, Kind
+from guidedrl.experiments.study import read_status, run_study
 from guidedrl.experiments.study_file import load_study
 from guidedrl.experiments.toml_keys import find_line
 from guidedrl.training.logger import TIMING_COLUMNS
@@ -90,7 +91,8 @@ def test_local_study_trains_every_run_and_reports_the_failing_ones(local_study):
     assert sorted(Path(d).relative_to(out / CELL).as_posix() for d in summary.done) == GOOD_RUNS
     assert sorted(summary.failed) == [str(out / CELL / "blocked" / f"seed{s}") for s in (0, 1)]
     for status in summary.failed.values():
-        assert status.startswith("failed: ") and "Error" in status.splitlines()[0]
+        assert status.kind is Kind.FAILED and "Error" in status.headline
+        assert str(status).startswith("failed: ") and status.reason in str(status)
     assert not summary.ok
     for run in GOOD_RUNS:
         run_dir = out / CELL / run
@@ -104,7 +106,8 @@ def test_local_study_trains_every_run_and_reports_the_failing_ones(local_study):
         assert [r["step"] for r in progress_rows(run_dir)] == ["300", "600"]
     # status.json names the runs relative to OUT: it is committed with the results
     status = json.loads((out / "status.json").read_text())
-    assert status == {str(Path(k).relative_to(out)): v for k, v in summary.status.items()}
+    assert status == {str(Path(k).relative_to(out)): str(v) for k, v in summary.status.items()}
+    assert read_status(out) == {str(Path(k).relative_to(out)): v for k, v in summary.status.items()}
     assert (out / "study.toml").read_text() == path.read_text()
 
 
@@ -158,7 +161,8 @@ def test_killed_study_reruns_only_the_missing_runs(tmp_path):
     mtimes = {f.name: f.stat().st_mtime_ns for f in first.iterdir() if f.is_file()}
 
     summary = run_study(path, out=out, workers=1, progress=False)
-    assert summary.status == {
+    assert summary.status == {str(first): FINISHED, str(out / CELL / "sac-h2" / "seed1"): DONE}
+    assert {k: str(v) for k, v in summary.status.items()} == {  # as users read them
         str(first): "skipped (finished)",
         str(out / CELL / "sac-h2" / "seed1"): "done",
     }
@@ -194,7 +198,7 @@ def test_interrupted_run_resumes_after_a_change_that_keeps_results(tmp_path, cha
 
     shutil.rmtree(newest)
     summary = run_study(path, out=tmp_path / "out", algorithms=["sac-h2"], seeds=1, progress=False)
-    assert summary.status == {str(run): "done"}, summary.status
+    assert summary.status == {str(run): DONE}, summary.status
     rows = list(csv.DictReader(open(run / "progress.csv")))
     assert [int(r["step"]) for r in rows] == [300, 600]
     assert int(resumed_from.name.removeprefix("step-")) < 600

@@ -1,4 +1,5 @@
-"""What every algorithm shares: the batch it learns from, its interface, and the losses.
+"""What every algorithm shares: its interface and the losses (the batch it learns from,
+:class:`~guidedrl.batches.Batch`, is imported here from :mod:`guidedrl.batches`).
 
 An algorithm owns its networks, losses and optimisers, and exposes one jitted
 ``update(agent, batches) -> (agent, metrics)`` that runs ``G`` gradient steps in a
@@ -10,38 +11,19 @@ deployable actor's parameters.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
 
+from guidedrl.batches import Batch, Replay
 from guidedrl.inputs import Source
 from guidedrl.policy import Policy, PolicyInput
 
 if TYPE_CHECKING:
     from guidedrl.config import TrainConfig
-    from guidedrl.training.buffer import ReplayBuffer
-
-
-class Batch(NamedTuple):
-    """Transitions as arrays with leading ``(G, B)`` (or ``(B,)``) axes.
-
-    ``history``/``next_history`` are the flat histories ``h_t``/``h_{t+1}`` (``o_t`` and
-    ``o_{t+1}`` when H = 0). ``state``/``next_state`` are the privileged full states.
-    ``action`` is in [-1, 1]; ``terminated`` is 1.0 only for a true terminal state
-    (never for time-limit truncation, which bootstraps). :meth:`Source.select
-    <guidedrl.inputs.Source.select>` picks a network's input from it.
-    """
-
-    history: Any
-    action: Any
-    reward: Any
-    next_history: Any
-    terminated: Any
-    state: Any
-    next_state: Any
 
 
 @dataclass(frozen=True)
@@ -97,7 +79,7 @@ class Algorithm:
         """Parameters of each acting policy, in :attr:`actor_names` order."""
         raise NotImplementedError
 
-    def sample(self, buffer: ReplayBuffer, rng: np.random.Generator, batch_size: int, count: int):
+    def sample(self, buffer: Replay, rng: np.random.Generator, batch_size: int, count: int):
         """``count`` minibatches for one update phase: uniform transitions by default."""
         return buffer.sample(rng, batch_size, count)
 

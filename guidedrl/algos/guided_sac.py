@@ -13,8 +13,11 @@ detached (``--imitation``); (5) both temperatures toward ``-dim(A)``; (6) polyak
 pieces (backup, critic step, temperature loss) are :class:`~guidedrl.algos.soft.SoftCore`'s,
 shared with SAC.
 
-Remedies for the imitation gap (``../shared/spec/imitation-gap.md``), each off by default,
-so that the published update is unchanged (bit for bit: the goldens pin it):
+This module holds only what every guided SAC does. Each remedy for the imitation gap
+(``../shared/spec/imitation-gap.md``) is a training signal of :mod:`guidedrl.algos.signals`
+(its flags, agent fields, loss terms, metrics and hooks in one object), off by default,
+so that the published update is unchanged (bit for bit: the goldens pin it). What each
+adapts from its paper:
 
 - ``--imitation-weighting advisor`` (Weihs et al. 2021, ADVISOR): a third, history-only
   actor ``pi_aux(h)`` learns by imitation alone; its miss gives each sample the weight
@@ -61,12 +64,10 @@ so that the published update is unchanged (bit for bit: the goldens pin it):
 
 from __future__ import annotations
 
-import math
 from typing import TYPE_CHECKING, Any
 
 import jax
 import jax.numpy as jnp
-import optax
 from flax import struct
 
 from guidedrl.algos.base import (
@@ -74,11 +75,25 @@ from guidedrl.algos.base import (
     Batch,
     Settings,
     adam_step,
-    clipped_double_q,
     sac_actor_loss,
     scan_gradient_steps,
     temperature_loss,
 )
+from guidedrl.algos.imitation import (  # noqa: F401  (the losses, importable from here too)
+    IMITATION,
+    PER_SAMPLE,
+    advisor_weight,
+    gaussian_kl_mean,
+    gaussian_log_ratio,
+    imitation_weight_loss,
+    kl_imitation,
+    kl_per_sample,
+    mse_imitation,
+    mse_per_sample,
+    tgrl_weight_update,
+    trust_region_loss,
+)
+from guidedrl.algos.signals import GUIDED_SIGNALS, ActorStep, Signal
 from guidedrl.algos.soft import SoftCore, tune_from
 from guidedrl.config import GuidedSACConfig, SACConfig
 from guidedrl.inputs import Source
@@ -89,7 +104,9 @@ if TYPE_CHECKING:
 CONTROL_INPUT, GUIDE_INPUT = Source.HISTORY, Source.HISTORY_STATE
 
 
-class GuidedSACAgent(struct.PyTreeNode):
+class _CoreAgent(struct.PyTreeNode):
+    """What every guided SAC's agent holds."""
+
     control: Any
     control_opt: Any
     guide: Any
@@ -101,103 +118,24 @@ class GuidedSACAgent(struct.PyTreeNode):
     alpha_opt: Any
     key: jax.Array
     step: jax.Array
-    # The remedies' state; None (no leaves, so the published agent and its checkpoints are
-    # unchanged) when their flags are off.
-    aux: Any = None  # --imitation-weighting advisor: the history-only auxiliary imitator
-    aux_opt: Any = None
-    log_beta: Any = None  # --imitation-target: the tuned imitation weight, log
-    beta_opt: Any = None
-    ref: Any = None  # --tgrl: the reward-only reference actor on the history
-    ref_opt: Any = None
-    tgrl_beta: Any = None  # --tgrl: the imitation weight, moved after each evaluation
 
 
-def mse_imitation(mean_f, log_std_f, mean_g, log_std_g) -> jax.Array:
-    """Mean squared error of the two deterministic actions ``tanh(mean)`` (at most 4)."""
-    return jnp.mean((jnp.tanh(mean_f) - jnp.tanh(mean_g)) ** 2)
+def _agent_type(signals: tuple[type[Signal], ...]) -> type:
+    """The core's fields plus every signal's (``Signal.owns``), each None while its
+    signal is off (no leaves: the published agent and its checkpoints are unchanged),
+    named as before the signals were objects, so that earlier checkpoints resume."""
+    owned = tuple(name for s in signals for name in s.owns)
+    space = {"__annotations__": dict.fromkeys(owned, Any), **dict.fromkeys(owned)}
+    space |= {"__module__": __name__, "__qualname__": "GuidedSACAgent"}
+    return type("GuidedSACAgent", (_CoreAgent,), space)
 
 
-def kl_imitation(mean_f, log_std_f, mean_g, log_std_g) -> jax.Array:
-    """Closed-form ``KL(N_f || N_g)`` of the pre-squash diagonal Gaussians, batch mean."""
-    var_f, var_g = jnp.exp(2 * log_std_f), jnp.exp(2 * log_std_g)
-    kl = log_std_g - log_std_f + (var_f + (mean_f - mean_g) ** 2) / (2 * var_g) - 0.5
-    return jnp.mean(jnp.sum(kl, axis=-1))
-
-
-IMITATION = {"mse": mse_imitation, "kl": kl_imitation}
-
-
-def mse_per_sample(mean_f, log_std_f, mean_g, log_std_g) -> jax.Array:
-    """:func:`mse_imitation` of each sample, ``(B,)``: mean over action dimensions."""
-    return jnp.mean((jnp.tanh(mean_f) - jnp.tanh(mean_g)) ** 2, axis=-1)
-
-
-def kl_per_sample(mean_f, log_std_f, mean_g, log_std_g) -> jax.Array:
-    """:func:`kl_imitation` of each sample, ``(B,)``: sum over action dimensions."""
-    var_f, var_g = jnp.exp(2 * log_std_f), jnp.exp(2 * log_std_g)
-    kl = log_std_g - log_std_f + (var_f + (mean_f - mean_g) ** 2) / (2 * var_g) - 0.5
-    return jnp.sum(kl, axis=-1)
-
-
-PER_SAMPLE = {"mse": mse_per_sample, "kl": kl_per_sample}
-
-
-def advisor_weight(mean_aux, mean_g, kappa: float, floor: float = 0.0) -> jax.Array:
-    """ADVISOR's per-sample weight ``exp(-kappa mean_d (tanh mu_aux - tanh mu_g)^2)``, 0
-    below ``floor``, detached: near 1 where a history-only imitator matches the guide,
-    near 0 where it cannot."""
-    miss = jnp.mean((jnp.tanh(mean_aux) - jnp.tanh(mean_g)) ** 2, axis=-1)
-    w = jnp.exp(-kappa * miss)
-    return jax.lax.stop_gradient(jnp.where(w < floor, 0.0, w))
-
-
-def imitation_weight_loss(log_beta, divergence, target) -> jax.Array:
-    """COSIL's dual step for ``beta``, written as our temperature's: ``-log_beta (D -
-    target)`` with ``D`` detached, so gradient descent raises ``beta`` while ``D >
-    target``."""
-    return -log_beta * jax.lax.stop_gradient(divergence - target)
-
-
-def gaussian_kl_mean(mean_p, log_std_p, mean_q, log_std_q) -> jax.Array:
-    """``KL(N_p || N_q)`` of diagonal Gaussians per sample, ``(B,)``: mean over action
-    dimensions (GPO's ``kl_divergence``)."""
-    var_p, var_q = jnp.exp(2 * log_std_p), jnp.exp(2 * log_std_q)
-    kl = log_std_q - log_std_p + (var_p + (mean_p - mean_q) ** 2) / (2 * var_q) - 0.5
-    return jnp.mean(kl, axis=-1)
-
-
-def gaussian_log_ratio(u, mean_p, log_std_p, mean_q, log_std_q) -> jax.Array:
-    """``log N_p(u) - log N_q(u)`` summed over action dimensions: the log-ratio of two
-    squashed Gaussians at ``tanh(u)`` (the tanh corrections cancel)."""
-    zp = (u - mean_p) * jnp.exp(-log_std_p)
-    zq = (u - mean_q) * jnp.exp(-log_std_q)
-    return jnp.sum(-0.5 * zp**2 - log_std_p + 0.5 * zq**2 + log_std_q, axis=-1)
-
-
-def trust_region_loss(u, mean_g, log_std_g, mean_f, log_std_f, eps: float):
-    """GPO's backtracking term of the guide: ``KL(pi_g || stop-grad pi_f)`` on the samples
-    whose log-ratio at ``u`` leaves ``[log(1 - eps), log(1 + eps)]``, averaged over the
-    whole batch; returns the loss and the fraction of samples outside."""
-    mean_f, log_std_f = jax.lax.stop_gradient((mean_f, log_std_f))
-    ratio = jax.lax.stop_gradient(gaussian_log_ratio(u, mean_g, log_std_g, mean_f, log_std_f))
-    outside = (ratio > jnp.log1p(eps)) | (ratio < jnp.log1p(-eps))
-    m = outside.astype(mean_g.dtype)
-    return jnp.mean(m * gaussian_kl_mean(mean_g, log_std_g, mean_f, log_std_f)), jnp.mean(m)
-
-
-def tgrl_weight_update(
-    beta: float, control_return: float, reference_return: float, step: float
-) -> float:
-    """TGRL's multiplier step: ``beta + step`` when the control actor's return beats the
-    reference's, else ``beta - step``; never below 0."""
-    return max(0.0, beta + step if control_return > reference_return else beta - step)
+GuidedSACAgent = _agent_type(GUIDED_SIGNALS)
 
 
 class GuidedSAC(Algorithm):
     name = "guided-sac"
     policy_kind = "gaussian"
-    actor_names = ("control", "guide")
-    actor_inputs = (CONTROL_INPUT, GUIDE_INPUT)
     base_metrics = (
         "critic_loss",
         "actor_loss",
@@ -220,92 +158,82 @@ class GuidedSAC(Algorithm):
     ):
         self.g = guided
         self.core = SoftCore(settings, sac, act_dim, Source.parse(guided.critic_input), tune_from)
-        self.advisor = guided.imitation_weighting == "advisor"
-        self.tuned_beta = guided.imitation_target is not None
-        self.trust = guided.guide_trust_region is not None
-        self.tgrl = guided.tgrl
-        if self.tgrl:  # the reference acts too: a third acting policy, on the history
-            self.actor_names = (*self.actor_names, "ref")
-            self.actor_inputs = (*self.actor_inputs, CONTROL_INPUT)
-        self.beta_tx = optax.adam(guided.imitation_weight_lr)
-        self.log_beta_max = float(math.log(guided.imitation_weight_max))
-        self.split = None  # (name, index into h) of a 0/1 entry to split the weight by
+        self.signals: tuple[Signal, ...] = tuple(
+            s(guided) for s in GUIDED_SIGNALS if s.wanted(guided)
+        )
+        acting = tuple(a for s in self.signals for a in s.acting)
+        self.actor_names = ("control", "guide", *(name for name, _ in acting))
+        self.actor_inputs = (CONTROL_INPUT, GUIDE_INPUT, *(source for _, source in acting))
+        # the actors the objective trains, in the order of its ``actors`` argument
+        self.trained = ("control", "guide", *(a for s in self.signals for a in s.actors))
         self.update = jax.jit(self._update, donate_argnums=0)
 
     @classmethod
     def from_config(cls, cfg: TrainConfig, act_dim: int) -> GuidedSAC:
         return cls(Settings.of(cfg), cfg.sac, cfg.guided, act_dim, tune_from=tune_from(cfg))
 
+    def has(self, name: str) -> bool:
+        """Whether the signal called ``name`` is on."""
+        return any(s.name == name for s in self.signals)
+
+    advisor = property(lambda self: self.has("advisor"))
+    tuned_beta = property(lambda self: self.has("tuned-weight"))
+    trust = property(lambda self: self.has("guide-trust-region"))
+    tgrl = property(lambda self: self.has("reference-actor"))
+
     def split_metrics_by(self, name: str, index: int) -> None:
-        """Also log the mean ADVISOR weight where entry ``index`` of the history input
-        (a 0/1 entry of the current observation, such as the driving task's ``seen``) is 0
-        and where it is 1, as ``imitation_weight_<name>0`` / ``..1``. Call before the first
-        update; no effect without ADVISOR."""
-        self.split = (name, index)
+        """Entry ``index`` of the history input is the 0/1 observation ``name``: every
+        signal may split its metrics by it (ADVISOR's weight). Call before the first
+        update."""
+        for s in self.signals:
+            s.split_by(name, index)
 
     @property
     def metric_names(self) -> tuple[str, ...]:
-        """The published update's metrics, then those of each remedy that is on."""
-        extra = ()
-        if self.remedied:
-            extra += ("beta",)
-        if self.advisor:
-            extra += ("imitation_weight", "aux_imitation_loss")
-            if self.split is not None:
-                extra += tuple(f"imitation_weight_{self.split[0]}{b}" for b in (0, 1))
-        if self.trust:
-            extra += ("guide_trust_loss", "guide_trust_fraction")
-        if self.tgrl:
-            extra += ("ref_actor_loss", "ref_entropy")
-        return self.base_metrics + extra
+        """The published update's metrics, then each signal's."""
+        extra = ("beta",) if self.remedied else ()
+        return self.base_metrics + extra + tuple(m for s in self.signals for m in s.metric_names)
 
     @property
     def remedied(self) -> bool:
-        """Whether any remedy that logs beta is on."""
-        return self.advisor or self.tuned_beta or self.trust or self.tgrl
+        """Whether a signal that logs beta is on."""
+        return any(s.logs_beta for s in self.signals)
 
-    def init(self, key: jax.Array, history_dim: int, state_dim: int) -> GuidedSACAgent:
+    def init(self, key: jax.Array, history_dim: int, state_dim: int):
         k_f, k_g, k_c, key = jax.random.split(key, 4)
         core = self.core
-        control = core.init_actor(k_f, CONTROL_INPUT.width(history_dim, state_dim))
+        width = CONTROL_INPUT.width(history_dim, state_dim)
+        control = core.init_actor(k_f, width)
         guide = core.init_actor(k_g, GUIDE_INPUT.width(history_dim, state_dim))
         critic = core.init_critic(k_c, core.critic_input.width(history_dim, state_dim))
         log_alpha = core.initial_log_alpha((2,))
         extra = {}
-        if self.advisor:  # its own key, derived so that the published keys are unchanged
-            k_aux = jax.random.fold_in(k_f, 1)
-            extra["aux"] = core.init_actor(k_aux, CONTROL_INPUT.width(history_dim, state_dim))
-        if self.tgrl:
-            k_ref = jax.random.fold_in(k_f, 2)
-            extra["ref"] = core.init_actor(k_ref, CONTROL_INPUT.width(history_dim, state_dim))
+        for s in self.signals:  # their own keys, derived: the published keys are unchanged
+            extra |= s.init_actors(core, k_f, width)
         agent = core.fresh_agent(
-            GuidedSACAgent, critic, log_alpha, key, control=control, guide=guide, **extra
-        )
-        if self.tuned_beta:
-            log_beta = jnp.log(jnp.asarray(self.g.imitation_weight, jnp.float32))
-            agent = agent.replace(log_beta=log_beta, beta_opt=self.beta_tx.init(log_beta))
-        if self.tgrl:
-            agent = agent.replace(tgrl_beta=jnp.asarray(self.g.imitation_weight, jnp.float32))
+            GuidedSACAgent, critic, log_alpha, key, control=control, guide=guide,
+            **extra,
+        )  # fmt: skip
+        for s in self.signals:
+            agent = agent.replace(**s.init_values(agent))
         return agent
 
-    def actor_params(self, agent: GuidedSACAgent) -> list[Any]:
-        return [agent.control, agent.guide] + ([agent.ref] if self.tgrl else [])
+    def actor_params(self, agent) -> list[Any]:
+        return [getattr(agent, name) for name in self.actor_names]
 
-    def after_evaluation(self, agent: GuidedSACAgent, row: dict, steps: int) -> GuidedSACAgent:
-        """TGRL: move beta by the constraint's verdict on this evaluation, once learning
-        has started (before the first gradient step both actors are their initial
-        weights and the verdict means nothing)."""
-        if not self.tgrl or int(agent.step) == 0:
-            return agent
-        step = self.g.tgrl_weight_step * steps / 1000.0
-        beta = tgrl_weight_update(
-            float(agent.tgrl_beta), row["eval_return_mean"], row["eval_ref_return_mean"], step
-        )
-        return agent.replace(tgrl_beta=jnp.asarray(beta, jnp.float32))
+    def after_evaluation(self, agent, row: dict, steps: int):
+        """Each signal's fields after the evaluation ``row`` (TGRL's multiplier)."""
+        for s in self.signals:
+            agent = s.after_evaluation(agent, row, steps)
+        return agent
+
+    def weight(self, agent):
+        """The imitation weight a signal holds (COSIL's, TGRL's), or None: the flag's."""
+        return next((w for s in self.signals if (w := s.weight(agent)) is not None), None)
 
     # --- pieces --------------------------------------------------------------------------
 
-    def critic_target(self, agent: GuidedSACAgent, batch: Batch, key: jax.Array) -> jax.Array:
+    def critic_target(self, agent, batch: Batch, key: jax.Array) -> jax.Array:
         alpha = jnp.exp(agent.log_alpha)
         if self.g.target_actor == "control":
             actor, source, a = agent.control, CONTROL_INPUT, alpha[0]
@@ -313,78 +241,68 @@ class GuidedSAC(Algorithm):
             actor, source, a = agent.guide, GUIDE_INPUT, alpha[1]
         return self.core.soft_target(actor, source, a, agent.critic_target, batch, key)
 
-    def actors_objective(self, actors, critic, alpha, beta, h, hs, cx, k_f, k_g):
-        """Every actor's loss, summed: the guide's SAC loss on ``(h, s)`` (plus GPO's trust
-        term), the control actor's SAC loss on ``h`` plus ``beta * D(pi_f, pi_g)`` with the
-        guide detached (each sample's ``D`` weighted by ADVISOR's ``w``), and, with
-        ADVISOR, the auxiliary imitator's ``D(pi_aux, pi_g)``.
-
-        ``actors`` is ``(control, guide)``, then ``aux`` with ADVISOR, then ``ref`` with
-        TGRL (its SAC loss at the control actor's temperature joins the sum); ``beta`` is
-        the tuned weight (``--imitation-target``, ``--tgrl``) or None. The losses share no
-        parameters (the imitation targets and weights are stop-gradient), so the gradient
-        of the sum with respect to ``actors`` is each actor's own gradient. Computing them
-        together lets the critic score every actor's actions in one call on a double (with
-        TGRL, triple) batch: this CPU's
-        matmuls run faster per row at 200 rows than at 100 (benchmarks/update_ceiling.py),
-        and the guided update gained 1.05x (benchmarks/README.md). Returns the sum and
-        ``(logp_f, logp_g, control SAC loss, imitation, guide loss, diagnostics)``.
-        """
-        core, g = self.core, self.g
-        control, guide = actors[:2]
-        a_f, logp_f, mean_f, log_std_f = core.sample_with_stats(control, h, k_f)
-        a_g, logp_g, mean_g, log_std_g = core.sample_with_stats(guide, hs, k_g)
-        acted = [a_f, a_g]
-        if self.tgrl:  # its own key, derived so that the published keys are unchanged
-            a_r, logp_r, _, _ = core.sample_with_stats(actors[-1], h, jax.random.fold_in(k_f, 1))
-            acted.append(a_r)
+    def _scored_step(self, actors, critic, alpha, h, hs, cx, k_f, k_g):
+        """Sample every trained actor that acts and score all in one critic call on a
+        stacked batch (this CPU's matmuls run faster per row at 200 rows than at 100:
+        benchmarks/update_ceiling.py; the guided update gained 1.05x); returns the
+        :class:`ActorStep` and the guide's SAC loss."""
+        core = self.core
+        step = ActorStep(core, dict(zip(self.trained, actors, strict=True)), critic, alpha,
+                         h, hs, cx, k_f, k_g)  # fmt: skip
+        a_f, step.logp_f, step.mean_f, step.log_std_f = core.sample_with_stats(
+            step.actors["control"], h, k_f
+        )
+        a_g, logp_g, step.mean_g, step.log_std_g = core.sample_with_stats(
+            step.actors["guide"], hs, k_g
+        )
+        extra = [s.sample(step) for s in self.signals]
+        acted = [a_f, a_g, *(a for e in extra for a in e)]
         n = len(acted)
         q = core.critic_net.apply(critic, jnp.concatenate([cx] * n), jnp.concatenate(acted))
-        q_f, q_g, *q_r = jnp.split(q, n, axis=-1)
+        step.q_f, q_g, *rest = jnp.split(q, n, axis=-1)
         guide_loss = sac_actor_loss(alpha[1], logp_g, q_g)
-        control_loss = sac_actor_loss(alpha[0], logp_f, q_f)
-        target = jax.lax.stop_gradient(mean_g), jax.lax.stop_gradient(log_std_g)
-        stats = {}
-        if self.tgrl:
-            stats["ref_actor_loss"] = sac_actor_loss(alpha[0], logp_r, q_r[0])
-            stats["ref_entropy"] = -jnp.mean(logp_r)
+        step.control_loss = sac_actor_loss(alpha[0], step.logp_f, step.q_f)
+        step.target = jax.lax.stop_gradient(step.mean_g), jax.lax.stop_gradient(step.log_std_g)
+        for s, e in zip(self.signals, extra, strict=True):
+            if e:
+                s.scored(step, rest[: len(e)])
+                rest = rest[len(e) :]
+        return step, logp_g, guide_loss
+
+    def actors_objective(self, actors, critic, alpha, beta, h, hs, cx, k_f, k_g):
+        """Every actor's loss, summed: the guide's SAC loss on ``(h, s)``, the control
+        actor's SAC loss on ``h`` plus ``beta * D(pi_f, pi_g)`` with the guide detached,
+        and each signal's terms (ADVISOR's imitator, GPO's trust region, TGRL's
+        reference), in signal order.
+
+        ``actors`` is ``(control, guide)``, then each signal's trained actors
+        (:attr:`trained`); ``beta`` is a signal's weight (:meth:`weight`) or None (the
+        flag's). The losses share no parameters (the imitation targets and weights are
+        stop-gradient), so the gradient of the sum with respect to ``actors`` is each
+        actor's own gradient. Returns the sum and ``(logp_f, logp_g, control SAC loss,
+        imitation, guide loss, stats)``.
+        """
+        g = self.g
+        step, logp_g, guide_loss = self._scored_step(actors, critic, alpha, h, hs, cx, k_f, k_g)
         if g.imitation == "none":
-            imitation, beta = jnp.zeros(()), 0.0
-        elif self.advisor:
-            mean_aux, log_std_aux = core.actor_net.apply(actors[2], h)
-            stats["aux_imitation_loss"] = IMITATION[g.imitation](mean_aux, log_std_aux, *target)
-            w = advisor_weight(mean_aux, target[0], g.advisor_kappa, g.advisor_floor)
-            stats["w"] = w
-            d = PER_SAMPLE[g.imitation](mean_f, log_std_f, *target)
-            imitation = jnp.mean(d)
-            stats["weighted_imitation"] = jnp.mean(w * d)
-            if g.advisor_rl == "complement":
-                per_sample = alpha[0] * logp_f - clipped_double_q(q_f)
-                control_loss = jnp.mean((1.0 - w) * per_sample)
+            imitation, weighted, beta = jnp.zeros(()), jnp.zeros(()), 0.0
         else:
-            imitation = IMITATION[g.imitation](mean_f, log_std_f, *target)
-        if g.imitation != "none":
+            own = next((r for s in self.signals if (r := s.imitation(step)) is not None), None)
+            if own is None:
+                imitation = IMITATION[g.imitation](step.mean_f, step.log_std_f, *step.target)
+                weighted = imitation
+            else:
+                imitation, weighted = own
             beta = g.imitation_weight if beta is None else beta
-            if g.imitation_normalize:
-                # TD3+BC's balance (Fujimoto & Gu 2021): the Q term's gradient grows with the
-                # returns, so the imitation weight grows with them too.
-                beta = beta * jax.lax.stop_gradient(jnp.mean(jnp.abs(q_f)))
-        stats["beta"] = beta
-        weighted = stats.get("weighted_imitation", imitation)
-        total = guide_loss + control_loss + beta * weighted
-        if self.advisor:
-            total = total + stats["aux_imitation_loss"]
-        if self.trust:
-            u_g = mean_g + jnp.exp(log_std_g) * jax.random.normal(k_g, mean_g.shape, mean_g.dtype)
-            trust, outside = trust_region_loss(
-                jax.lax.stop_gradient(u_g), mean_g, log_std_g, mean_f, log_std_f,
-                g.guide_trust_region,
-            )  # fmt: skip
-            stats |= {"guide_trust_loss": trust, "guide_trust_fraction": outside}
-            total = total + g.guide_trust_weight * trust
-        if self.tgrl:
-            total = total + stats["ref_actor_loss"]
-        return total, (logp_f, logp_g, control_loss, imitation, guide_loss, stats)
+            for s in self.signals:
+                beta = s.scale_beta(step, beta)
+        step.stats["beta"] = beta
+        total = guide_loss + step.control_loss + beta * weighted
+        for s in self.signals:
+            term = s.loss(step)
+            if term is not None:
+                total = total + term
+        return total, (step.logp_f, logp_g, step.control_loss, imitation, guide_loss, step.stats)
 
     def temperature_loss(self, log_alpha, logp_f, logp_g):
         te = self.core.target_entropy
@@ -398,33 +316,17 @@ class GuidedSAC(Algorithm):
         )
 
     def _diagnostics(self, stats: dict, h: jax.Array) -> dict[str, jax.Array]:
-        """The remedies' metrics of one gradient step (NaN where a split is empty)."""
-        out = {}
+        """The signals' metrics of one gradient step (NaN where a split is empty)."""
         if not self.remedied:
-            return out
-        out["beta"] = jnp.asarray(stats["beta"], jnp.float32)
-        if self.advisor:
-            w = stats["w"]
-            out["imitation_weight"] = jnp.mean(w)
-            out["aux_imitation_loss"] = stats["aux_imitation_loss"]
-            if self.split is not None:
-                name, index = self.split
-                on = (h[:, index] > 0.5).astype(w.dtype)
-                for bit, m in ((0, 1.0 - on), (1, on)):
-                    n = jnp.sum(m)
-                    mean = jnp.sum(m * w) / jnp.maximum(n, 1.0)
-                    out[f"imitation_weight_{name}{bit}"] = jnp.where(n > 0, mean, jnp.nan)
-        if self.trust:
-            out["guide_trust_loss"] = stats["guide_trust_loss"]
-            out["guide_trust_fraction"] = stats["guide_trust_fraction"]
-        if self.tgrl:
-            out["ref_actor_loss"] = stats["ref_actor_loss"]
-            out["ref_entropy"] = stats["ref_entropy"]
+            return {}
+        out = {"beta": jnp.asarray(stats["beta"], jnp.float32)}
+        for s in self.signals:
+            out |= s.diagnostics(stats, h)
         return out
 
     # --- the update ----------------------------------------------------------------------
 
-    def _gradient_step(self, agent: GuidedSACAgent, batch: Batch):
+    def _gradient_step(self, agent, batch: Batch):
         core = self.core
         key, k_target, k_f, k_g = jax.random.split(agent.key, 4)
         y = self.critic_target(agent, batch, k_target)
@@ -438,37 +340,26 @@ class GuidedSAC(Algorithm):
 
         # Every actor's step; the guide's forward pass (pre-update parameters) also gives
         # the imitation target, so the guide is not run twice.
-        actors = (agent.control, agent.guide) + ((agent.aux,) if self.advisor else ())
-        actors += (agent.ref,) if self.tgrl else ()
-        beta = jnp.exp(agent.log_beta) if self.tuned_beta else agent.tgrl_beta
+        actors = tuple(getattr(agent, name) for name in self.trained)
         grad_fn = jax.value_and_grad(self.actors_objective, has_aux=True)
         (_, (logp_f, logp_g, control_loss, imitation, guide_loss, stats)), grads = grad_fn(
-            actors, critic, alpha, beta, h, hs, cx, k_f, k_g
+            actors, critic, alpha, self.weight(agent), h, hs, cx, k_f, k_g
         )
-        g_f, g_g = grads[:2]
-        guide, guide_opt = adam_step(core.actor_tx, agent.guide, agent.guide_opt, g_g)
-        control, control_opt = adam_step(core.actor_tx, agent.control, agent.control_opt, g_f)
+        grads = dict(zip(self.trained, grads, strict=True))
+        guide, guide_opt = adam_step(core.actor_tx, agent.guide, agent.guide_opt, grads["guide"])
+        control, control_opt = adam_step(
+            core.actor_tx, agent.control, agent.control_opt, grads["control"]
+        )
 
         log_alpha, alpha_opt = core.tune(agent, self.temperature_loss, logp_f, logp_g)
         if self.g.alpha_mode == "shared":
             log_alpha = log_alpha.at[1].set(log_alpha[0])
 
-        actors = {"control": control, "control_opt": control_opt}
-        actors |= {"guide": guide, "guide_opt": guide_opt}
-        if self.advisor:
-            aux, aux_opt = adam_step(core.actor_tx, agent.aux, agent.aux_opt, grads[2])
-            actors |= {"aux": aux, "aux_opt": aux_opt}
-        if self.tgrl:
-            ref, ref_opt = adam_step(core.actor_tx, agent.ref, agent.ref_opt, grads[-1])
-            actors |= {"ref": ref, "ref_opt": ref_opt}
-        if self.tuned_beta:
-            g_beta = jax.grad(imitation_weight_loss)(
-                agent.log_beta, imitation, self.g.imitation_target
-            )
-            log_beta, beta_opt = adam_step(self.beta_tx, agent.log_beta, agent.beta_opt, g_beta)
-            log_beta = jnp.minimum(log_beta, self.log_beta_max)  # an infeasible target
-            actors |= {"log_beta": log_beta, "beta_opt": beta_opt}
-        agent = core.advance(agent, critic, critic_opt, log_alpha, alpha_opt, key, **actors)
+        updates = {"control": control, "control_opt": control_opt}
+        updates |= {"guide": guide, "guide_opt": guide_opt}
+        for s in self.signals:
+            updates |= s.apply(core, agent, grads, {"imitation": imitation})
+        agent = core.advance(agent, critic, critic_opt, log_alpha, alpha_opt, key, **updates)
         metrics = {
             "critic_loss": critic_loss,
             "actor_loss": control_loss,
@@ -483,5 +374,5 @@ class GuidedSAC(Algorithm):
         metrics |= self._diagnostics(stats, h)
         return agent, metrics
 
-    def _update(self, agent: GuidedSACAgent, batches: Batch):
+    def _update(self, agent, batches: Batch):
         return scan_gradient_steps(self._gradient_step, agent, batches)

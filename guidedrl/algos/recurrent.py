@@ -24,6 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from guidedrl.algos.base import Algorithm, adam_step
+from guidedrl.batches import SequenceBatch
 from guidedrl.config import RecurrentConfig
 from guidedrl.policy import EncoderSpec, PolicyInput, RecurrentPolicy
 
@@ -154,28 +155,7 @@ def init_networks(spec: EncoderSpec, key, obs_dim: int, act_dim: int, actor_head
     return actor, critic, key
 
 
-# --- windows: what a recurrent algorithm learns from -----------------------------------
-
-
-class SequenceBatch(NamedTuple):
-    """Windows of ``L`` consecutive steps, arrays with leading ``(G, B, L)`` (or
-    ``(B, L)``) axes, for recurrent algorithms.
-
-    Step ``t`` of a window holds ``obs`` ``o_t``, ``prev_action``/``prev_reward``
-    ``a_{t-1}``/``r_{t-1}`` (zero at an episode's first step), ``action`` ``a_t``,
-    ``reward`` ``r_t``, ``next_obs`` ``o_{t+1}`` and ``terminated`` (1.0 only for a true
-    terminal state; truncation bootstraps). ``mask`` is 1.0 for the steps of the window's
-    own episode and 0.0 for earlier steps of another episode (zero padding).
-    """
-
-    obs: Any
-    prev_action: Any
-    prev_reward: Any
-    action: Any
-    reward: Any
-    next_obs: Any
-    terminated: Any
-    mask: Any
+# --- windows (guidedrl.batches.SequenceBatch): what a recurrent algorithm learns from --
 
 
 def masked_mean(x: jax.Array, mask: jax.Array) -> jax.Array:

@@ -2,7 +2,7 @@
 own recurrent encoder (Ni, Eysenbach & Salakhutdinov 2022).
 
 Each gradient step learns from ``B`` windows of ``L`` consecutive steps
-(:class:`~guidedrl.algos.recurrent.SequenceBatch`); every valid step of a window is a
+(:class:`~guidedrl.batches.SequenceBatch`); every valid step of a window is a
 transition. The critic's target for step ``t`` reads the encoders' outputs at ``t + 1``
 (:func:`guidedrl.algos.recurrent.encode`): the online actor encoder for ``a' ~ pi(.|z_{t+1})``
 and the target critic's encoder for ``Q'``. The SAC losses, temperature and polyak are

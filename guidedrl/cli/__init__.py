@@ -1,4 +1,5 @@
-"""``guidedrl`` command line: train, eval, plot, study, report, eval-driving, drive-video.
+"""``guidedrl`` command line: train, eval, plot, study, report, eval-driving, drive-video,
+export.
 
 Each subcommand lives in one module of this package (:mod:`.train`, :mod:`.study`,
 :mod:`.driving`) that adds its parser and sets ``func(ns, argv) -> exit status``; this
@@ -24,14 +25,14 @@ class Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from guidedrl.cli import driving, study, train
+    from guidedrl.cli import driving, export, study, train
 
     parser = Parser(
         prog="guidedrl",
         description="Guided SAC and baselines for partially observable continuous control.",
     )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
-    for module in (train, study, driving):
+    for module in (train, study, driving, export):
         module.add_parsers(sub)
     return parser
 
@@ -67,19 +68,26 @@ def parse(argv: list[str]) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     ns = parse(argv)
+    from guidedrl.runtime import hold_warnings, release_warnings
     from guidedrl.training.signals import RunInterrupted
 
+    hold_warnings()  # printed once a run starts or the command ends; dropped by an error
     try:
-        return ns.func(ns, argv)
+        code = ns.func(ns, argv)
     except RunInterrupted as e:
+        release_warnings()
         print(f"guidedrl {ns.command}: {e}", file=sys.stderr)
         return e.exit_code
     except GuidedRLError as e:
+        release_warnings(drop=True)
         print(f"guidedrl {ns.command}: error: {e}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
+        release_warnings()
         print(f"guidedrl {ns.command}: interrupted", file=sys.stderr)
         return 130
+    release_warnings()
+    return code
 
 
 if __name__ == "__main__":

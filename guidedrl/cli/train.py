@@ -185,8 +185,11 @@ def cmd_eval(ns: argparse.Namespace, argv: list[str]) -> int:
     env_id = ns.env or policy.env_id
     if env_id is None:
         raise GuidedRLError(f"{run}: cannot tell the environment; pass --env")
-    check_env_id(env_id)
-    env = make(env_id)
+    if env_id == policy.env_id:
+        env = policy.make_env()  # a run's own module that cannot be imported: say which file
+    else:
+        check_env_id(env_id)
+        env = make(env_id)
     seeds = [ns.seed + i for i in range(ns.episodes)]
     result = evaluate(policy, env, seeds)
     shown = f"seed {seeds[0]}" if len(seeds) == 1 else f"seeds {seeds[0]}-{seeds[-1]}"

@@ -50,9 +50,10 @@ NOT_RESULTS = frozenset(
 # Keys of config.json that say where a run ran, not what it is: the package version, the
 # versions of the libraries that decide its numbers (PROVENANCE_PACKAGES) and the CPU's
 # vector instruction set (XLA compiles for the host's: the same run gives other last bits
-# on an AVX-512 CPU than on an AVX2-only one). Every reader of config.json leaves them out
-# of the run's identity.
-PROVENANCE = frozenset({"guidedrl_version", "versions", "cpu"})
+# on an AVX-512 CPU than on an AVX2-only one), and for a user's ``module:id`` the module's
+# file and hash (guidedrl.envs.making.module_record). Every reader of config.json leaves
+# them out of the run's identity.
+PROVENANCE = frozenset({"guidedrl_version", "versions", "cpu", "env_module"})
 # The libraries whose release can move a run's numbers on the same CPU: MuJoCo's physics
 # (4.1.0 changes Hopper's returns in the last bits), XLA's kernels, NumPy's reductions.
 # constraints.txt pins them for the committed goldens and results.
@@ -193,6 +194,27 @@ def _unit_interval(name: str, value: float, *, open_low: bool = False) -> None:
 def _choice(name: str, value: Any, choices: tuple[str, ...]) -> None:
     if value not in choices:
         raise ConfigError(f"{flag(name)} must be one of {', '.join(choices)}, got {value!r}")
+
+
+def budget_notes(cfg: TrainConfig) -> list[str]:
+    """One line for a budget that the warm-up defaults leave nothing of (``--steps 3000``
+    with ``--start-steps 10000``): nothing learned, or learned and never acted on, naming
+    the flags to lower. Not an error: a run of a few hundred steps that only checks a
+    task or the pipeline is a fair use."""
+    steps = cfg.steps
+    evals = f" (and --eval-every {cfg.eval_every:,}: one evaluation, at the end)"
+    evals = evals if cfg.eval_every >= steps else ""
+    if steps <= cfg.update_after:
+        return [
+            f"--steps {steps:,} <= --update-after {cfg.update_after:,}: no gradient step "
+            f"runs, nothing is learned; lower --update-after and --start-steps{evals}"
+        ]
+    if steps <= cfg.start_steps:
+        return [
+            f"--steps {steps:,} <= --start-steps {cfg.start_steps:,}: every action is "
+            f"uniformly random, the learned actor never acts; lower --start-steps{evals}"
+        ]
+    return []
 
 
 def check_env_id(env_id: str) -> None:

@@ -15,6 +15,8 @@ import difflib
 import re
 from collections.abc import Iterable
 
+from guidedrl.envs.layouts import LAYOUTS
+
 POMDP_PREFIX = "guidedrl/POMDP-"
 VERSIONS = ("v4", "v5")  # of the POMDP MuJoCo tasks
 OBSERVABILITIES = ("partial", "full")  # of guidedrl's own tasks
@@ -44,8 +46,6 @@ def parse_id(env: str) -> tuple[str, str, str]:
     ``guidedrl/PedestrianCrossing-PO-v0`` -> ``(PedestrianCrossing, partial, v0)``; any
     other id is custom: ``mymod:acme/Arm-v1`` -> ``(acme/Arm, custom, v1)``,
     ``Pendulum-v1`` -> ``(Pendulum, custom, v1)``."""
-    from guidedrl.envs.pomdp import LAYOUTS
-
     bare = bare_id(env)
     m = _ENV.match(bare)
     assert m is not None  # the pattern matches every string

@@ -19,12 +19,13 @@ from __future__ import annotations
 import re
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
 
 from guidedrl.envs.ids import POMDP_PREFIX, VERSIONS, pomdp_id
+from guidedrl.envs.layouts import LAYOUTS
+from guidedrl.envs.making import make  # the one place guidedrl calls gymnasium.make
 from guidedrl.envs.wrappers import (
     MaskObservation,
     ObservationDropout,
@@ -32,29 +33,6 @@ from guidedrl.envs.wrappers import (
     PrivilegedState,
 )
 
-
-@dataclass(frozen=True)
-class TaskLayout:
-    """Where the positions and velocities sit in a task's observation (0-based)."""
-
-    positions: tuple[int, ...]
-    velocities: tuple[int, ...]
-    masked: tuple[int, ...]
-    """The reference mask of the original work, translated to 0-based indices."""
-
-
-def _r(a: int, b: int) -> tuple[int, ...]:
-    return tuple(range(a, b + 1))
-
-
-LAYOUTS: dict[str, TaskLayout] = {
-    "HalfCheetah": TaskLayout(_r(0, 7), _r(8, 16), (4, 5, 9)),
-    "Hopper": TaskLayout(_r(0, 4), _r(5, 10), (3, 4, 5, 6)),
-    # cart x, sin(q1), sin(q2), cos(q1), cos(q2) | velocities 5-7 | constraint forces after
-    "InvertedDoublePendulum": TaskLayout(_r(0, 4), _r(5, 7), (0, 3)),
-    "Walker2d": TaskLayout(_r(0, 7), _r(8, 16), _r(8, 13)),
-    "Swimmer": TaskLayout(_r(0, 2), _r(3, 7), _r(1, 5)),
-}
 POMDP_IDS = tuple(pomdp_id(t, v) for v in VERSIONS for t in LAYOUTS)
 
 
@@ -104,8 +82,6 @@ class POMDPEnv(gym.Env):
         obs_dropout: float = 0.0,
         **kwargs: Any,
     ):
-        from guidedrl.envs import make  # the one place guidedrl calls gymnasium.make
-
         if version not in VERSIONS:
             raise ValueError(f"unknown version {version!r}; known: {VERSIONS}")
         dims = mask_dims(task, mask)

@@ -36,11 +36,13 @@ import socket
 import sys
 import sysconfig
 import uuid
+from dataclasses import dataclass
 from pathlib import Path
 
 from guidedrl.config import TrainConfig
 from guidedrl.errors import GuidedRLError
-from guidedrl.experiments.runner import IN_USE, _run_one
+from guidedrl.experiments.one_run import train_one
+from guidedrl.experiments.status import Kind, RunStatus, failed
 
 REFUSED = "refused: "
 TOKEN_PREFIX = ".guidedrl-driver-"
@@ -75,7 +77,21 @@ def map_path(path: str, mapping: str | None = None) -> str:
     return path
 
 
-def run_on_node(cfg: TrainConfig, root: str, token: str, lock_wait: float = 0.0) -> str:
+@dataclass(frozen=True)
+class Refusal:
+    """What a task answers instead of a run's status on a node that does not see the run
+    directories as the driver does: the node's id and one line that says so."""
+
+    node: str
+    line: str
+
+    def __str__(self) -> str:
+        return f"{REFUSED}{self.line}"
+
+
+def run_on_node(
+    cfg: TrainConfig, root: str, token: str, lock_wait: float = 0.0
+) -> RunStatus | Refusal:
     """The Ray task: check that this node sees the driver's ``root``, then train."""
     import ray
 
@@ -88,11 +104,12 @@ def run_on_node(cfg: TrainConfig, root: str, token: str, lock_wait: float = 0.0)
     if not sees:
         node = ray.get_runtime_context().get_node_id()
         via = f" (mapped to {seen_root} by {PATH_MAP})" if seen_root != root else ""
-        return (
-            f"{REFUSED}node {node} on {socket.gethostname()} does not see {root}{via} as "
-            f"the driver does (no {mark.name} there); not trained there"
+        return Refusal(
+            node,
+            f"node {node} on {socket.gethostname()} does not see {root}{via} as "
+            f"the driver does (no {mark.name} there); not trained there",
         )
-    return _run_one(dataclasses.replace(cfg, out=map_path(cfg.out)), lock_wait)
+    return train_one(dataclasses.replace(cfg, out=map_path(cfg.out)), lock_wait)
 
 
 def shipped_modules(env_id: str) -> list[str]:
@@ -177,7 +194,7 @@ class RayPool:
         wait = LOCK_WAIT_S if tries > 1 else 0.0
         self._refs[remote.remote(cfg, self.root, self.token, wait)] = (cfg, tries)
 
-    def wait(self, timeout: float) -> list[tuple[TrainConfig, str]]:
+    def wait(self, timeout: float) -> list[tuple[TrainConfig, RunStatus]]:
         if not self._refs:
             return []
         ready, _ = self._ray.wait(
@@ -191,7 +208,7 @@ class RayPool:
                 finished.append((cfg, status))
         return finished
 
-    def _status(self, ref, cfg: TrainConfig, tries: int) -> str | None:
+    def _status(self, ref, cfg: TrainConfig, tries: int) -> RunStatus | None:
         """A finished task's status, or None when its run was submitted again."""
         try:
             status = self._ray.get(ref)
@@ -204,25 +221,24 @@ class RayPool:
                 )
                 self.start(cfg, tries + 1)
                 return None
-            return f"failed: lost its worker or node on each of {tries} tries; last: {why}"
+            return failed(f"lost its worker or node on each of {tries} tries; last: {why}")
         except Exception as e:
-            return f"failed: {type(e).__name__}: {str(e).splitlines()[0]}"
-        if tries > 1 and status.startswith(IN_USE):  # the lost attempt's lock outlived it
-            return (
-                f"failed: after its node was lost, {cfg.run_dir} is still held "
-                f"({status.removeprefix(IN_USE).rstrip(')')}) after {LOCK_WAIT_S:.0f} s; "
-                "run the study again once that lock is gone (docs/scale.md)"
-            )
-        if not status.startswith(REFUSED):
+            return failed(f"{type(e).__name__}: {str(e).splitlines()[0]}")
+        if not isinstance(status, Refusal):
+            if tries > 1 and status.kind is Kind.IN_USE:  # the lost attempt's lock outlived it
+                return failed(
+                    f"after its node was lost, {cfg.run_dir} is still held "
+                    f"({status.holder}) after {LOCK_WAIT_S:.0f} s; "
+                    "run the study again once that lock is gone (docs/scale.md)"
+                )
             return status
-        node = status.split()[2]
-        line = status[len(REFUSED) :]
+        node, line = status.node, status.line
         if node not in self.blind:
             self.notify(line)
         self.blind[node] = line
         self.refused[node] = self.refused.get(node, 0) + 1
         if not self._seeing_nodes():
-            return f"failed: {line}, and no other node of the cluster is left to train it"
+            return failed(f"{line}, and no other node of the cluster is left to train it")
         self.start(cfg, tries)
         return None
 
@@ -255,4 +271,12 @@ class RayPool:
             self._ray.shutdown()
 
 
-__all__ = ["DEFAULT_RETRIES", "PATH_MAP", "RayPool", "map_path", "require_ray", "run_on_node"]
+__all__ = [
+    "DEFAULT_RETRIES",
+    "PATH_MAP",
+    "RayPool",
+    "Refusal",
+    "map_path",
+    "require_ray",
+    "run_on_node",
+]

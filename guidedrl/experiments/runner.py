@@ -31,83 +31,43 @@ the measurement), so ``workers`` should be the number of cores.
 
 from __future__ import annotations
 
-import dataclasses
-import json
 import multiprocessing as mp
 import os
 import sys
 import threading
 import time
-import traceback
 from collections import deque
 from multiprocessing.connection import wait
 from pathlib import Path
+from typing import Protocol
 
-from guidedrl.config import TrainConfig, results_of, without_provenance
+from guidedrl.config import TrainConfig
 from guidedrl.errors import ConfigError, GuidedRLError, check_count
 from guidedrl.experiments.claims import Claims
-from guidedrl.lock import RunFinished, RunInUse, holder, is_finished
+from guidedrl.experiments.one_run import config_differences, train_one
+from guidedrl.experiments.status import FINISHED, Kind, RunStatus, failed, in_use
+from guidedrl.lock import holder, is_finished
 
 BACKENDS = ("local", "ray")
-_MAX_STATUS = 4000  # characters of a failure's traceback kept in its status
 
 
-FINISHED = "skipped (finished)"
-IN_USE = "skipped (in use by "  # + holder + ")": a run another process holds
+class Pool(Protocol):
+    """Where the runs of one :func:`run_all` train: the local processes here
+    (:class:`_LocalPool`) or Ray's tasks (:class:`~guidedrl.experiments.cluster.RayPool`).
+    ``slots`` runs train at once; :meth:`wait` gives the runs that ended since, with their
+    status."""
 
+    slots: int
 
-def in_use(holder: str) -> str:
-    """The status of a run another process holds (:mod:`guidedrl.lock`)."""
-    return f"{IN_USE}{holder})"
+    def free(self) -> bool: ...
 
+    def start(self, cfg: TrainConfig) -> None: ...
 
-def config_differences(cfg: TrainConfig) -> list[str] | None:
-    """Keys (affecting results) where the run dir's saved config.json differs from
-    ``cfg``, as ``"key saved -> wanted"``; None when there is no readable config.json."""
-    try:
-        saved = json.loads((Path(cfg.run_dir) / "config.json").read_text())
-    except (OSError, ValueError):
-        return None
-    want = json.loads(json.dumps(cfg.results_dict()))  # tuples -> lists, as saved
-    try:  # fields added since (absent from an older config.json) take their defaults
-        known = TrainConfig.from_dict({**without_provenance(saved), "out": cfg.out})
-        saved = json.loads(json.dumps(known.results_dict()))
-    except (GuidedRLError, TypeError, ValueError):
-        saved = results_of(saved)
-    keys = sorted(set(saved) | set(want))
-    return [f"{k} {saved.get(k)!r} -> {want.get(k)!r}" for k in keys if saved.get(k) != want.get(k)]
+    def wait(self, timeout: float) -> list[tuple[TrainConfig, RunStatus]]: ...
 
+    def notes(self) -> list[str]: ...
 
-def _run_one(cfg: TrainConfig, lock_wait: float = 0.0) -> str:
-    """Train one run in this process; its status. A run another process holds is
-    skipped, after waiting up to ``lock_wait`` seconds for it to be let go (a retry on a
-    new node waits for the lost node's worker, which can outlive its node briefly)."""
-    import warnings
-
-    from guidedrl.training import train
-
-    # -v4 tasks are deliberate (cli.py filters the same notice).
-    warnings.filterwarnings("ignore", message=r".*is out of date", category=DeprecationWarning)
-    deadline = time.monotonic() + lock_wait
-    run = dataclasses.replace(cfg, overwrite=True, progress=False, threads=1)
-    try:
-        while True:
-            # An interrupted run of this very config continues from its last checkpoint
-            # (train starts it over when it has none); anything else starts over. Asked
-            # again after a wait: the process that held it may have written config.json.
-            resume = config_differences(cfg) == []
-            try:
-                train(run, resume=resume)
-                return "done"
-            except RunInUse as e:  # another study process took it first
-                if time.monotonic() >= deadline:
-                    return in_use(e.holder)
-                time.sleep(0.5)
-    except RunFinished:  # ... and finished it
-        return FINISHED
-    except Exception as e:  # reported per run; the study goes on
-        status = f"failed: {type(e).__name__}: {e}\n{traceback.format_exc(limit=3)}"
-        return status[:_MAX_STATUS]
+    def close(self) -> None: ...
 
 
 def _die_with_parent(parent_pid: int) -> None:
@@ -134,7 +94,7 @@ def _child(cfg: TrainConfig, conn, parent_pid: int) -> None:
     # stops each run with one SIGTERM (train checkpoints at the next episode end).
     os.setpgrp()
     _die_with_parent(parent_pid)
-    conn.send(_run_one(cfg))
+    conn.send(train_one(cfg))
     conn.close()
 
 
@@ -156,7 +116,7 @@ class _LocalPool:
         send.close()
         self._procs[proc.pid] = [proc, recv, cfg, None]
 
-    def wait(self, timeout: float) -> list[tuple[TrainConfig, str]]:
+    def wait(self, timeout: float) -> list[tuple[TrainConfig, RunStatus]]:
         if not self._procs:
             return []
         handles = [h for p, conn, _, _ in self._procs.values() for h in (p.sentinel, conn)]
@@ -175,7 +135,7 @@ class _LocalPool:
                 if status is None:
                     code = proc.exitcode
                     how = f"killed by signal {-code}" if code < 0 else f"exit code {code}"
-                    status = f"failed: the run's process died ({how})"
+                    status = failed(f"the run's process died ({how})")
                 finished.append((cfg, status))
                 del self._procs[pid]
         return finished
@@ -241,11 +201,11 @@ class _Monitor:
     def running(self, pending: list[TrainConfig]) -> int:
         return min(len(pending), self.slots)
 
-    def finished(self, cfg: TrainConfig, status: str, pending: list[TrainConfig]) -> None:
+    def finished(self, cfg: TrainConfig, status: RunStatus, pending: list[TrainConfig]) -> None:
         self.steps[cfg.run_dir] = cfg.steps
-        if status == "done":
+        if status.kind is Kind.DONE:
             self.done += 1
-        elif status.startswith("skipped"):
+        elif status.skipped:
             self.skipped += 1
         else:
             self.failed += 1
@@ -254,7 +214,7 @@ class _Monitor:
             f"[{self.done + self.failed + self.skipped}/{len(self.todo)}: {self.done} done, "
             f"{self.running(pending)} running{skipped}, {self.failed} failed]"
         )
-        self.emit(f"{counts} {cfg.run_dir}: {status.splitlines()[0]}")
+        self.emit(f"{counts} {cfg.run_dir}: {status.headline}")
         self.refresh(pending, force=True)
 
     def refresh(self, pending: list[TrainConfig], force: bool = False) -> None:
@@ -293,10 +253,11 @@ def run_all(
     progress: bool = False,
     retries: int | None = None,
     notes: list[str] | None = None,
-) -> dict[str, str]:
-    """Train every config not yet finished; returns ``{run_dir: status}`` where status is
-    ``done``, ``skipped (finished)``, ``skipped (in use by ...)`` (another process trains
-    it, or another study's driver claims it) or ``failed: <reason>``.
+) -> dict[str, RunStatus]:
+    """Train every config not yet finished; returns ``{run_dir: status}``, a
+    :class:`~guidedrl.experiments.status.RunStatus`: done, finished before (``skipped
+    (finished)``), in use (``skipped (in use by ...)``: another process trains it, or
+    another study's driver claims it) or failed (``failed: <reason>``).
 
     ``retries``: how often the Ray backend submits a run again whose worker or node was
     lost (default :data:`~.cluster.DEFAULT_RETRIES`). ``notes`` gets a line for each
@@ -321,7 +282,7 @@ def run_all(
     queue = deque(todo)
     pending: dict[str, TrainConfig] = {}
 
-    def ended(cfg: TrainConfig, st: str) -> None:
+    def ended(cfg: TrainConfig, st: RunStatus) -> None:
         status[cfg.run_dir] = st
         pending.pop(cfg.run_dir, None)
         claims.release(cfg.run_dir)
@@ -336,7 +297,7 @@ def run_all(
                 try:
                     other = claims.take(cfg.run_dir)
                 except OSError as e:  # a file stands where its directory goes
-                    ended(cfg, f"failed: {type(e).__name__}: {e}")
+                    ended(cfg, failed(f"{type(e).__name__}: {e}"))
                     continue
                 held = holder(cfg.run_dir) if other is None else other
                 if held is not None or is_finished(cfg.run_dir):
@@ -367,7 +328,9 @@ def _check_distinct(configs: list[TrainConfig]) -> None:
         seen.add(key)
 
 
-def _open_pool(backend: str, workers: int, address, todo: list[TrainConfig], retries, notify):
+def _open_pool(
+    backend: str, workers: int, address, todo: list[TrainConfig], retries, notify
+) -> Pool:
     if backend == "local":
         return _LocalPool(workers)
     from guidedrl.experiments.cluster import DEFAULT_RETRIES, RayPool
@@ -375,3 +338,15 @@ def _open_pool(backend: str, workers: int, address, todo: list[TrainConfig], ret
     if retries is None:
         retries = DEFAULT_RETRIES
     return RayPool(workers, address, todo, retries, notify)
+
+
+__all__ = [
+    "BACKENDS",
+    "FINISHED",
+    "Pool",
+    "RunStatus",
+    "check_workers",
+    "config_differences",
+    "in_use",
+    "run_all",
+]

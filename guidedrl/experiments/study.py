@@ -19,36 +19,40 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from guidedrl.errors import ConfigError
-from guidedrl.experiments.runner import FINISHED, IN_USE
+from guidedrl.experiments.status import Kind, RunStatus
 from guidedrl.experiments.study_file import Study, load_study
 from guidedrl.files import atomic_write
 
 
 @dataclass
 class StudySummary:
-    """What :func:`run_study` did: ``status[run_dir]`` is ``done``, ``skipped (finished)``,
-    ``skipped (in use by ...)`` or ``failed: <reason>``."""
+    """What :func:`run_study` did: ``status[run_dir]`` is a
+    :class:`~guidedrl.experiments.status.RunStatus`, written ``done``, ``skipped
+    (finished)``, ``skipped (in use by ...)`` or ``failed: <reason>``."""
 
     study: Study
-    status: dict[str, str]
+    status: dict[str, RunStatus]
     notes: list[str] = dataclasses.field(default_factory=list)  # from the runner
 
     @property
     def done(self) -> list[str]:
-        return [d for d, s in self.status.items() if s == "done"]
+        return self._of(Kind.DONE)
 
     @property
     def finished_before(self) -> list[str]:
-        return [d for d, s in self.status.items() if s == FINISHED]
+        return self._of(Kind.FINISHED)
 
     @property
     def elsewhere(self) -> list[str]:
         """Runs another process was training (``skipped (in use by ...)``)."""
-        return [d for d, s in self.status.items() if s.startswith(IN_USE)]
+        return self._of(Kind.IN_USE)
 
     @property
-    def failed(self) -> dict[str, str]:
-        return {d: s for d, s in self.status.items() if s.startswith("failed")}
+    def failed(self) -> dict[str, RunStatus]:
+        return {d: s for d, s in self.status.items() if s.kind is Kind.FAILED}
+
+    def _of(self, kind: Kind) -> list[str]:
+        return [d for d, s in self.status.items() if s.kind is kind]
 
     @property
     def ok(self) -> bool:
@@ -62,13 +66,13 @@ class StudySummary:
             + f"{len(self.failed)} failed"
         ]
         lines += [f"  note: {note}" for note in [*self.study.skipped, *self.notes]]
-        lines += [f"  FAILED {d}: {s.splitlines()[0]}" for d, s in self.failed.items()]
+        lines += [f"  FAILED {d}: {s.headline}" for d, s in self.failed.items()]
         return "\n".join(lines)
 
 
 def check_finished_runs(study: Study) -> None:
     """Refuse to skip a finished run whose saved config is not the one the study asks for."""
-    from guidedrl.experiments.runner import config_differences
+    from guidedrl.experiments.one_run import config_differences
     from guidedrl.lock import is_finished
 
     for run in study.runs:
@@ -158,14 +162,16 @@ def run_study(
 
 def _record_status(out: Path, summary: StudySummary) -> None:
     """Merge the summary into ``OUT/status.json``, one study process at a time (a run
-    another process was training keeps the status that process records)."""
+    another process was training keeps the status that process records). Each status is
+    written as its text (:meth:`~guidedrl.experiments.status.RunStatus.to_json`), as
+    every earlier release wrote it."""
     status_file = out / "status.json"
     with _holding(status_file):
         merged = _read_status(out, status_file)
         for k, v in summary.status.items():
             key = _under(out, k)
-            if key not in merged or not v.startswith(IN_USE):
-                merged[key] = v
+            if key not in merged or v.kind is not Kind.IN_USE:
+                merged[key] = v.to_json()
         with atomic_write(status_file) as tmp:
             tmp.write_text(json.dumps(merged, indent=2, sort_keys=True) + "\n")
 
@@ -192,12 +198,28 @@ def _holding(path: Path, seconds: float = 60.0) -> Iterator[None]:
 
 
 def _read_status(out: Path, status_file: Path) -> dict[str, str]:
-    """``status.json`` as {run relative to OUT: status}; empty when missing or unreadable."""
+    """``status.json`` as {run relative to OUT: status text}, kept as written (an entry
+    this release would not write survives the merge); empty when missing or unreadable.
+    :func:`read_status` reads the statuses themselves."""
     try:
         earlier = json.loads(status_file.read_text())
     except (OSError, ValueError):
         return {}
     return {_under(out, k): v for k, v in earlier.items()} if isinstance(earlier, dict) else {}
+
+
+def read_status(out: str | Path) -> dict[str, RunStatus]:
+    """A study output's ``OUT/status.json`` as {run relative to OUT: its status}, in the
+    text of this or any earlier release (empty when there is none);
+    :class:`~guidedrl.errors.ConfigError` naming the entry that is no status."""
+    out = Path(out)
+    status: dict[str, RunStatus] = {}
+    for run, text in _read_status(out, out / "status.json").items():
+        try:
+            status[run] = RunStatus.from_json(text)
+        except ValueError as e:
+            raise ConfigError(f"{out / 'status.json'}: {run}: {e}") from None
+    return status
 
 
 def _under(out: Path, run_dir: str | Path) -> str:
@@ -209,4 +231,4 @@ def _under(out: Path, run_dir: str | Path) -> str:
         return str(run_dir)
 
 
-__all__ = ["StudySummary", "check_finished_runs", "load_study", "run_study"]
+__all__ = ["StudySummary", "check_finished_runs", "load_study", "read_status", "run_study"]

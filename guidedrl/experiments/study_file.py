@@ -115,7 +115,7 @@ _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*")
 
 
 def _tasks() -> tuple[str, ...]:
-    from guidedrl.envs.pomdp import LAYOUTS
+    from guidedrl.envs.layouts import LAYOUTS
 
     return tuple(LAYOUTS)
 

@@ -13,8 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from guidedrl.algos.base import Batch
-from guidedrl.algos.recurrent import SequenceBatch
+from guidedrl.batches import Batch, SequenceBatch
 from guidedrl.history import HistorySpec
 
 

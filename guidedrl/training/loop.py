@@ -15,11 +15,10 @@ import sys
 import time
 from pathlib import Path
 
-from guidedrl.config import TrainConfig, without_provenance
-from guidedrl.config.algorithms import ALGORITHMS
+from guidedrl.config import TrainConfig, budget_notes, without_provenance
 from guidedrl.errors import GuidedRLError
 from guidedrl.lock import RunFinished, hold_run, is_finished
-from guidedrl.runtime import configure_threads
+from guidedrl.runtime import configure_threads, release_warnings
 from guidedrl.training.signals import RunInterrupted, stop_requests
 from guidedrl.training.wiring import Training
 
@@ -44,6 +43,9 @@ def train(cfg: TrainConfig, *, resume: bool = False) -> Path:
 
 def _train(cfg: TrainConfig, resume: bool) -> Path:
     tr = Training.open(cfg, resume=resume)
+    release_warnings()  # the run has started: what its set-up warned of is shown now
+    for note in budget_notes(cfg):
+        print(f"guidedrl: warning: {note}", file=sys.stderr)
     s = tr.state
     bar = _progress_bar(cfg, s.step)
     every = cfg.checkpoint_every
@@ -108,31 +110,78 @@ def _train(cfg: TrainConfig, resume: bool) -> Path:
     return tr.run
 
 
-def _progress_bar(cfg: TrainConfig, initial: int):
-    """A progress bar (None with ``--no-progress``), after a line saying how long the run
-    will take: a run of the default 1,000,000 steps takes hours."""
+MEASURE_SECONDS = 10.0
+"""How long the learning steps run before the time left is estimated from their rate."""
+
+
+def _took(seconds: float) -> str:
+    if seconds < 60:
+        return "under a minute"
+    return f"about {seconds / 60:.0f} min" if seconds < 3600 else f"about {seconds / 3600:.1f} h"
+
+
+class _Progress:
+    """The progress bar, and one line with the time left once this machine's rate is
+    measured: over the first :data:`MEASURE_SECONDS` of learning steps (the random start
+    steps, with no gradient steps, run far faster and say nothing of the rest)."""
+
+    def __init__(self, cfg: TrainConfig, initial: int):
+        from tqdm import tqdm
+
+        self.cfg, self._tqdm = cfg, tqdm
+        self.bar = tqdm(
+            total=cfg.steps, initial=initial, unit="step", dynamic_ncols=True, mininterval=1.0
+        )
+        self.learning_from = max(cfg.update_after, cfg.start_steps, initial)
+        self._since: tuple[int, float] | None = None  # (step, time) learning was first seen
+        self._said = False
+
+    @property
+    def n(self) -> int:
+        return self.bar.n
+
+    def set_postfix(self, **kwargs) -> None:
+        self.bar.set_postfix(**kwargs)
+
+    def close(self) -> None:
+        self.bar.close()
+
+    def update(self, steps: int) -> None:
+        self.bar.update(steps)
+        t = self.bar.n
+        if self._said or t <= self.learning_from or t >= self.cfg.steps:
+            return
+        now = time.perf_counter()
+        if self._since is None:
+            self._since = (t, now)
+            return
+        step0, time0 = self._since
+        if now - time0 >= MEASURE_SECONDS:
+            rate = (t - step0) / (now - time0)
+            self._tqdm.write(
+                f"guidedrl: {rate:.0f} steps/s here over the first {t - step0:,} learning "
+                f"steps: {_took((self.cfg.steps - t) / rate)} left",
+                file=sys.stderr,
+            )
+            self._said = True
+
+
+def _progress_bar(cfg: TrainConfig, initial: int) -> _Progress | None:
+    """A progress bar (None with ``--no-progress``), after a line saying what the run is;
+    the time it will take follows once this machine's rate is measured (:class:`_Progress`)
+    — a run of the default 1,000,000 steps takes hours."""
     if not cfg.progress:
         return None
-    from tqdm import tqdm
-
-    rate, left = ALGORITHMS[cfg.algo].reference_rate, cfg.steps - initial
-    seconds = left / rate
-    took = (
-        "under a minute"
-        if seconds < 60
-        else f"about {seconds / 60:.0f} min"
-        if seconds < 3600
-        else f"about {seconds / 3600:.1f} h"
-    )
+    left = cfg.steps - initial
     steps = f"{left:,} steps" + (f" (of {cfg.steps:,})" if initial else "")
     sooner = f" or fewer (--episodes {cfg.episodes:,} may end it sooner)" if cfg.episodes else ""
     print(
-        f"guidedrl: training {cfg.algo} on {cfg.env} for {steps}{sooner}: {took} at the "
-        f"{rate} steps/s of the reference machine (benchmarks/README.md; the bar shows this "
-        "machine's rate); --steps sets the budget",
+        f"guidedrl: training {cfg.algo} on {cfg.env} for {steps}{sooner}; the time left "
+        "follows once this machine's rate is measured (the bar shows it); --steps sets the "
+        "budget",
         file=sys.stderr,
     )
-    return tqdm(total=cfg.steps, initial=initial, unit="step", dynamic_ncols=True, mininterval=1.0)
+    return _Progress(cfg, initial)
 
 
 def resume(run_dir: str | Path) -> Path:

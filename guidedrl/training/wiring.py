@@ -78,7 +78,9 @@ def prepare_run_dir(cfg: TrainConfig) -> Path:
             )
         shutil.rmtree(run)
     run.mkdir(parents=True, exist_ok=True)
-    config = {**provenance(), **cfg.to_dict()}
+    from guidedrl.envs.making import module_record
+
+    config = {**provenance(), **module_record(cfg.env), **cfg.to_dict()}
     (run / "config.json").write_text(json.dumps(config, indent=2) + "\n")
     return run
 

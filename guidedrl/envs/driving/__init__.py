@@ -37,10 +37,10 @@ from guidedrl.envs.driving.evaluation import (
     write_summary_markdown,
 )
 from guidedrl.envs.driving.observation import OBS_NAMES, RELATIVE_OBS_NAMES, STATE_NAMES
+from guidedrl.envs.driving.options import BEHAVIOURS, OPTION_KEYS
 from guidedrl.envs.driving.policies import constant_speed, time_to_collision, ttc_brake
 from guidedrl.envs.driving.register import DRIVING_IDS, register_driving_tasks
 from guidedrl.envs.driving.render import record_gif
-from guidedrl.envs.driving.scenario import BEHAVIOURS, OPTION_KEYS
 
 __all__ = [
     "collision_course_scenarios",

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from guidedrl.envs.driving.geometry import EGO_LANE_Y, OFFROAD_Y
-from guidedrl.envs.driving.scenario import BEHAVIOURS, OPTION_LIMITS, is_real
+from guidedrl.envs.driving.options import BEHAVIOURS, OPTION_LIMITS, is_real
 from guidedrl.errors import ConfigError
 
 DISCOUNT = 0.98

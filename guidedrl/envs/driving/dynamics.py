@@ -10,7 +10,7 @@ and the speed is piecewise linear; both are integrated exactly, including the in
 braking car comes to rest, so stopping distances are ``v^2 / (2 |a|)`` to rounding.
 
 **Pedestrian**: walks perpendicular to the road at a speed drawn from U[0.5, 4] m/s,
-following one of :data:`~guidedrl.envs.driving.scenario.BEHAVIOURS`. Its current mode is
+following one of :data:`~guidedrl.envs.driving.options.BEHAVIOURS`. Its current mode is
 the state entry ``b``:
 
 ====  =============  ===================================================

@@ -30,7 +30,7 @@ from guidedrl.envs.driving.geometry import (
     X_MIN,
     segment_hits_rectangles,
 )
-from guidedrl.envs.driving.scenario import OPTION_LIMITS
+from guidedrl.envs.driving.options import OPTION_LIMITS
 
 STATE_NAMES = ("ego_x", "ego_y", "ego_v", "ego_psi", "ped_x", "ped_y", "ped_v", "ped_theta", "b")
 OBS_NAMES = (*STATE_NAMES, "visible")

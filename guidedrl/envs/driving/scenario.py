@@ -5,60 +5,23 @@ A scenario is a value for every key of :data:`OPTION_KEYS`: the ego car's initia
 and distance to the crossing line, the pedestrian's gap (``spawn_side``,
 ``spawn_index``), walking speed and behaviour (:data:`BEHAVIOURS`). ``reset(options=...)``
 sets some keys (:func:`check_options`) and :func:`draw_scenario` draws the others from
-the config's training ranges, the same in every task version.
+the config's training ranges, the same in every task version. The keys, behaviours and
+limits themselves are in :mod:`~guidedrl.envs.driving.options`, below the config that
+checks its ranges against them.
 """
 
 from __future__ import annotations
 
-import math
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from guidedrl.envs.driving.geometry import SPAWN_SIDES, STREET, U_END, U_KERB
+from guidedrl.envs.driving.geometry import SPAWN_SIDES, STREET
+from guidedrl.envs.driving.options import BEHAVIOURS, OPTION_KEYS, OPTION_LIMITS, is_real
 from guidedrl.errors import ConfigError
 
 if TYPE_CHECKING:
     from guidedrl.envs.driving.config import DrivingConfig
-
-BEHAVIOURS = ("cross", "hesitate", "stop", "turn_back")
-"""Pedestrian behaviours (the ``pedestrian_behaviour`` reset option).
-
-- ``cross``: walk straight across to the far kerb.
-- ``hesitate``: walk to the kerb line (the edge of the carriageway), wait there
-  ``hesitation_s`` seconds, then cross.
-- ``stop``: walk to the kerb line and stay there.
-- ``turn_back``: walk ``turn_back_m`` metres into the carriageway, turn round and walk
-  back to the spawn point.
-"""
-
-OPTION_KEYS = (
-    "ego_speed_kmh",
-    "pedestrian_speed_mps",
-    "distance_m",
-    "spawn_side",
-    "spawn_index",
-    "pedestrian_behaviour",
-    "hesitation_s",
-    "turn_back_m",
-)
-"""Keys of ``reset(options=...)``; each omitted key is drawn as in training."""
-
-# Limits of explicit reset options: physically meaningful values, wider than training's.
-OPTION_LIMITS = {
-    "ego_speed_kmh": (0.0, math.nan),  # upper limit: the config's v_max
-    "pedestrian_speed_mps": (0.0, 8.0),
-    "distance_m": (0.0, 150.0),
-    "hesitation_s": (0.0, 60.0),
-    "turn_back_m": (0.0, U_END - 2.0 * U_KERB),  # 7 m: the width of the carriageway
-}
-
-
-def is_real(value: Any) -> bool:
-    """A real number (a NumPy one too), not a bool."""
-    return isinstance(value, int | float | np.integer | np.floating) and not isinstance(
-        value, bool | np.bool_
-    )
 
 
 def draw_scenario(rng: np.random.Generator, config: DrivingConfig) -> dict[str, Any]:

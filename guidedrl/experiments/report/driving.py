@@ -143,7 +143,7 @@ def cached(run: Path, name: str, key: str, scenarios: list, seed: int, compute: 
         saved = json.loads(cache.read_text())
         if saved.get("scenarios") == len(scenarios) and saved.get("seed") == seed:
             return saved[key]
-    from guidedrl.cli.driving import load_driving_policy
+    from guidedrl.driving_policy import load_driving_policy
 
     _, actor, trained_on = load_driving_policy(str(run))
     value = compute(actor, trained_on)

@@ -5,10 +5,28 @@ from __future__ import annotations
 
 import functools
 import json
-from typing import TYPE_CHECKING
+from collections.abc import Sequence
+from typing import Protocol
 
-if TYPE_CHECKING:
-    from guidedrl.experiments.report.cells import Cell
+
+class _Run(Protocol):
+    @property
+    def config(self) -> dict: ...
+
+
+class ComparedCell(Protocol):
+    """What :func:`off_protocol` reads of a report's cell
+    (:class:`~guidedrl.experiments.report.cells.Cell`, which imports this module)."""
+
+    @property
+    def algo(self) -> str: ...
+
+    @property
+    def version(self) -> str: ...
+
+    @property
+    def runs(self) -> Sequence[_Run]: ...
+
 
 REFERENCE_BUDGET = 1_000_000
 REFERENCE_VERSION = "v4"  # ours that keeps the original -v2 observation layout
@@ -90,7 +108,7 @@ def given_text(value) -> str:
     return f"{value:,}" if isinstance(value, int) and not isinstance(value, bool) else str(value)
 
 
-def off_protocol(cell: Cell) -> list[str]:
+def off_protocol(cell: ComparedCell) -> list[str]:
     """How ``cell`` departs from the original's protocol (empty: it follows it)."""
     why = []
     if cell.version != REFERENCE_VERSION:
