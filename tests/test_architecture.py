@@ -188,10 +188,7 @@ def circles(graph: dict[str, set[str]]) -> list[list[str]]:
 
 # Circles not broken yet, each with what breaks it. The test fails once one is gone, so
 # that its entry goes with it (docs/architecture.md names it too).
-KNOWN_CIRCLES = {
-    # issue 42 item 2: guidedrl/config/__init__.py split by job
-    ("guidedrl.config", "guidedrl.config.reflect"),
-}
+KNOWN_CIRCLES: set[tuple[str, str]] = set()
 
 
 def test_the_floor_table_names_every_module_once_and_only_real_rooms():

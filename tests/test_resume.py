@@ -245,3 +245,45 @@ def test_fields_added_since_0_4_leave_older_fingerprints_alone():
     assert guided.same_results_as("6074e684e2d50a73")
     half = TrainConfig(algo="guided-sac", sac=SACConfig(target_entropy_scale=0.5))
     assert half.fingerprint() != TrainConfig(algo="guided-sac").fingerprint()
+
+
+def test_checkpoints_of_0_5_are_recognised_by_their_fingerprint():
+    """0.5.0's hash-only checkpoints of configs that set a field added since 0.4 (TGRL,
+    a target-entropy scale) still resume (fingerprints computed by guidedrl 0.5.0)."""
+    from guidedrl.config import GuidedSACConfig, SACConfig, TrainConfig
+
+    assert TrainConfig(algo="guided-sac", guided=GuidedSACConfig(tgrl=True)).same_results_as(
+        "f1842d08fd3695ce"
+    )
+    half = SACConfig(tune_alpha=True, target_entropy_scale=0.5)
+    assert TrainConfig(algo="sac", sac=half).same_results_as("bc2b24cb9d16a361")
+    other = SACConfig(tune_alpha=True, target_entropy_scale=0.6)
+    assert not TrainConfig(algo="sac", sac=other).same_results_as("bc2b24cb9d16a361")
+
+
+def test_a_checkpoints_record_is_compared_field_by_field_with_declared_defaults():
+    """Since 0.6 a checkpoint records its results dict: a field the record lacks (added
+    to guidedrl since) matches at its declared default and nowhere else, so no list of
+    new fields is kept by hand; a changed field is named."""
+    import json
+
+    from guidedrl.config import GuidedSACConfig, TrainConfig
+
+    cfg = TrainConfig(algo="guided-sac", guided=GuidedSACConfig(tgrl=True))
+    record = json.loads(json.dumps(cfg.results_dict()))
+    assert cfg.differences_from(record) == []
+    older = {
+        **record,
+        "guided": {k: v for k, v in record["guided"].items() if k != "advisor_kappa"},
+    }
+    del older["batch_size"]
+    assert cfg.differences_from(older) == []  # both absent, both at their defaults
+    kappa = TrainConfig(algo="guided-sac", guided=GuidedSACConfig(tgrl=True, advisor_kappa=5.0))
+    assert kappa.differences_from(older) == ["guided.advisor_kappa 20.0 -> 5.0"]
+    assert TrainConfig(algo="guided-sac", batch_size=64).differences_from(record) == [
+        "batch_size 100 -> 64",
+        "guided.tgrl True -> False",
+        "guided.tgrl_weight_step 0.01 -> None",  # TGRL's step is set only with --tgrl
+    ]
+    # a record of a field this version does not have is another run
+    assert cfg.differences_from({**record, "belief": 1.0}) == ["belief 1.0 -> (not a field)"]

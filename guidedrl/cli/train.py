@@ -73,29 +73,14 @@ def add_config_flags(parser: argparse.ArgumentParser) -> None:
 
 
 def config_from_args(ns: argparse.Namespace):
-    """A TrainConfig from the flags that were given (others keep their defaults).
-
-    A flag of an algorithm section that the chosen ``--algo`` does not read is an error,
-    not a silent no-op.
-    """
-    from guidedrl.config import ALGOS, misplaced_section
-    from guidedrl.config.reflect import build, flags
+    """A TrainConfig from the flags that were given (others keep their defaults), through
+    the one builder (:func:`guidedrl.config.config_from_flags`). A flag of an algorithm
+    section that the chosen ``--algo`` does not read is an error, not a silent no-op."""
+    from guidedrl.config import config_from_flags
+    from guidedrl.config.reflect import flags
 
     given = {f.name: getattr(ns, f.dest) for f in flags().values() if f.dest in vars(ns)}
-    algo = given.get("algo", "sac")
-    by_section: dict[str, dict[str, Any]] = {}
-    top: dict[str, Any] = {}
-    for name, value in given.items():
-        value = tuple(value) if isinstance(value, list) else value
-        section = flags()[name].section
-        if section is None:
-            top[name] = value
-            continue
-        why = misplaced_section(algo, section) if algo in ALGOS else None
-        if why:
-            raise GuidedRLError(f"{flag(name)} {why}")
-        by_section.setdefault(section, {})[name] = value
-    return build(top, by_section)
+    return config_from_flags(given, spell=flag)
 
 
 def add_parsers(sub) -> None:

@@ -1,9 +1,11 @@
 """The algorithm table: one row per algorithm, read by everything that needs to know one.
 
-The CLI's ``--algo`` choices, the config sections a run may set, which algorithms read
-the privileged state, take no ``--history`` or always tune their temperature, the
-default history, the start-of-run time estimate and the report's row order all come
-from :data:`ALGORITHMS`. Adding an algorithm is one module under :mod:`guidedrl.algos`
+The CLI's ``--algo`` choices and default, the config sections a run may set (and
+``TrainConfig.from_dict`` reads), which algorithms read the privileged state, take no
+``--history`` or always tune their temperature, the default history, the reference
+rate of the planning estimates, the report's role of each row (its baseline sets, the
+guided row, the original's histories) and its row order all come from
+:data:`ALGORITHMS`. Adding an algorithm is one module under :mod:`guidedrl.algos`
 (a class with ``from_config``) plus one row here. This module must not import JAX: the
 row names its class as ``"module:Class"``, imported only when a run builds it.
 """
@@ -34,14 +36,26 @@ class AlgorithmRow:
     end to end and is given recurrent SAC's)."""
     report_order: int
     """Its row's place in the report's tables and legends (baselines first, ours last)."""
-    privileged: bool = False
-    """Training reads the privileged state ``info["state"]`` (the deployed actor does not)."""
+    role: Literal["baseline", "privileged", "guided"] = "baseline"
+    """Its part in the report: a ``baseline`` trains on observations alone; a
+    ``privileged`` row's training also reads the state ``info["state"]`` (the deployed
+    actor does not); ``guided`` is guided SAC, the row the report compares with the
+    baselines."""
+    reference_history: int | None = None
+    """The history of its row in the original work's tables (the report's reference
+    numbers, ``experiments/report/reference.py``); None where the original has no row."""
     recurrent: bool = False
     """Its memory is a recurrent encoder: it takes no ``--history`` (it takes --seq-len)."""
     always_tuned: bool = False
     """Its temperature is always tuned (no ``--tune-alpha``; a ``sac`` section algorithm)."""
     default_history: int = 0
     """``--history`` when not given."""
+
+    @property
+    def privileged(self) -> bool:
+        """Training reads the privileged state ``info["state"]`` (the deployed actor does
+        not)."""
+        return self.role != "baseline"
 
     def load(self) -> type:
         """The implementing class (imports JAX)."""
@@ -55,23 +69,23 @@ ALGORITHMS: dict[str, AlgorithmRow] = {
         AlgorithmRow(
             "sac", "guidedrl.algos.sac:SAC", ("sac",),
             "soft actor-critic (Haarnoja et al. 2018) on the observation history",
-            reference_rate=420, report_order=0,
+            reference_rate=420, report_order=0, reference_history=0,
         ),
         AlgorithmRow(
             "td3", "guidedrl.algos.td3:TD3", ("td3",),
             "twin delayed DDPG (Fujimoto et al. 2018) on the observation history",
-            reference_rate=480, report_order=1,
+            reference_rate=480, report_order=1, reference_history=0,
         ),
         AlgorithmRow(
             "guided-sac", "guidedrl.algos.guided_sac:GuidedSAC", ("sac", "guided"),
             "a guide on history + state and a control actor on history, one twin critic",
-            reference_rate=250, report_order=5, privileged=True, always_tuned=True,
-            default_history=4,
+            reference_rate=250, report_order=5, role="guided", always_tuned=True,
+            default_history=4, reference_history=4,
         ),
         AlgorithmRow(
             "asym-sac", "guidedrl.algos.sac:AsymmetricSAC", ("sac",),
             "asymmetric actor-critic (Pinto et al. 2018): critic on history + state",
-            reference_rate=250, report_order=2, privileged=True, default_history=4,
+            reference_rate=250, report_order=2, role="privileged", default_history=4,
         ),
         AlgorithmRow(
             "recurrent-sac", "guidedrl.algos.recurrent_sac:RecurrentSAC", ("sac", "recurrent"),
@@ -87,6 +101,8 @@ ALGORITHMS: dict[str, AlgorithmRow] = {
 }  # fmt: skip
 
 ALGOS = tuple(ALGORITHMS)
+# The algorithm a run trains when none is named (TrainConfig's default, the CLI's).
+DEFAULT_ALGO = "sac"
 # The type of TrainConfig.algo: the reflector (and so the CLI) reads its choices.
 AlgoName = Literal[ALGOS]  # type: ignore[valid-type]
 # Algorithms whose training reads the privileged state info["state"].
@@ -97,6 +113,20 @@ SECTIONS = {n: r.sections for n, r in ALGORITHMS.items()}
 ALWAYS_TUNED = tuple(n for n, r in ALGORITHMS.items() if r.always_tuned)
 # Algorithms whose memory is a recurrent encoder (they take no --history).
 RECURRENT_ALGOS = tuple(n for n, r in ALGORITHMS.items() if r.recurrent)
+# The report's sets. The original's baselines (the "Δ vs best baseline" column compares
+# against them), its guided row, and the baselines whose temperature can be set to the
+# guided row's (a sac section, not always tuned: its "same temperature" column).
+BASELINE_ALGOS = tuple(
+    n for n, r in ALGORITHMS.items() if r.role == "baseline" and r.reference_history is not None
+)
+(GUIDED_ALGO,) = (n for n, r in ALGORITHMS.items() if r.role == "guided")
+SAME_TEMPERATURE_ALGOS = tuple(
+    n for n in BASELINE_ALGOS if "sac" in SECTIONS[n] and n not in ALWAYS_TUNED
+)
+# The history of each row of the original work's tables.
+REFERENCE_HISTORY = {
+    n: r.reference_history for n, r in ALGORITHMS.items() if r.reference_history is not None
+}
 
 
 def report_order(algo: str) -> int:

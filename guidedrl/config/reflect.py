@@ -15,6 +15,8 @@ from dataclasses import dataclass
 from functools import cache
 from typing import Any
 
+from guidedrl.config.train import TrainConfig, section_classes
+
 
 @cache
 def field_docs(cls: type) -> dict[str, str]:
@@ -106,21 +108,12 @@ def _flags_of(cls: type, section: str | None) -> list[Flag]:
 @cache
 def sections() -> dict[str, type]:
     """``{field name: section class}`` for the nested sections of TrainConfig."""
-    from guidedrl.config import TrainConfig
-
-    hints = typing.get_type_hints(TrainConfig)
-    return {
-        f.name: hints[f.name]
-        for f in dataclasses.fields(TrainConfig)
-        if dataclasses.is_dataclass(hints[f.name])
-    }
+    return section_classes()
 
 
 @cache
 def flags() -> dict[str, Flag]:
     """Every flag by field name, TrainConfig's own fields first, then each section's."""
-    from guidedrl.config import TrainConfig
-
     out: dict[str, Flag] = {}
     subs = sections()
     for flag in _flags_of(TrainConfig, None):
@@ -130,11 +123,3 @@ def flags() -> dict[str, Flag]:
         for flag in _flags_of(cls, name):
             out[flag.name] = flag
     return out
-
-
-def build(top: dict[str, Any], by_section: dict[str, dict[str, Any]]):
-    """A TrainConfig from top-level values and per-section values (others default)."""
-    from guidedrl.config import TrainConfig
-
-    nested = {name: cls(**by_section.get(name, {})) for name, cls in sections().items()}
-    return TrainConfig(**top, **nested)

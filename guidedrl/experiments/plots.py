@@ -1,6 +1,13 @@
-"""Learning curves (Spinning Up style: runs grouped by condition, mean over seeds with a
-± 1 std band). :func:`plot_panels` is the one plotter: ``guidedrl plot`` and the
-report's ``curves.png`` both build :class:`Panel` objects for it."""
+"""Figures: learning curves and interval plots.
+
+:func:`plot_panels` is the one plotter of curves: ``guidedrl plot`` (runs grouped by
+condition, mean over seeds with a ± 1 std band, Spinning Up style) and the report's
+figures (a curve's own centre and band: the IQM over seeds with its bootstrap CI) both
+build :class:`Panel` objects for it. :func:`plot_intervals` draws rows of horizontal
+intervals (:class:`IntervalPanel`), rliable's style. :func:`algorithm_colours` gives an
+algorithm one colour in every figure of every report; every artist of a curve or an
+interval carries its algorithm's name as its ``gid``, so a test can check that no two
+algorithms share a colour in a panel."""
 
 from __future__ import annotations
 
@@ -21,6 +28,12 @@ class Curve:
     returns: np.ndarray  # (seeds, len(steps))
     color: object = None
     linestyle: str = "-"
+    # the curve and its band as drawn (e.g. the IQM and its CI); None: mean ± 1 std
+    centre: np.ndarray | None = None
+    low: np.ndarray | None = None
+    high: np.ndarray | None = None
+    gid: str = ""  # the algorithm the curve belongs to (default: its label)
+    linewidth: float = 1.5
 
 
 @dataclass
@@ -28,6 +41,59 @@ class Panel:
     title: str
     curves: list[Curve] = field(default_factory=list)
     xlabel: str = "environment steps"
+    ylabel: str = "evaluation return (deterministic)"
+    legend: str = "auto"  # "below": under the axes, whatever the number of curves
+    band_alpha: float | None = None  # None: fainter bands in a crowded panel
+
+
+# One colour per algorithm (a study's row name) in every figure of every report: these
+# names keep theirs; any other name takes, in sorted order, the first colour of
+# EXTRA_COLOURS that no name before it took. Names that often share a panel (a row and
+# its base rows) have far-apart hues.
+ALGORITHM_COLOURS = {
+    "sac": "#1f77b4",
+    "td3": "#8c564b",
+    "guided-sac": "#d62728",
+    "asym-sac": "#9467bd",
+    "recurrent-sac": "#bcbd22",
+    "recurrent-td3": "#c49c94",
+    "sac-h4": "#ff7f0e",
+    "td3-h4": "#000080",
+    "sac-tuned-alpha": "#17becf",
+    "sac-tuned-alpha-after-random-target-half": "#7f7f7f",
+    "sac-h4-tuned-alpha": "#e377c2",
+    "asym-sac-tuned-alpha": "#1b9e77",
+    "guided-tgrl": "#2ca02c",
+    "guided-critic-state": "#e6ab02",
+    "guided-critic-history": "#66a61e",
+    "guided-imitation-normalize": "#7570b3",
+    "guided-alpha-after-random": "#a6761d",
+    "guided-alpha-after-random-target-half": "#000000",
+    "guided-no-imitation": "#f781bf",
+}
+EXTRA_COLOURS = (
+    "#a65628", "#00ced1", "#b8860b", "#556b2f", "#8b008b", "#2f4f4f", "#ff1493",
+    "#4682b4", "#d2691e", "#808000", "#dc143c", "#008080", "#9932cc", "#ff8c00",
+)  # fmt: skip
+
+
+def algorithm_colours(names) -> dict[str, str]:
+    """A colour for each name: :data:`ALGORITHM_COLOURS`' own, then the unused
+    :data:`EXTRA_COLOURS` in sorted order of the other names, then evenly spaced hues;
+    never one colour for two names."""
+    import colorsys
+
+    out = {n: ALGORITHM_COLOURS[n] for n in names if n in ALGORITHM_COLOURS}
+    free = [c for c in EXTRA_COLOURS if c not in ALGORITHM_COLOURS.values()]
+    rest = sorted(set(names) - set(out))
+    for i, name in enumerate(rest):
+        if i < len(free):
+            out[name] = free[i]
+        else:
+            k = i - len(free)
+            r, g, b = colorsys.hsv_to_rgb((0.13 + 0.618 * k) % 1.0, 0.75, 0.55)
+            out[name] = f"#{int(255 * r):02x}{int(255 * g):02x}{int(255 * b):02x}"
+    return out
 
 
 def pyplot():
@@ -51,16 +117,25 @@ def line_styles(keys: list) -> dict:
     return {k: (cmap(i % 10), LINESTYLES[(i // 10) % len(LINESTYLES)]) for i, k in enumerate(keys)}
 
 
-def plot_panels(grid: list[list[Panel | None]], path: str | Path, *, size=(6.0, 4.0)) -> Path:
+def plot_panels(
+    grid: list[list[Panel | None]], path: str | Path, *, size=(6.0, 4.0), title: str = ""
+) -> Path:
     """Rows × columns of panels (None leaves a cell empty; a row of a single panel spans
-    the figure's width); one PNG at ``path``. A panel with more than
-    :data:`LEGEND_INSIDE_MAX` curves has its legend beside the axes, not over the curves."""
+    the figure's width); one PNG at ``path``, ``title`` above them all. A panel with more
+    than :data:`LEGEND_INSIDE_MAX` curves has its legend beside the axes, not over the
+    curves, unless it asks for it below."""
     plt = pyplot()
 
     rows, cols = len(grid), max(len(r) for r in grid)
-    outside = any(p is not None and len(p.curves) > LEGEND_INSIDE_MAX for r in grid for p in r)
+    outside = any(
+        p is not None and len(p.curves) > LEGEND_INSIDE_MAX and p.legend != "below"
+        for r in grid
+        for p in r
+    )
     width = size[0] * cols + (3.0 if outside else 0.0)
     fig = plt.figure(figsize=(width, size[1] * rows))
+    if title:
+        fig.suptitle(_wrap(title, int(9.5 * width)), fontsize=11)
     spec = fig.add_gridspec(rows, cols)
     axes = []
     for i, row in enumerate(grid):
@@ -72,20 +147,7 @@ def plot_panels(grid: list[list[Panel | None]], path: str | Path, *, size=(6.0, 
                     ax.set_title(panel.title)
                 ax.axis("off")
                 continue
-            crowded = len(panel.curves) > LEGEND_INSIDE_MAX
-            band = 0.08 if crowded else 0.2
-            for c in panel.curves:
-                mean, std = c.returns.mean(0), c.returns.std(0)
-                ax.plot(c.steps, mean, color=c.color, linestyle=c.linestyle, label=c.label)
-                ax.fill_between(c.steps, mean - std, mean + std, color=c.color, alpha=band)
-            ax.set_title(panel.title, fontsize=10)
-            ax.set_xlabel(panel.xlabel)
-            ax.set_ylabel("evaluation return (deterministic)")
-            ax.grid(alpha=0.3)
-            if crowded:
-                ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
-            else:
-                ax.legend(fontsize=8)
+            _draw_panel(ax, panel)
     fig.tight_layout()
     if _fit_titles(fig, axes):
         fig.tight_layout()
@@ -94,6 +156,40 @@ def plot_panels(grid: list[list[Panel | None]], path: str | Path, *, size=(6.0, 
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def _draw_panel(ax, panel: Panel) -> None:
+    crowded = len(panel.curves) > LEGEND_INSIDE_MAX
+    band = panel.band_alpha if panel.band_alpha is not None else 0.08 if crowded else 0.2
+    for c in panel.curves:
+        if c.centre is None:
+            centre, std = c.returns.mean(0), c.returns.std(0)
+            low, high = centre - std, centre + std
+        else:
+            centre, low, high = c.centre, c.low, c.high
+        gid = c.gid or c.label
+        (line,) = ax.plot(
+            c.steps, centre, color=c.color, linestyle=c.linestyle, lw=c.linewidth, label=c.label
+        )
+        line.set_gid(gid)
+        if low is not None and np.isfinite(low).any():
+            ax.fill_between(c.steps, low, high, color=c.color, alpha=band, lw=0).set_gid(gid)
+    ax.set_title(panel.title, fontsize=10)
+    ax.set_xlabel(panel.xlabel)
+    ax.set_ylabel(panel.ylabel)
+    ax.grid(alpha=0.3)
+    if panel.legend == "below":
+        ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=1)
+    elif crowded:
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
+    else:
+        ax.legend(fontsize=8)
+
+
+def _wrap(text: str, chars: int) -> str:
+    import textwrap
+
+    return "\n".join(textwrap.fill(line, chars) for line in text.splitlines())
 
 
 def _fit_titles(fig, axes) -> bool:
@@ -115,6 +211,85 @@ def _fit_titles(fig, axes) -> bool:
         title.set_text("\n".join(lines))
         wrapped = True
     return wrapped
+
+
+@dataclass
+class Interval:
+    """One row of an interval plot: a point estimate and its interval (a thick bar),
+    optionally a second interval drawn as a thin bar just under it."""
+
+    label: str
+    point: float
+    low: float
+    high: float
+    color: object = None
+    gid: str = ""  # the algorithm (default: the label)
+    marker: str = "o"
+    inner: tuple[float, float] | None = None
+
+
+@dataclass
+class IntervalPanel:
+    title: str
+    rows: list[Interval] = field(default_factory=list)
+    xlabel: str = ""
+    reference: float | None = None  # a dotted vertical line (e.g. 0.5, or 1 = the reference)
+    xlim: tuple[float, float] | None = None
+
+
+def _draw_intervals(ax, panel: IntervalPanel) -> None:
+    n = len(panel.rows)
+    for i, row in enumerate(panel.rows):
+        y, gid = n - 1 - i, row.gid or row.label
+        if np.isfinite(row.low) and np.isfinite(row.high):
+            ax.hlines(y, row.low, row.high, color=row.color, lw=7, alpha=0.45).set_gid(gid)
+        if row.inner is not None and all(np.isfinite(row.inner)):
+            ax.hlines(y - 0.3, *row.inner, color=row.color, lw=1.8).set_gid(gid)
+        ax.scatter([row.point], [y], color=row.color, marker=row.marker, s=28, zorder=3).set_gid(
+            gid
+        )
+    if panel.reference is not None:
+        ax.axvline(panel.reference, color="0.45", linestyle=":", lw=1.2)
+    ax.set_yticks(range(n), [r.label for r in reversed(panel.rows)], fontsize=8)
+    ax.set_ylim(-0.8, n - 0.4)
+    if panel.xlim is not None:
+        ax.set_xlim(*panel.xlim)
+    ax.set_title(panel.title, fontsize=10)
+    ax.set_xlabel(panel.xlabel, fontsize=9)
+    ax.grid(axis="x", alpha=0.3)
+
+
+def plot_intervals(
+    rows: list[tuple[str, list[IntervalPanel]]],
+    path: str | Path,
+    *,
+    title: str = "",
+    width: float = 4.8,
+) -> Path:
+    """Rows of interval panels, each row under its own heading (``(heading, panels)``),
+    its height following its longest panel; one PNG at ``path``."""
+    plt = pyplot()
+
+    cols = max(len(panels) for _, panels in rows)
+    heights = [1.6 + 0.3 * max(len(p.rows) for p in panels) for _, panels in rows]
+    fig = plt.figure(figsize=(width * cols, sum(heights) + 0.5), layout="constrained")
+    if title:
+        fig.suptitle(_wrap(title, int(9.5 * width * cols)), fontsize=11)
+    subfigs = fig.subfigures(len(rows), 1, height_ratios=heights, squeeze=False)[:, 0]
+    for sub, (heading, panels) in zip(subfigs, rows, strict=True):
+        if heading:
+            sub.suptitle(heading, fontsize=10, fontweight="bold")
+        axes = sub.subplots(1, cols, squeeze=False)[0]
+        for ax, panel in zip(axes, [*panels, *[None] * (cols - len(panels))], strict=True):
+            if panel is None or not panel.rows:
+                ax.axis("off")
+                continue
+            _draw_intervals(ax, panel)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
 
 
 def seeds_label(label: str, n: int) -> str:

@@ -203,19 +203,16 @@ def _build_config(
     table_keys: tuple[str, ...],
     fixed: dict[str, Any],
 ) -> TrainConfig:
-    from guidedrl.config.reflect import build
+    from guidedrl.config import config_from_flags
 
     fields = _flag_fields()
-    top: dict[str, Any] = {}
-    by_section: dict[str, dict[str, Any]] = {}
-    for name, (_, value) in flags.items():
-        section = fields[name].section
-        if section is None:
-            top[name] = value
-        elif section in SECTIONS[algo]:
-            by_section.setdefault(section, {})[name] = value
+    read = {  # a [defaults] flag of a section this algorithm does not read is left out
+        name: value
+        for name, (_, value) in flags.items()
+        if fields[name].section is None or fields[name].section in SECTIONS[algo]
+    }
     try:
-        return build({"algo": algo, **top, **fixed}, by_section)
+        return config_from_flags({"algo": algo, **read, **fixed})
     except ConfigError as e:
         # Point at the flag the message names, if the file set it; else at the table.
         keys = table_keys

@@ -245,6 +245,7 @@ class Training:
         s = self.state
         manifest = {
             "config_fingerprint": self.cfg.fingerprint(),
+            "config_results": json.loads(json.dumps(self.cfg.results_dict())),
             "algo": self.cfg.algo,
             **s.to_manifest(),
             "progress_rows": self.logger.rows_written,
@@ -322,7 +323,13 @@ def restore(cfg: TrainConfig, run: Path, found, agent, buffer: ReplayBuffer, sta
     from guidedrl.training import checkpoint as ckpt
 
     path, manifest = found
-    if not cfg.same_results_as(manifest["config_fingerprint"]):
+    if "config_results" in manifest:  # since 0.6: the record, field by field
+        differ = cfg.differences_from(manifest["config_results"])
+        if differ:
+            raise GuidedRLError(
+                f"{path} was written by a different configuration ({'; '.join(differ[:3])})"
+            )
+    elif not cfg.same_results_as(manifest["config_fingerprint"]):
         raise GuidedRLError(
             f"{path} was written by a different configuration "
             f"(fingerprint {manifest['config_fingerprint']} != {cfg.fingerprint()})"

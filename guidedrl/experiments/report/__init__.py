@@ -1,4 +1,6 @@
-"""Report of any set of run directories: ``table.md``, ``table.csv`` and ``curves.png``.
+"""Report of any set of run directories: ``table.md``, ``table.csv`` and the figures
+(:mod:`.figures`: ``headline.png``, ``aggregate.png``, ``ablations/``, ``curves.png``
+where it fits, ``figures.md``).
 
 Runs are found by searching the given directories for ``config.json`` beside a
 ``progress.csv``, and grouped into cells by task, observability, algorithm and budget.
@@ -38,8 +40,10 @@ under one tree look like. Runs of several places, or of several versions of a ta
 reported with a warning.
 
 The report is split by job: :mod:`.reference` (the original's numbers and protocol),
-:mod:`.statistics` (IQM, bootstrap, Wilson), :mod:`.cells` (cells and gains),
-:mod:`.collection` (finding runs), :mod:`.writers` (the files).
+:mod:`.statistics` (IQM, bootstrap, probability of improvement, Wilson), :mod:`.cells`
+(cells, gains and each row's role), :mod:`.collection` (finding runs), :mod:`.writers`
+(the tables), :mod:`.normalisation` (random-policy returns and each task's reference),
+:mod:`.aggregate` (the over-tasks statistics), :mod:`.figures` (the figures).
 """
 
 from __future__ import annotations
@@ -56,9 +60,16 @@ from guidedrl.experiments.report.collection import (
     default_out,
     mixing_error,
 )
+from guidedrl.experiments.report.figures import plot_curves, write_figures
 from guidedrl.experiments.report.reference import REFERENCE, off_protocol
-from guidedrl.experiments.report.statistics import iqm, iqm_ci, wilson
-from guidedrl.experiments.report.writers import CSV_COLUMNS, plot_curves, write_csv, write_markdown
+from guidedrl.experiments.report.statistics import (
+    iqm,
+    iqm_ci,
+    mean_ci,
+    probability_of_improvement,
+    wilson,
+)
+from guidedrl.experiments.report.writers import CSV_COLUMNS, write_csv, write_markdown
 
 
 def make_report(
@@ -68,9 +79,10 @@ def make_report(
     log: Callable[[str], None] | None = None,
     warn: Callable[[str], None] | None = None,
 ) -> list[Path]:
-    """Write ``table.md``, ``table.csv`` and ``curves.png`` of the runs under ``dirs``
-    into ``out_dir``; returns their paths. ``log`` receives the lines saying how many runs
-    were read from where, ``warn`` each warning (both also go into ``table.md``)."""
+    """Write ``table.md``, ``table.csv`` and the figures of the runs under ``dirs`` into
+    ``out_dir``; returns their paths, the tables first. ``log`` receives the lines
+    saying how many runs were read from where, ``warn`` each warning (both also go into
+    ``table.md``)."""
     found = collect(dirs)
     for line in found.summary() if log else []:
         log(line)
@@ -88,10 +100,11 @@ def make_report(
         raise GuidedRLError(problem)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    figures = write_figures(cells, out)
     return [
-        write_markdown(cells, found, out / "table.md"),
+        write_markdown(cells, found, out / "table.md", figures),
         write_csv(cells, out / "table.csv"),
-        plot_curves(cells, out / "curves.png"),
+        *figures,
     ]
 
 
@@ -108,11 +121,14 @@ __all__ = [
     "iqm",
     "iqm_ci",
     "make_report",
+    "mean_ci",
     "mixing_error",
     "off_protocol",
     "plot_curves",
+    "probability_of_improvement",
     "temperature",
     "wilson",
     "write_csv",
+    "write_figures",
     "write_markdown",
 ]

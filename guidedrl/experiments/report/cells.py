@@ -11,14 +11,26 @@ from pathlib import Path
 
 import numpy as np
 
+from guidedrl.config.algorithms import BASELINE_ALGOS, GUIDED_ALGO, SAME_TEMPERATURE_ALGOS
 from guidedrl.experiments.report.reference import REFERENCE, off_protocol
 from guidedrl.experiments.report.statistics import iqm_ci
 from guidedrl.experiments.runs import RunDir
 
-BASELINE_ALGOS = ("sac", "td3")
-GUIDED_ALGO = "guided-sac"
-SAME_TEMPERATURE_ALGOS = ("sac",)
 TASK_ORDER = ("HalfCheetah", "Hopper", "InvertedDoublePendulum", "Walker2d", "Swimmer")
+# A row's part in the figures (report_role): guided SAC, another algorithm that reads
+# the privileged state while training, or a baseline that never does.
+ROLES = ("guided", "privileged", "baseline")
+
+
+def report_role(algo: str) -> str:
+    """``guided`` for guided SAC (:data:`GUIDED_ALGO`, any flags), ``privileged`` for any
+    other algorithm whose training reads the privileged state (asymmetric SAC),
+    ``baseline`` for the rest: the one place the figures learn an algorithm's role."""
+    from guidedrl.config.algorithms import PRIVILEGED_ALGOS
+
+    if algo == GUIDED_ALGO:
+        return "guided"
+    return "privileged" if algo in PRIVILEGED_ALGOS else "baseline"
 
 
 @dataclass
@@ -86,6 +98,10 @@ class Cell:
     @property
     def algo(self) -> str:
         return self.runs[0].config["algo"]
+
+    @property
+    def role(self) -> str:
+        return report_role(self.algo)
 
     @property
     def history(self) -> int:

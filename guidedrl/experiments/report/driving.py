@@ -72,9 +72,19 @@ class Row:
     env_id: str
     runs: list[Path] = field(default_factory=list)
     label: str = ""  # the name in a plot's legend (default: the name)
+    algorithm: str = ""  # the study's row name (its colour in every figure)
+    beside: bool = False  # a run reported beside the studies' rows
 
     def __post_init__(self):
         self.label = self.label or self.name
+        self.algorithm = self.algorithm or self.name
+
+    @property
+    def algo(self) -> str:
+        """The ``--algo`` its runs trained with ("" before any has finished)."""
+        if not self.runs:
+            return ""
+        return json.loads((self.runs[0] / "config.json").read_text()).get("algo", "")
 
 
 def study_rows(out: str | Path, beside: list | tuple = ()) -> tuple[list[Row], list]:
@@ -104,7 +114,9 @@ def study_rows(out: str | Path, beside: list | tuple = ()) -> tuple[list[Row], l
                 )
             _check_driving(run.config.env, study.path)
             name = f"{run.algorithm}-{run.observability}"
-            rows.setdefault(key, Row(name, run.observability, run.config.env))
+            rows.setdefault(
+                key, Row(name, run.observability, run.config.env, algorithm=run.algorithm)
+            )
             if is_finished(run.config.run_dir):
                 rows[key].runs.append(Path(run.config.run_dir))
     extra = [beside_row(run) for run in beside]
@@ -132,7 +144,8 @@ def beside_row(run: str | Path) -> Row:
     _check_driving(env, run / "config.json")
     obs = variant(env)[0]
     algorithm = f"{run.parent.name}-{obs}"
-    return Row(f"{algorithm} ({run})", obs, env, [run], f"{algorithm} {run.name}, beside")
+    label = f"{algorithm} {run.name}, beside"
+    return Row(f"{algorithm} ({run})", obs, env, [run], label, run.parent.name, beside=True)
 
 
 def cached(run: Path, name: str, key: str, scenarios: list, seed: int, compute: Callable):

@@ -69,8 +69,7 @@ REFERENCE: dict[tuple[str, str], dict[str, tuple[float, float | None]]] = {
 }
 
 
-# The history each reference row was measured with, and the seeds of every cell.
-REFERENCE_HISTORY = {"sac": 0, "td3": 0, "guided-sac": 4}
+# The seeds of every cell (each row's history is the algorithm table's reference_history).
 REFERENCE_SEEDS = 10
 
 
@@ -99,6 +98,7 @@ def _protocol(algo: str) -> dict:
     """The config of a run of the original protocol (the spec's settings, which are the
     defaults, at 1M steps with the original's history), as :func:`flat` gives it."""
     from guidedrl.config import TrainConfig
+    from guidedrl.config.algorithms import REFERENCE_HISTORY
 
     cfg = TrainConfig(algo=algo, steps=REFERENCE_BUDGET, history=REFERENCE_HISTORY[algo])
     return flat(json.loads(json.dumps(cfg.to_dict())))

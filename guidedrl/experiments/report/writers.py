@@ -1,5 +1,5 @@
-"""The report's files: ``table.md``, ``table.csv`` (its column names are a public
-contract) and ``curves.png``."""
+"""The report's tables: ``table.md`` and ``table.csv`` (its column names are a public
+contract); the figures are :mod:`.figures`'."""
 
 from __future__ import annotations
 
@@ -9,8 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from guidedrl.experiments.plots import Curve, Panel, line_styles, plot_panels, seeds_label
-from guidedrl.experiments.report.cells import Cell, algo_order, compare_cis, task_key
+from guidedrl.experiments.report.cells import Cell, compare_cis
 from guidedrl.experiments.report.collection import Collection, cell_name, shown
 from guidedrl.experiments.report.reference import REFERENCE_BUDGET
 from guidedrl.experiments.report.statistics import CONFIDENCE, N_RESAMPLES
@@ -115,14 +114,17 @@ def _cis(a: Cell, b: Cell) -> str:
     return "apart" if side in ("above", "below") else side
 
 
-def write_markdown(cells: list[Cell], found: Collection, path: Path) -> Path:
-    """``table.md``: the results table, guided SAC's gains, the reference numbers and
-    where the runs came from."""
+def write_markdown(
+    cells: list[Cell], found: Collection, path: Path, figures: list[Path] | tuple = ()
+) -> Path:
+    """``table.md``: the results table, guided SAC's gains, the reference numbers, the
+    figures written beside it (``figures``) and where the runs came from."""
     lines = [
         *_results_table(cells, found),
         *_gain_tables(cells),
         *_iqm_table(cells),
         *_reference_notes(cells),
+        *_figure_lines(figures, path.parent),
         *_provenance(found),
     ]
     path.write_text("\n".join(lines) + "\n")
@@ -285,6 +287,24 @@ def _reference_notes(cells: list[Cell]) -> list[str]:
     return lines
 
 
+def _figure_lines(figures: list[Path] | tuple, out: Path) -> list[str]:
+    pngs = [Path(p) for p in figures if Path(p).suffix == ".png"]
+    if not pngs:
+        return []
+    top = [p.relative_to(out).as_posix() for p in pngs if p.parent == out]
+    folders = sorted({p.parent.name for p in pngs if p.parent != out})
+    shown = [f"`{n}`" for n in top] + [
+        f"`{f}/` ({sum(p.parent.name == f for p in pngs)})" for f in folders
+    ]
+    return [
+        "",
+        "## Figures",
+        "",
+        f"{', '.join(shown)}; what each shows, the rows chosen and the normalisation: "
+        "`figures.md`.",
+    ]
+
+
 def _provenance(found: Collection) -> list[str]:
     skipped = found.incomplete
     lines: list[str] = []
@@ -297,43 +317,3 @@ def _provenance(found: Collection) -> list[str]:
             last = int(r.steps[-1]) if len(r.steps) else 0
             lines.append(f"- `{shown(r.path)}`: {last:,} of {r.budget:,} steps")
     return lines
-
-
-def plot_curves(cells: list[Cell], path: Path) -> Path:
-    """One panel per task and observability (partial left, full right, then custom; a task run under
-    one observability only has its panel across the row): the mean over seeds of the
-    evaluation return vs. environment steps, shaded ± 1 std. Each algorithm keeps one
-    colour and line style in every panel."""
-    tasks = sorted({c.task for c in cells}, key=task_key)
-    observabilities = [o for o in OBS_NAMES if any(c.observability == o for c in cells)]
-    labels = sorted(
-        {(c.algo, c.algorithm, c.version) for c in cells},
-        key=lambda a: (algo_order(a[0], a[1]), a[2]),
-    )
-    styles = line_styles([lab[1:] for lab in labels])
-    grid: list[list[Panel | None]] = []
-    for task in tasks:
-        row: list[Panel | None] = []
-        for obs in observabilities:
-            cell_list = [c for c in cells if c.task == task and c.observability == obs]
-            if not cell_list:  # the task's other panel spans the row
-                continue
-            budgets = sorted({c.budget for c in cell_list})
-            seeds = sorted({len(c.runs) for c in cell_list})
-            seed_text = f"{seeds[0]}" if len(seeds) == 1 else f"{seeds[0]}–{seeds[-1]}"
-            seed_text += " seed" if seeds == [1] else " seeds"
-            versions = "/".join(sorted({c.version for c in cell_list if c.version}))
-            panel = Panel(
-                f"{task}{f' ({versions})' if versions else ''} — {OBS_NAMES[obs]}\n"
-                f"{' / '.join(f'{b:,}' for b in budgets)} steps, {seed_text}, mean ± std"
-            )
-            for c in cell_list:
-                steps = c.runs[0].steps
-                ret = np.stack([np.interp(steps, r.steps, r.returns) for r in c.runs])
-                label = c.algorithm if len(budgets) == 1 else f"{c.algorithm}, {c.budget:,}"
-                label += f" ({c.version})" if "/" in versions else ""
-                label = seeds_label(label, len(c.runs))
-                panel.curves.append(Curve(label, steps, ret, *styles[(c.algorithm, c.version)]))
-            row.append(panel)
-        grid.append(row)
-    return plot_panels(grid, path)
