@@ -1,5 +1,5 @@
-"""docs/architecture.md tells a newcomer where a new algorithm, a new driving reward term
-and a new report column go: every file it cites exists, and every ``name`` it cites in a
+"""docs/architecture.md tells a newcomer where a new algorithm, a new training signal, a
+new driving reward term and a new report column go: every file it cites exists, and every ``name`` it cites in a
 walkthrough is defined in the Python file that walkthrough step names."""
 
 import ast
@@ -34,7 +34,13 @@ def test_every_file_the_architecture_doc_cites_exists():
 
 
 @pytest.mark.parametrize(
-    "section", ["A new algorithm", "A new driving reward term", "A new report column"]
+    "section",
+    [
+        "A new algorithm",
+        "A new training signal",
+        "A new driving reward term",
+        "A new report column",
+    ],
 )
 def test_each_walkthrough_names_what_its_files_define(section):
     text = DOC.split(f"## {section}")[1].split("\n## ")[0]  # its numbered steps and notes

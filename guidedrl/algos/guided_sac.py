@@ -317,9 +317,7 @@ class GuidedSAC(Algorithm):
 
     def _diagnostics(self, stats: dict, h: jax.Array) -> dict[str, jax.Array]:
         """The signals' metrics of one gradient step (NaN where a split is empty)."""
-        if not self.remedied:
-            return {}
-        out = {"beta": jnp.asarray(stats["beta"], jnp.float32)}
+        out = {"beta": jnp.asarray(stats["beta"], jnp.float32)} if self.remedied else {}
         for s in self.signals:
             out |= s.diagnostics(stats, h)
         return out

@@ -146,9 +146,9 @@ class Training:
         state = LoopState.fresh(seeds)
         key = jax.random.key(int(seeds[2].generate_state(1)[0]), impl=PRNG_IMPL)
         algo = make_algorithm(cfg, act_dim)
-        names = getattr(env.unwrapped, "observation_names", ())  # the env's, not the algo's
-        if "seen" in names:  # the driving task's bit: metrics split by it
-            algo.split_metrics_by("seen", hist.dim - obs_dim + names.index("seen"))
+        names = list(getattr(env.unwrapped, "observation_names", ()))  # the env's own
+        for flag in getattr(env.unwrapped, "binary_observations", ()):  # metrics split by it
+            algo.split_metrics_by(flag, hist.dim - obs_dim + names.index(flag))
         agent = algo.init(key, hist.dim, state_dim)
         actors = acting_actors(cfg, algo, agent, env, hist, state_dim)
         buffer = ReplayBuffer(min(cfg.buffer_size, cfg.steps), obs_dim, state_dim, act_dim, hist)

@@ -148,7 +148,10 @@ class PedestrianCrossingEnv(gym.Env[np.ndarray, np.ndarray]):
         self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
         self.observation_space = observation_space(c)
         self.observation_names = RELATIVE_OBS_NAMES if c.observation == "relative" else OBS_NAMES
-        """What each observation entry is (guided SAC splits its ADVISOR weight by ``seen``)."""
+        """What each observation entry is (``guidedrl export`` writes them beside a model)."""
+        self.binary_observations = ("seen",) if "seen" in self.observation_names else ()
+        """0/1 entries a learner may split its metrics by (guided SAC's ADVISOR weight
+        where the pedestrian is seen and where not): the training wiring reads them."""
 
         # Plain floats for the step: attribute look-ups on a frozen dataclass add up.
         self._partial = observability == "partial"
