@@ -1,6 +1,7 @@
 """docs/architecture.md tells a newcomer where a new algorithm, a new training signal, a
-new driving reward term and a new report column go: every file it cites exists, and every ``name`` it cites in a
-walkthrough is defined in the Python file that walkthrough step names."""
+new driving reward term and a new report column go: every file it cites exists, and every
+``name`` it cites in a walkthrough is defined in the Python file that walkthrough step
+names."""
 
 import ast
 import re
