@@ -53,8 +53,19 @@ def test_the_committed_runs_are_the_driving_studys_runs_and_all_finished():
         check_finished_runs(gap)
         assert (STUDY_OUT / "imitation-gap.toml").read_text() == gap.path.read_text()
         names = [r.name for r in rows[5:]]
-        assert names == ["guided-no-imitation-partial", "guided-tgrl-partial", "guided-tgrl-full"]
-        assert all(len(r.runs) <= 3 for r in rows[5:])
+        assert names[:3] == [
+            "guided-no-imitation-partial",
+            "guided-tgrl-partial",
+            "guided-tgrl-full",
+        ]
+        assert all(len(r.runs) <= 3 for r in rows[5:8])
+        # issue 44's baselines (studies/privileged-targets.toml), as far as they have run
+        if (STUDY_OUT / "privileged-targets.toml").is_file():
+            targets = load_study(ROOT / "studies" / "privileged-targets.toml", out=STUDY_OUT)
+            check_finished_runs(targets)
+            assert set(names[3:]) <= {"sac-h4-partial"}
+        else:
+            assert len(names) == 3
     else:
         assert len(rows) == 5
 
@@ -89,7 +100,10 @@ def test_a_small_driving_study_is_reported_with_its_rows(tmp_path, capsys):
     text = (report / "table.md").read_text()
     assert "| sac-partial | partial | 1 |" in text and "5 fixed test scenarios" in text
     assert (report / "collision_course.csv").read_text().count("sac-partial") == 1
-    assert (report / "curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    for png in ("curves.png", "crashes.png"):
+        assert (report / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (report / "crashes.csv").read_text().count("sac-partial") == 2  # both sets
+    assert "`crashes.png` draws each learner's crash %" in text
     cached = tmp_path / "out" / "guidedrl-PedestrianCrossing-PO-v2-partial" / "sac" / "seed0"
     assert (cached / "driving-eval" / "summary.json").is_file()
 

@@ -63,7 +63,17 @@ def read_table(path: Path) -> dict[tuple[str, str], dict]:
 
 def test_report_numbers_are_exact(study_dir, tmp_path):
     paths = make_report([study_dir], tmp_path / "report")
-    assert [p.name for p in paths] == ["table.md", "table.csv", "curves.png"]
+    names = [p.relative_to(tmp_path / "report").as_posix() for p in paths]
+    assert names == [
+        "table.md",
+        "table.csv",
+        "figures.md",
+        "headline.png",  # guided SAC against sac and td3
+        "aggregate.png",
+        "aggregate.csv",
+        "curves.png",  # 3 rows a panel: every row fits one figure
+        "random_returns.json",  # the random policy's Hopper return, rolled out once
+    ]
     rows = read_table(tmp_path / "report" / "table.csv")
     assert set(rows) == {("partial", "sac"), ("partial", "td3"), ("partial", "guided-sac")} | {
         ("full", "sac")
@@ -103,7 +113,9 @@ def test_report_numbers_are_exact(study_dir, tmp_path):
     assert "+45.5% vs sac" in md
     assert "not shown" in md and "original (" not in md
     assert "seed9`: 200 of 300 steps" in md
-    assert (tmp_path / "report" / "curves.png").read_bytes()[:4] == b"\x89PNG"
+    for png in ("curves.png", "headline.png", "aggregate.png"):
+        assert (tmp_path / "report" / png).read_bytes()[:4] == b"\x89PNG"
+    assert "`headline.png`, `aggregate.png`, `curves.png`" in md
 
 
 def test_reference_numbers_only_for_the_original_protocol(tmp_path):

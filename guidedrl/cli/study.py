@@ -84,13 +84,15 @@ def add_parsers(subparsers) -> None:
 def _add_report_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "report",
-        help="tables and learning curves of run directories",
+        help="tables and figures of run directories",
         description="Search DIRs for run directories (config.json + progress.csv), say "
-        "how many runs came from where, and write table.md, table.csv and curves.png: "
-        "maximum average and final return (mean ± std over seeds), IQM with a "
-        "95%-bootstrap CI, guided SAC's gain over the best baseline, and the original's "
-        "numbers beside cells that follow its protocol (-v4, 1M steps, 10 seeds, its "
-        "history and settings). Runs of different configurations are never pooled.",
+        "how many runs came from where, and write table.md and table.csv (maximum average "
+        "and final return, mean ± std over seeds, IQM with a 95%-bootstrap CI, guided SAC's "
+        "gain over the best baseline, and the original's numbers beside cells that follow "
+        "its protocol: -v4, 1M steps, 10 seeds, its history and settings) and the figures "
+        "(headline.png, aggregate.png with aggregate.csv, ablations/, curves.png where "
+        "every panel fits 6 rows; figures.md says what each shows). Runs of different "
+        "configurations are never pooled.",
     )
     p.add_argument("dirs", metavar="DIR", nargs="+", help="study output or run directories")
     p.add_argument(
@@ -108,7 +110,9 @@ def _add_report_parser(subparsers) -> None:
         "run to report beside them (a row of its own, never pooled): score the finished "
         "runs on the fixed test scenarios and the collision course and write table.md, "
         "table.csv, collision_course.csv (crashes, impact speed, near passes, pooled "
-        "Wilson intervals, speeds while the pedestrian is hidden) and curves.png",
+        "Wilson intervals, speeds while the pedestrian is hidden), crashes.png and "
+        "crashes.csv (crash %% with its Wilson and seed-level bootstrap intervals) and "
+        "curves.png",
     )
     p.add_argument(
         "--scenarios",

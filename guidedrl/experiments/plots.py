@@ -271,11 +271,14 @@ def plot_intervals(
     plt = pyplot()
 
     cols = max(len(panels) for _, panels in rows)
-    heights = [1.6 + 0.3 * max(len(p.rows) for p in panels) for _, panels in rows]
-    fig = plt.figure(figsize=(width * cols, sum(heights) + 0.5), layout="constrained")
+    heights = [2.2 + 0.3 * max(len(p.rows) for p in panels) for _, panels in rows]
+    title = _wrap(title, int(9.5 * width * cols))
+    top = 0.3 + 0.25 * len(title.splitlines()) if title else 0.3
+    fig = plt.figure(figsize=(width * cols, sum(heights) + top), layout="constrained")
     if title:
-        fig.suptitle(_wrap(title, int(9.5 * width * cols)), fontsize=11)
-    subfigs = fig.subfigures(len(rows), 1, height_ratios=heights, squeeze=False)[:, 0]
+        fig.suptitle(title, fontsize=11)
+    ratios = [h + (top if i == 0 else 0.0) for i, h in enumerate(heights)]
+    subfigs = fig.subfigures(len(rows), 1, height_ratios=ratios, squeeze=False)[:, 0]
     for sub, (heading, panels) in zip(subfigs, rows, strict=True):
         if heading:
             sub.suptitle(heading, fontsize=10, fontweight="bold")

@@ -17,20 +17,17 @@ from guidedrl.experiments.report.statistics import iqm_ci
 from guidedrl.experiments.runs import RunDir
 
 TASK_ORDER = ("HalfCheetah", "Hopper", "InvertedDoublePendulum", "Walker2d", "Swimmer")
-# A row's part in the figures (report_role): guided SAC, another algorithm that reads
-# the privileged state while training, or a baseline that never does.
-ROLES = ("guided", "privileged", "baseline")
 
 
 def report_role(algo: str) -> str:
-    """``guided`` for guided SAC (:data:`GUIDED_ALGO`, any flags), ``privileged`` for any
-    other algorithm whose training reads the privileged state (asymmetric SAC),
-    ``baseline`` for the rest: the one place the figures learn an algorithm's role."""
-    from guidedrl.config.algorithms import PRIVILEGED_ALGOS
+    """The row's part in the report, its algorithm-table row's ``role``: ``guided``
+    (guided SAC, any flags), ``privileged`` (another algorithm whose training reads the
+    privileged state: asymmetric SAC) or ``baseline`` (never reads it; also an algorithm
+    the table lacks). The one place the figures learn an algorithm's role."""
+    from guidedrl.config.algorithms import ALGORITHMS
 
-    if algo == GUIDED_ALGO:
-        return "guided"
-    return "privileged" if algo in PRIVILEGED_ALGOS else "baseline"
+    row = ALGORITHMS.get(algo)
+    return row.role if row is not None else "baseline"
 
 
 @dataclass

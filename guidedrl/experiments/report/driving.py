@@ -15,6 +15,8 @@ deployed control actor on the 1,000 fixed test scenarios
   times; the speed while the pedestrian is hidden near and away from the gaps; the
   collision-course table;
 - ``table.csv`` and ``collision_course.csv``: the two tables' rows;
+- ``crashes.png`` and ``crashes.csv``: each learner's crash % on both scenario sets, by
+  observability, with its pooled Wilson interval and its seed-level bootstrap interval;
 - ``curves.png``: each row's evaluation return during training, by observability.
 
 Evaluations are cached in each run's ``driving-eval/`` (``summary.json``,
@@ -327,30 +329,62 @@ def write_csv(rows: list, path: Path) -> Path:
     return path
 
 
-def plot_driving_curves(rows: list[Row], path: Path) -> Path:
-    """``curves.png``: one panel per observability (partial left), each row's deterministic
-    evaluation return against training episodes, the mean over its finished runs with a
-    ± 1 std band (each run interpolated onto 50 points up to the shortest's last episode)."""
-    from guidedrl.experiments.plots import Curve, Panel, line_styles, plot_panels, seeds_label
-    from guidedrl.experiments.runs import read_run
+def crash_rates(rows: list[Row], scenarios: list, suite: str = "summary") -> list:
+    """Each finished row's crash % per seed on ``scenarios`` (``suite``: the cache)."""
+    from guidedrl.experiments.report.driving_figures import Crashes
 
-    styles = line_styles([row.name for row in rows])
-    panels = []
-    for obs in ("partial", "full"):
-        done = [row for row in rows if row.observability == obs and row.runs]
-        if not done:
-            continue
-        seen = "partially" if obs == "partial" else "fully"
-        panel = Panel(f"{done[0].env_id} — {seen} observable", xlabel="training episodes")
-        for row in done:
-            runs = [read_run(r).progress for r in row.runs]
-            last = min(float(np.nanmax(q["episodes"])) for q in runs)
-            grid = np.linspace(0.0, last, 50)
-            ret = np.stack([np.interp(grid, q["episodes"], q["eval_return_mean"]) for q in runs])
-            label = seeds_label(row.label, len(row.runs))
-            panel.curves.append(Curve(label, grid, ret, *styles[row.name]))
-        panels.append(panel)
-    return plot_panels([panels or [Panel("no finished runs yet")]], path)
+    return [
+        Crashes(
+            row,
+            suite,
+            [evaluate_run(r, scenarios, 0, suite)["crash_pct"] for r in row.runs],
+            len(scenarios),
+        )
+        for row in rows
+        if row.runs
+    ]
+
+
+CRASHES_NOTE = (
+    "`crashes.png` draws each learner's crash % by observability, on these scenarios and "
+    "on the collision course: pooled with its 95 % Wilson interval (thick bar), and a "
+    "seed-level 95 % percentile-bootstrap interval (thin bar: the seeds' crash rates "
+    "resampled, since a seed's episodes are not independent draws of the method; none "
+    "for one seed); its numbers are in `crashes.csv`."
+)
+
+
+def write_figures(rows: list[Row], fixed: list, report: Path) -> list[Path]:
+    """``crashes.png`` and ``crashes.csv`` (the fixed test scenarios, then the collision
+    course) and ``curves.png`` in ``report``."""
+    from guidedrl.envs.driving import collision_course_scenarios
+    from guidedrl.experiments.report.driving_figures import (
+        plot_crashes,
+        plot_driving_curves,
+        write_crash_csv,
+    )
+
+    course = collision_course_scenarios()
+    crashes = [
+        (f"{len(fixed):,} fixed test scenarios (seed 0)", crash_rates(rows, fixed)),
+        (
+            f"collision course ({len(course)} scenarios)",
+            crash_rates(rows, course, "collision-course"),
+        ),
+    ]
+    return [
+        plot_crashes(crashes, report / "crashes.png"),
+        write_crash_csv(crashes, report / "crashes.csv"),
+        plot_driving_curves(rows, report / "curves.png"),
+    ]
+
+
+def timing_lines(rows: list[Row]) -> list[str]:
+    times = [(row.name, *run_time(r)) for row in rows for r in row.runs]
+    lines = [
+        f"- `{n}`: {t / 60:.0f} min for {e:,} episodes ({st:,} decisions)" for n, t, e, st in times
+    ]
+    return lines or ["- none finished yet"]
 
 
 def _span(seeds: list[int]) -> str:
@@ -399,8 +433,8 @@ def make_driving_report(
 ) -> list[Path]:
     """Write the driving report of the studies whose output is ``out``, and of the run
     directories ``beside`` (a row each, after the studies' rows), into ``report_dir``;
-    returns the paths of ``table.md``, ``table.csv``, ``collision_course.csv`` and
-    ``curves.png``."""
+    returns the paths of ``table.md``, ``table.csv``, ``collision_course.csv``,
+    ``crashes.png``, ``crashes.csv`` and ``curves.png``."""
     from guidedrl.envs.driving import collision_course_scenarios, fixed_scenarios
     from guidedrl.envs.driving.register import variant
 
@@ -416,10 +450,6 @@ def make_driving_report(
     for obs, ref in ORIGINAL.items():
         table.append(("original guided SAC", obs, 10, {k: f"{ref.get(k, '')}" for k, _ in METRICS}))
     course = suite_rows(rows, version, collision_course_scenarios(), "collision-course")
-    times = [(row.name, *run_time(r)) for row in rows for r in row.runs]
-    timing = [
-        f"- `{n}`: {t / 60:.0f} min for {e:,} episodes ({st:,} decisions)" for n, t, e, st in times
-    ]
     text = [
         *_header(studies, len(beside), version, scenarios, command),
         *markdown(table),
@@ -429,9 +459,11 @@ def make_driving_report(
         "",
         *pooled_lines(rows, fixed),
         "",
+        CRASHES_NOTE,
+        "",
         "Training time of each finished run:",
         "",
-        *(timing or ["- none finished yet"]),
+        *timing_lines(rows),
         "",
         "## Slowing where the pedestrian may be hidden (partially observable)",
         "",
@@ -460,5 +492,5 @@ def make_driving_report(
         report / "table.md",
         write_csv(table, report / "table.csv"),
         write_csv(course, report / "collision_course.csv"),
-        plot_driving_curves(rows, report / "curves.png"),
+        *write_figures(rows, fixed, report),
     ]

@@ -69,9 +69,7 @@ def colour_keys(rows: list) -> dict[str, str]:
     the studies whose algorithm is also a study row's, the row itself (never one colour
     twice in a panel)."""
     studied = {r.algorithm for r in rows if not r.beside}
-    return {
-        r.name: r.name if r.beside and r.algorithm in studied else r.algorithm for r in rows
-    }
+    return {r.name: r.name if r.beside and r.algorithm in studied else r.algorithm for r in rows}
 
 
 def _label(row) -> str:
@@ -134,7 +132,8 @@ def plot_crashes(suites: list[tuple[str, list[Crashes]]], path: Path) -> Path:
         f"Crash % of each learner, pooled over its seeds: {CONFIDENCE:.0%} Wilson interval "
         f"(thick bar) and a seed-level {CONFIDENCE:.0%} percentile-bootstrap interval (thin "
         "bar below it: the seeds' crash rates resampled, the seed being the unit drawn; none "
-        "for one seed)"
+        "for one seed). Marker: circle guided SAC, square another privileged row, diamond no "
+        "privileged state"
     )
     return plot_intervals(grid or [("no finished runs yet", [])], path, title=title, width=6.4)
 
@@ -165,7 +164,7 @@ def plot_driving_curves(rows: list, path: Path) -> Path:
                 centre, low, high = iqm_band(ret)
                 key = keys[row.name]
                 style = ROLE_STYLES[report_role(row.algo)]
-                label = seeds_label(row.label, len(row.runs))
+                label = seeds_label(row.label if row.beside else row.algorithm, len(row.runs))
                 panel.curves.append(
                     Curve(label, grid, ret, colours[key], style, centre, low, high, key)
                 )

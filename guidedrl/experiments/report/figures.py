@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from guidedrl.config.algorithms import BASELINE_ALGOS, GUIDED_ALGO, SAME_TEMPERATURE_ALGOS
 from guidedrl.experiments.plots import (
     Curve,
     Interval,
@@ -37,13 +38,7 @@ from guidedrl.experiments.plots import (
 )
 from guidedrl.experiments.report.aggregate import Setting, settings, task_label
 from guidedrl.experiments.report.aggregate import write_aggregate_csv as _write_csv
-from guidedrl.experiments.report.cells import (
-    BASELINE_ALGOS,
-    GUIDED_ALGO,
-    SAME_TEMPERATURE_ALGOS,
-    Cell,
-    task_key,
-)
+from guidedrl.experiments.report.cells import Cell, task_key
 from guidedrl.experiments.report.normalisation import (
     RANDOM_EPISODES,
     RANDOM_FILE,
@@ -116,8 +111,9 @@ def headline_rows(group: list[Cell]) -> list[tuple[Cell, str]]:
 def base_rows(x: Cell, group: list[Cell]) -> list[tuple[Cell, str]]:
     """(cell, why) of the rows an ablation row ``x`` stands beside, in this order and
     each once: its algorithm's default row (the row named after its ``algo``), sac, the
-    best non-privileged row of its history and the best sac row of its temperature
-    (:func:`~guidedrl.experiments.report.cells.temperature`), by final-return IQM."""
+    best other non-privileged row of its history and the best other sac row of its
+    temperature (:func:`~guidedrl.experiments.report.cells.temperature`), by final-return
+    IQM ("other": not one already there)."""
     by_name = {c.algorithm: c for c in group}
     out: list[tuple[Cell, str]] = []
 
@@ -126,17 +122,17 @@ def base_rows(x: Cell, group: list[Cell]) -> list[tuple[Cell, str]]:
             out.append((c, why))
 
     def best(rows: list[Cell]) -> Cell | None:
-        rows = [c for c in rows if c is not x]
+        rows = [c for c in rows if c is not x and all(c is not o for o, _ in out)]
         return max(rows, key=_final) if rows else None
 
     add(by_name.get(x.algo), f"default {x.algo}")
     add(by_name.get(BASELINE_ALGOS[0]), "")
     same_history = [c for c in group if c.role == "baseline" and c.history == x.history]
-    add(best(same_history), f"best non-privileged at H = {x.history}")
+    add(best(same_history), f"best other non-privileged at H = {x.history}")
     same_temperature = [
         c for c in group if c.algo in SAME_TEMPERATURE_ALGOS and c.temperature == x.temperature
     ]
-    add(best(same_temperature), "best sac at its temperature")
+    add(best(same_temperature), "best other sac at its temperature")
     return out[: MAX_LINES - 1]
 
 
@@ -255,7 +251,7 @@ def aggregate_panels(s: Setting, colours: dict) -> list[tuple[str, list[Interval
                     rows,
                     "probability of improvement [95% CI]",
                     reference=0.5,
-                    xlim=(0.0, 1.0),
+                    xlim=(-0.02, 1.02),
                 )
             )
         out.append((f"Over the {len(s.tasks)} tasks (rows run on every one)", top))
@@ -304,7 +300,8 @@ def plot_aggregate(found: list[Setting], colours: dict, out: Path) -> list[tuple
         title = (
             f"Aggregate, {OBS_WORDS.get(s.observability, s.observability)}, {s.budget:,} steps "
             f"(rliable's style: IQM with {CONFIDENCE:.0%} stratified-bootstrap CIs, runs "
-            f"resampled within each task).\n{normalisation_text(s)}."
+            f"resampled within each task). Marker: circle guided SAC, square another "
+            f"privileged row, diamond no privileged state.\n{normalisation_text(s)}."
         )
         done.append((s, plot_intervals(aggregate_panels(s, colours), out / name, title=title)))
     return done
@@ -340,9 +337,9 @@ def _captions(headline: list, aggregate: list, ablations: list, curves: Path | N
             "",
             "Every row other than sac, td3 and guided-sac, one figure each, one panel per task "
             "it was run on, beside its base rows: its algorithm's default row (named after "
-            "it), sac, the best non-privileged row of the same history and the best sac row "
-            "of the same temperature (final-return IQM), each where it exists and is not "
-            "the row itself.",
+            "it), sac, the best other non-privileged row of the same history and the best "
+            "other sac row of the same temperature (by final-return IQM; other: not one "
+            "already there), each where it exists.",
             "",
             *(
                 f"- `ablations/{file}`: {name} beside {', '.join(b) or '-'}"

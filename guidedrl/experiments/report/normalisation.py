@@ -13,6 +13,7 @@ an id the file lacks.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from collections.abc import Iterable
@@ -29,9 +30,11 @@ RANDOM_EPISODES = 10
 FULL_REFERENCE = "sac"  # the row whose fully observable return is 1
 
 
-def random_policy_returns(env_id: str, episodes: int = RANDOM_EPISODES) -> list[float]:
+@functools.cache
+def random_policy_returns(env_id: str, episodes: int = RANDOM_EPISODES) -> tuple[float, ...]:
     """The undiscounted returns of ``episodes`` episodes of a uniform random policy on
-    ``env_id`` (episode ``k``: ``reset(seed=k)``, actions from ``default_rng(k)``)."""
+    ``env_id`` (episode ``k``: ``reset(seed=k)``, actions from ``default_rng(k)``); once
+    per process and id."""
     from guidedrl.envs.making import make
 
     env = make(env_id)
@@ -50,13 +53,14 @@ def random_policy_returns(env_id: str, episodes: int = RANDOM_EPISODES) -> list[
             out.append(total)
     finally:
         env.close()
-    return out
+    return tuple(out)
 
 
 def random_returns(env_ids: Iterable[str], path: Path) -> dict[str, float | str]:
     """The random policy's mean return of each id, read from ``path`` (a JSON file) or,
     for an id it lacks, rolled out and added to it. An id that cannot be made here maps
-    to the reason (a string), and is not cached."""
+    to the reason (a string), and is not cached; so does one whose random rollout fails
+    (a user's environment: the report is written without its normalised scores)."""
     path = Path(path)
     saved = json.loads(path.read_text()) if path.is_file() else {}
     table = saved.get("returns", {})
@@ -69,7 +73,10 @@ def random_returns(env_ids: Iterable[str], path: Path) -> dict[str, float | str]
             except GuidedRLError as e:
                 out[env_id] = str(e)
                 continue
-            table[env_id] = {"mean": float(np.mean(returns)), "returns": returns}
+            except Exception as e:  # a user's environment: the report goes on without it
+                out[env_id] = f"a random policy could not run on {env_id} ({type(e).__name__}: {e})"
+                continue
+            table[env_id] = {"mean": float(np.mean(returns)), "returns": list(returns)}
             changed = True
         out[env_id] = float(table[env_id]["mean"])
     if changed:
