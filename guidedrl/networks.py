@@ -44,11 +44,13 @@ class GaussianActor(nn.Module):
     act_dim: int
 
     @nn.compact
-    def __call__(self, x: jax.Array) -> tuple[jax.Array, jax.Array]:
+    def __call__(self, x: jax.Array, features: bool = False):
+        """``(mean, log_std)``; with ``features``, also the trunk's output (the last
+        hidden layer, which a belief head reads: :mod:`guidedrl.algos.belief`)."""
         x = hidden_layers(x, self.hidden_sizes)
         mean = nn.Dense(self.act_dim, name="mean")(x)
         log_std = jnp.clip(nn.Dense(self.act_dim, name="log_std")(x), LOG_STD_MIN, LOG_STD_MAX)
-        return mean, log_std
+        return (mean, log_std, x) if features else (mean, log_std)
 
 
 class DeterministicActor(nn.Module):

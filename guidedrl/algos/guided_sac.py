@@ -93,7 +93,7 @@ from guidedrl.algos.imitation import (  # noqa: F401  (the losses, importable fr
     tgrl_weight_update,
     trust_region_loss,
 )
-from guidedrl.algos.signals import GUIDED_SIGNALS, ActorStep, Signal
+from guidedrl.algos.signals import GUIDED_SIGNALS, SAC_SIGNALS, ActorStep, Signal
 from guidedrl.algos.soft import SoftCore, tune_from
 from guidedrl.config import GuidedSACConfig, SACConfig
 from guidedrl.inputs import Source
@@ -130,7 +130,7 @@ def _agent_type(signals: tuple[type[Signal], ...]) -> type:
     return type("GuidedSACAgent", (_CoreAgent,), space)
 
 
-GuidedSACAgent = _agent_type(GUIDED_SIGNALS)
+GuidedSACAgent = _agent_type(GUIDED_SIGNALS + SAC_SIGNALS)
 
 
 class GuidedSAC(Algorithm):
@@ -160,7 +160,7 @@ class GuidedSAC(Algorithm):
         self.core = SoftCore(settings, sac, act_dim, Source.parse(guided.critic_input), tune_from)
         self.signals: tuple[Signal, ...] = tuple(
             s(guided) for s in GUIDED_SIGNALS if s.wanted(guided)
-        )
+        ) + tuple(s(sac) for s in SAC_SIGNALS if s.wanted(sac))
         acting = tuple(a for s in self.signals for a in s.acting)
         self.actor_names = ("control", "guide", *(name for name, _ in acting))
         self.actor_inputs = (CONTROL_INPUT, GUIDE_INPUT, *(source for _, source in acting))
@@ -209,13 +209,13 @@ class GuidedSAC(Algorithm):
         log_alpha = core.initial_log_alpha((2,))
         extra = {}
         for s in self.signals:  # their own keys, derived: the published keys are unchanged
-            extra |= s.init_actors(core, k_f, width)
+            extra |= s.init_actors(core, k_f, width, state_dim)
         agent = core.fresh_agent(
             GuidedSACAgent, critic, log_alpha, key, control=control, guide=guide,
             **extra,
         )  # fmt: skip
         for s in self.signals:
-            agent = agent.replace(**s.init_values(agent))
+            agent = agent.replace(**s.init_values(agent, state_dim))
         return agent
 
     def actor_params(self, agent) -> list[Any]:
@@ -249,9 +249,14 @@ class GuidedSAC(Algorithm):
         core = self.core
         step = ActorStep(core, dict(zip(self.trained, actors, strict=True)), critic, alpha,
                          h, hs, cx, k_f, k_g)  # fmt: skip
-        a_f, step.logp_f, step.mean_f, step.log_std_f = core.sample_with_stats(
-            step.actors["control"], h, k_f
-        )
+        if any(s.needs_features for s in self.signals):  # the same pass, its trunk too
+            a_f, step.logp_f, step.mean_f, step.log_std_f, step.features_f = (
+                core.sample_with_features(step.actors["control"], h, k_f)
+            )
+        else:
+            a_f, step.logp_f, step.mean_f, step.log_std_f = core.sample_with_stats(
+                step.actors["control"], h, k_f
+            )
         a_g, logp_g, step.mean_g, step.log_std_g = core.sample_with_stats(
             step.actors["guide"], hs, k_g
         )
@@ -269,7 +274,7 @@ class GuidedSAC(Algorithm):
                 rest = rest[len(e) :]
         return step, logp_g, guide_loss
 
-    def actors_objective(self, actors, critic, alpha, beta, h, hs, cx, k_f, k_g):
+    def actors_objective(self, actors, critic, alpha, beta, h, hs, cx, k_f, k_g, extras=None):
         """Every actor's loss, summed: the guide's SAC loss on ``(h, s)``, the control
         actor's SAC loss on ``h`` plus ``beta * D(pi_f, pi_g)`` with the guide detached,
         and each signal's terms (ADVISOR's imitator, GPO's trust region, TGRL's
@@ -279,11 +284,13 @@ class GuidedSAC(Algorithm):
         (:attr:`trained`); ``beta`` is a signal's weight (:meth:`weight`) or None (the
         flag's). The losses share no parameters (the imitation targets and weights are
         stop-gradient), so the gradient of the sum with respect to ``actors`` is each
-        actor's own gradient. Returns the sum and ``(logp_f, logp_g, control SAC loss,
-        imitation, guide loss, stats)``.
+        actor's own gradient. ``extras`` are the signals' inputs (:meth:`Signal.inputs`).
+        Returns the sum and ``(logp_f, logp_g, control SAC loss, imitation, guide loss,
+        stats)``.
         """
         g = self.g
         step, logp_g, guide_loss = self._scored_step(actors, critic, alpha, h, hs, cx, k_f, k_g)
+        step.extras = extras or {}
         if g.imitation == "none":
             imitation, weighted, beta = jnp.zeros(()), jnp.zeros(()), 0.0
         else:
@@ -339,9 +346,12 @@ class GuidedSAC(Algorithm):
         # Every actor's step; the guide's forward pass (pre-update parameters) also gives
         # the imitation target, so the guide is not run twice.
         actors = tuple(getattr(agent, name) for name in self.trained)
+        extras = {}
+        for s in self.signals:
+            extras |= s.inputs(agent, batch)
         grad_fn = jax.value_and_grad(self.actors_objective, has_aux=True)
         (_, (logp_f, logp_g, control_loss, imitation, guide_loss, stats)), grads = grad_fn(
-            actors, critic, alpha, self.weight(agent), h, hs, cx, k_f, k_g
+            actors, critic, alpha, self.weight(agent), h, hs, cx, k_f, k_g, extras
         )
         grads = dict(zip(self.trained, grads, strict=True))
         guide, guide_opt = adam_step(core.actor_tx, agent.guide, agent.guide_opt, grads["guide"])
@@ -356,7 +366,7 @@ class GuidedSAC(Algorithm):
         updates = {"control": control, "control_opt": control_opt}
         updates |= {"guide": guide, "guide_opt": guide_opt}
         for s in self.signals:
-            updates |= s.apply(core, agent, grads, {"imitation": imitation})
+            updates |= s.apply(core, agent, grads, {"imitation": imitation, **extras})
         agent = core.advance(agent, critic, critic_opt, log_alpha, alpha_opt, key, **updates)
         metrics = {
             "critic_loss": critic_loss,

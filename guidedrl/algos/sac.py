@@ -19,9 +19,11 @@ from guidedrl.algos.base import (
     Batch,
     Settings,
     adam_step,
+    sac_actor_loss,
     scan_gradient_steps,
     temperature_loss,
 )
+from guidedrl.algos.belief import Belief, normalise, update_stats
 from guidedrl.algos.soft import SoftCore, tune_from
 from guidedrl.config import SACConfig
 from guidedrl.inputs import Source
@@ -40,15 +42,21 @@ class SACAgent(struct.PyTreeNode):
     alpha_opt: Any
     key: jax.Array
     step: jax.Array  # int32 gradient-step counter
+    # --belief-weight: the belief head, its Adam state and its normalisation; None (no
+    # leaves: the published agent and its checkpoints are unchanged) without it
+    belief: Any = None
+    belief_opt: Any = None
+    belief_stats: Any = None
 
 
 class SAC(Algorithm):
-    """SAC with its actor on ``actor_input`` and its critic on ``critic_input``."""
+    """SAC with its actor on ``actor_input`` and its critic on ``critic_input``; with
+    ``--belief-weight``, a belief head on the actor's trunk (:mod:`guidedrl.algos.belief`)."""
 
     name = "sac"
     policy_kind = "gaussian"
     actor_names = ("control",)
-    metric_names = ("critic_loss", "actor_loss", "alpha", "entropy", "q_mean")
+    base_metrics = ("critic_loss", "actor_loss", "alpha", "entropy", "q_mean")
 
     def __init__(
         self,
@@ -64,7 +72,17 @@ class SAC(Algorithm):
         self.actor_input = actor_input
         self.core = SoftCore(settings, sac, act_dim, critic_input or actor_input, tune_from)
         self.actor_inputs = (actor_input,)
+        self.belief = Belief(sac.belief_weight) if sac.belief_weight > 0 else None
         self.update = jax.jit(self._update, donate_argnums=0)
+
+    @property
+    def metric_names(self) -> tuple[str, ...]:
+        return self.base_metrics + (self.belief.metric_names if self.belief else ())
+
+    def split_metrics_by(self, name: str, index: int) -> None:
+        """The belief head's NLL, also where the 0/1 history entry ``index`` is 0 and 1."""
+        if self.belief is not None:
+            self.belief.split_by(name, index)
 
     @classmethod
     def from_config(cls, cfg: TrainConfig, act_dim: int) -> SAC:
@@ -76,7 +94,12 @@ class SAC(Algorithm):
         k_actor, k_critic, key = jax.random.split(key, 3)
         actor = core.init_actor(k_actor, self.actor_input.width(history_dim, state_dim))
         critic = core.init_critic(k_critic, core.critic_input.width(history_dim, state_dim))
-        return core.fresh_agent(SACAgent, critic, core.initial_log_alpha(), key, actor=actor)
+        agent = core.fresh_agent(SACAgent, critic, core.initial_log_alpha(), key, actor=actor)
+        if self.belief is not None:  # its own key, derived: the published keys are unchanged
+            k_belief = jax.random.fold_in(k_actor, 3)
+            width = core.actor_net.hidden_sizes[-1]
+            agent = agent.replace(**self.belief.init(k_belief, width, state_dim, core.actor_tx))
+        return agent
 
     def actor_params(self, agent: SACAgent) -> list[Any]:
         return [agent.actor]
@@ -100,17 +123,42 @@ class SAC(Algorithm):
             agent.critic, agent.critic_opt, batch, y
         )
         x, cx = self.actor_input.select(batch), core.critic_input.select(batch)
-        grad_fn = jax.value_and_grad(core.actor_objective, has_aux=True)
-        (actor_loss, logp), grads = grad_fn(agent.actor, critic, alpha, x, cx, k_actor)
-        actor, actor_opt = adam_step(core.actor_tx, agent.actor, agent.actor_opt, grads)
+        if self.belief is None:
+            grad_fn = jax.value_and_grad(core.actor_objective, has_aux=True)
+            (actor_loss, logp), grads = grad_fn(agent.actor, critic, alpha, x, cx, k_actor)
+            actor, actor_opt = adam_step(core.actor_tx, agent.actor, agent.actor_opt, grads)
+            updates, extra = {"actor": actor, "actor_opt": actor_opt}, {}
+        else:
+            actor_loss, logp, updates, extra = self._belief_actor_step(
+                agent, batch, critic, alpha, x, cx, k_actor
+            )
         log_alpha, alpha_opt = agent.log_alpha, agent.alpha_opt
         if self.tune_alpha:
             log_alpha, alpha_opt = core.tune(agent, self._temperature_loss, logp)
-        agent = core.advance(
-            agent, critic, critic_opt, log_alpha, alpha_opt, key, actor=actor, actor_opt=actor_opt
-        )
+        agent = core.advance(agent, critic, critic_opt, log_alpha, alpha_opt, key, **updates)
         values = (critic_loss, actor_loss, alpha, -jnp.mean(logp), q_mean)
-        return agent, dict(zip(self.metric_names, values, strict=True))
+        return agent, dict(zip(self.base_metrics, values, strict=True)) | extra
+
+    def _belief_actor_step(self, agent: SACAgent, batch: Batch, critic, alpha, x, cx, key):
+        """The actor's step with the belief head's NLL on its trunk (one forward pass);
+        returns the SAC loss, log pi, the agent's new fields and the head's metrics."""
+        core, belief = self.core, self.belief
+        stats = update_stats(agent.belief_stats, batch.state)
+        target = normalise(stats, batch.state)
+
+        def objective(actor, head):
+            a, logp, _, _, features = core.sample_with_features(actor, x, key)
+            sac = sac_actor_loss(alpha, logp, core.critic_net.apply(critic, cx, a))
+            term, out = belief.loss(head, features, target)
+            return sac + term, (sac, logp, out)
+
+        grad_fn = jax.value_and_grad(objective, argnums=(0, 1), has_aux=True)
+        (_, (actor_loss, logp, out)), (g_actor, g_head) = grad_fn(agent.actor, agent.belief)
+        actor, actor_opt = adam_step(core.actor_tx, agent.actor, agent.actor_opt, g_actor)
+        head, head_opt = adam_step(core.actor_tx, agent.belief, agent.belief_opt, g_head)
+        updates = {"actor": actor, "actor_opt": actor_opt, "belief": head}
+        updates |= {"belief_opt": head_opt, "belief_stats": stats}
+        return actor_loss, logp, updates, belief.metrics(out, x)
 
     def _update(self, agent: SACAgent, batches: Batch):
         return scan_gradient_steps(self._gradient_step, agent, batches)

@@ -52,6 +52,7 @@ import jax.numpy as jnp
 import optax
 
 from guidedrl.algos.base import adam_step, clipped_double_q, sac_actor_loss
+from guidedrl.algos.belief import Belief, fresh_stats, normalise, update_stats
 from guidedrl.algos.imitation import (
     IMITATION,
     PER_SAMPLE,
@@ -86,6 +87,8 @@ class ActorStep:
     log_std_g: Any = None
     target: tuple = ()  # the guide's distribution, stop-gradient: the imitation target
     control_loss: Any = None
+    features_f: Any = None  # the control actor's trunk output, where a signal reads it
+    extras: dict[str, Any] = field(default_factory=dict)  # the signals' inputs (:meth:`inputs`)
     stats: dict[str, Any] = field(default_factory=dict)
 
 
@@ -99,6 +102,7 @@ class Signal:
     actors: ClassVar[tuple[str, ...]] = ()
     acting: ClassVar[tuple[tuple[str, Source], ...]] = ()
     logs_beta: ClassVar[bool] = False
+    needs_features: ClassVar[bool] = False  # reads the control actor's trunk output
 
     def __init__(self, config: Any):
         self.config = config
@@ -112,10 +116,14 @@ class Signal:
     def metric_names(self) -> tuple[str, ...]:
         return ()
 
-    def init_actors(self, core, k_f: jax.Array, width: int) -> dict[str, Any]:
+    def init_actors(self, core, k_f: jax.Array, width: int, state_dim: int) -> dict[str, Any]:
         return {}
 
-    def init_values(self, agent) -> dict[str, Any]:
+    def init_values(self, agent, state_dim: int) -> dict[str, Any]:
+        return {}
+
+    def inputs(self, agent, batch) -> dict[str, Any]:
+        """Values the objective reads (``step.extras``) and :meth:`apply` gets back."""
         return {}
 
     def weight(self, agent):
@@ -185,7 +193,7 @@ class Advisor(Signal):
     def split_by(self, name: str, index: int) -> None:
         self.split = (name, index)
 
-    def init_actors(self, core, k_f, width):
+    def init_actors(self, core, k_f, width, state_dim):
         return {"aux": core.init_actor(jax.random.fold_in(k_f, 1), width)}
 
     def imitation(self, step: ActorStep):
@@ -238,7 +246,7 @@ class TunedWeight(Signal):
     def wanted(cls, config) -> bool:
         return config.imitation_target is not None
 
-    def init_values(self, agent):
+    def init_values(self, agent, state_dim):
         log_beta = jnp.log(jnp.asarray(self.config.imitation_weight, jnp.float32))
         return {"log_beta": log_beta, "beta_opt": self.tx.init(log_beta)}
 
@@ -316,10 +324,10 @@ class ReferenceActor(Signal):
     def wanted(cls, config) -> bool:
         return bool(config.tgrl)
 
-    def init_actors(self, core, k_f, width):
+    def init_actors(self, core, k_f, width, state_dim):
         return {"ref": core.init_actor(jax.random.fold_in(k_f, 2), width)}
 
-    def init_values(self, agent):
+    def init_values(self, agent, state_dim):
         return {"tgrl_beta": jnp.asarray(self.config.imitation_weight, jnp.float32)}
 
     def weight(self, agent):
@@ -358,6 +366,61 @@ class ReferenceActor(Signal):
         )
         return agent.replace(tgrl_beta=jnp.asarray(beta, jnp.float32))
 
+
+class BeliefSignal(Signal):
+    """``--belief-weight`` on guided SAC's control actor (:mod:`guidedrl.algos.belief`):
+    the head predicts the normalised state from the control actor's trunk, its NLL into
+    the trunk; the guide, the critic and the imitation term are untouched."""
+
+    name = "belief"
+    fields = ("belief_weight",)  # of the sac section
+    owns = Belief.owns
+    actors = ("belief",)
+    needs_features = True
+
+    def __init__(self, config):
+        super().__init__(config)
+        self.belief = Belief(config.belief_weight)
+
+    @classmethod
+    def wanted(cls, config) -> bool:
+        return config.belief_weight > 0
+
+    @property
+    def metric_names(self) -> tuple[str, ...]:
+        return self.belief.metric_names
+
+    def split_by(self, name: str, index: int) -> None:
+        self.belief.split_by(name, index)
+
+    def init_actors(self, core, k_f, width, state_dim):
+        features = core.actor_net.hidden_sizes[-1]
+        head = self.belief.init(jax.random.fold_in(k_f, 3), features, state_dim, core.actor_tx)
+        return {"belief": head["belief"]}
+
+    def init_values(self, agent, state_dim):
+        return {"belief_stats": fresh_stats(state_dim)}
+
+    def inputs(self, agent, batch):
+        stats = update_stats(agent.belief_stats, batch.state)
+        return {"belief_stats": stats, "belief_target": normalise(stats, batch.state)}
+
+    def loss(self, step: ActorStep):
+        target = step.extras["belief_target"]
+        term, step.stats["belief"] = self.belief.loss(
+            step.actors["belief"], step.features_f, target
+        )
+        return term
+
+    def apply(self, core, agent, grads, out):
+        return _actor_step(core, "belief", agent, grads) | {"belief_stats": out["belief_stats"]}
+
+    def diagnostics(self, stats, h):
+        return self.belief.metrics(stats["belief"], h)
+
+
+SAC_SIGNALS: tuple[type[Signal], ...] = (BeliefSignal,)
+"""Signals of the sac section that guided SAC carries too (after :data:`GUIDED_SIGNALS`)."""
 
 GUIDED_SIGNALS: tuple[type[Signal], ...] = (
     Advisor,

@@ -117,6 +117,13 @@ class SoftCore:
         a, logp = squashed_gaussian_sample(key, mean, log_std)
         return a, logp, mean, log_std
 
+    def sample_with_features(self, actor_params, x, key):
+        """``(a~, log pi(a~|x), mean, log_std, features)``: :meth:`sample_with_stats` and
+        the actor's trunk output, from one forward pass."""
+        mean, log_std, features = self.actor_net.apply(actor_params, x, features=True)
+        a, logp = squashed_gaussian_sample(key, mean, log_std)
+        return a, logp, mean, log_std, features
+
     def soft_target(self, actor, actor_input: Source, alpha, critic_target, batch: Batch, key):
         """The soft backup ``y`` with ``a' ~ actor(. | x')`` (stop-gradient)."""
         next_a, next_logp = self.sample_with_stats(

@@ -32,10 +32,15 @@ class SACConfig:
     tune_alpha_from: Literal["update-after", "start-steps"] = "update-after"
     """When a tuned temperature starts to move: with the first update (as published), or
     once --start-steps' uniform-random actions end (their entropy is not the policy's)."""
+    belief_weight: float = 0.0
+    """Weight of a belief head on the actor's trunk that predicts the normalised
+    privileged state from the history (Gaussian NLL; guidedrl.algos.belief): the state as
+    a learning target, never an input; 0 (default): no head. sac, asym-sac, guided-sac."""
 
     def __post_init__(self) -> None:
         positive("alpha", self.alpha)
         positive("alpha_lr", self.alpha_lr)
+        non_negative("belief_weight", self.belief_weight)
         choice("tune_alpha_from", self.tune_alpha_from, ("update-after", "start-steps"))
         if self.target_entropy is not None and not math.isfinite(self.target_entropy):
             raise ConfigError(f"--target-entropy must be finite, got {self.target_entropy!r}")

@@ -178,6 +178,7 @@ class TrainConfig:
                 f"--algo {self.algo} keeps alpha fixed at {sac.alpha}; --target-entropy and "
                 "--target-entropy-scale need --tune-alpha"
             )
+        self._check_belief()
         if self.policy_input == "state" and self.history > 0:
             raise ConfigError(
                 f"--history {self.history} needs --policy-input observation "
@@ -208,6 +209,22 @@ class TrainConfig:
         if not isinstance(self.env, str) or not self.env:
             raise ConfigError(f"--env must be a Gymnasium id, got {self.env!r}")
         check_env_id(self.env)
+
+    def _check_belief(self) -> None:
+        """--belief-weight needs a history-reading actor with a trunk: not the recurrent
+        algorithms yet, not --policy-input state."""
+        if not (self.sac.belief_weight > 0 and "sac" in SECTIONS[self.algo]):
+            return
+        if self.algo in RECURRENT_ALGOS:
+            raise ConfigError(
+                f"--belief-weight is not built for --algo {self.algo} yet (its head would "
+                "sit on the encoder's output); use sac, asym-sac or guided-sac"
+            )
+        if self.policy_input == "state":
+            raise ConfigError(
+                "--belief-weight predicts the state from the history: it needs "
+                "--policy-input history, not state"
+            )
 
     @property
     def run_dir(self) -> str:

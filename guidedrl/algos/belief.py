@@ -1,0 +1,149 @@
+"""A belief head: the privileged state as a prediction target of the actor's trunk
+(``../shared/spec/privileged-targets.md``, design 1).
+
+A linear head on the last hidden layer of the actor (the trunk under the mean and
+log-std layers) predicts the *normalised* state from the history as a Gaussian per
+dimension (mean and log-variance) and is trained by negative log-likelihood; the loss,
+scaled by ``--belief-weight``, also flows into the trunk. Nothing else changes: the
+actor's objective, its input and its output layers are the published ones, so the state
+shapes the features the history is read through and is never copied into an action.
+The head is not part of the deployed policy (``policy.safetensors`` holds the actor
+alone), and acting costs what it cost.
+
+Adapted from Nguyen et al. 2020 (belief-grounded networks: an auxiliary belief
+prediction on the recurrent actor-critic's features) and the representation part of Hu et
+al. 2024 (Scaffolder), with one change both leave out: a *distribution* per dimension,
+not a point, so that where the history cannot tell (a pedestrian behind a parked car) the
+head predicts a wide Gaussian instead of averaging the cases away.
+
+Normalisation: per dimension by the running mean and variance of every state the
+gradient steps have drawn so far (Chan et al.'s parallel update, the current batch
+included), held in the agent (``belief_stats``), so that a resumed run continues exactly.
+
+Diagnostics (progress.csv, TensorBoard): ``belief_nll`` (mean per dimension, in nats,
+with the ``0.5 log 2 pi`` constant), ``belief_r2`` (mean over dimensions) and
+``belief_r2_<k>`` per dimension, both on the batch before the step that trains on it;
+with a 0/1 observation such as the driving task's ``seen``, ``belief_nll_seen0`` and
+``belief_nll_seen1``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+LOGVAR_MIN, LOGVAR_MAX = -10.0, 5.0
+"""Clip of the predicted log-variance (of the normalised state: 0 is "as wide as the data")."""
+VAR_FLOOR = 1e-6
+"""Floor of a normalising variance (a constant state dimension)."""
+_HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
+
+
+class BeliefHead(nn.Module):
+    """Features -> (mean, log-variance) of the normalised state, one Dense layer."""
+
+    state_dim: int
+
+    @nn.compact
+    def __call__(self, features: jax.Array) -> tuple[jax.Array, jax.Array]:
+        out = nn.Dense(2 * self.state_dim, name="belief")(features)
+        mean, logvar = jnp.split(out, 2, axis=-1)
+        return mean, jnp.clip(logvar, LOGVAR_MIN, LOGVAR_MAX)
+
+
+def gaussian_nll(mean: jax.Array, logvar: jax.Array, target: jax.Array) -> jax.Array:
+    """Negative log-likelihood of ``target`` under N(mean, exp(logvar)) per element."""
+    return 0.5 * (logvar + (target - mean) ** 2 * jnp.exp(-logvar)) + _HALF_LOG_2PI
+
+
+def r2_per_dim(mean: jax.Array, target: jax.Array) -> jax.Array:
+    """Coefficient of determination of ``mean`` for each column of ``target``; 0 for a
+    column with no variance in the batch."""
+    resid = jnp.sum((target - mean) ** 2, axis=0)
+    total = jnp.sum((target - jnp.mean(target, axis=0)) ** 2, axis=0)
+    return jnp.where(total > 0, 1.0 - resid / jnp.maximum(total, 1e-12), 0.0)
+
+
+def fresh_stats(state_dim: int) -> dict[str, jax.Array]:
+    """No state seen yet: count 0, mean 0, sum of squared deviations 0."""
+    zeros = jnp.zeros((state_dim,), jnp.float32)  # two buffers: the update donates both
+    return {"count": jnp.zeros((), jnp.float32), "mean": zeros, "m2": jnp.zeros_like(zeros)}
+
+
+def update_stats(stats: dict[str, jax.Array], x: jax.Array) -> dict[str, jax.Array]:
+    """The running statistics with the rows of ``x`` added (Chan et al. 1979)."""
+    n = jnp.asarray(x.shape[0], jnp.float32)
+    mean_b = jnp.mean(x, axis=0)
+    m2_b = jnp.sum((x - mean_b) ** 2, axis=0)
+    total = stats["count"] + n
+    delta = mean_b - stats["mean"]
+    mean = stats["mean"] + delta * n / total
+    m2 = stats["m2"] + m2_b + delta**2 * stats["count"] * n / total
+    return {"count": total, "mean": mean, "m2": m2}
+
+
+def normalise(stats: dict[str, jax.Array], x: jax.Array) -> jax.Array:
+    var = stats["m2"] / jnp.maximum(stats["count"], 1.0)
+    return (x - stats["mean"]) / jnp.sqrt(jnp.maximum(var, VAR_FLOOR))
+
+
+class Belief:
+    """The head's parameters, loss and metrics, for whichever algorithm carries it (SAC,
+    asymmetric SAC, guided SAC's control actor): it owns the agent's fields ``belief``
+    (the head), ``belief_opt`` (its Adam state, at the actor's learning rate) and
+    ``belief_stats`` (the normalisation)."""
+
+    name = "belief"
+    owns = ("belief", "belief_opt", "belief_stats")
+
+    def __init__(self, weight: float):
+        self.weight = float(weight)
+        self.state_dim = 0
+        self.split: tuple[str, int] | None = None
+
+    def split_by(self, name: str, index: int) -> None:
+        self.split = (name, index)
+
+    @property
+    def metric_names(self) -> tuple[str, ...]:
+        names = ("belief_nll", "belief_r2", *(f"belief_r2_{k}" for k in range(self.state_dim)))
+        if self.split is not None:
+            names += tuple(f"belief_nll_{self.split[0]}{b}" for b in (0, 1))
+        return names
+
+    def init(self, key: jax.Array, feature_dim: int, state_dim: int, tx) -> dict[str, Any]:
+        """The head's fields of a fresh agent (its own key: the others are unchanged)."""
+        self.state_dim = state_dim
+        params = BeliefHead(state_dim).init(key, jnp.zeros((1, feature_dim)))
+        return {
+            "belief": params,
+            "belief_opt": tx.init(params),
+            "belief_stats": fresh_stats(state_dim),
+        }
+
+    def loss(self, params, features: jax.Array, target: jax.Array) -> tuple[jax.Array, dict]:
+        """The weighted mean NLL of the normalised state ``target`` (the term added to the
+        actor's loss), and what :meth:`metrics` reads."""
+        mean, logvar = BeliefHead(self.state_dim).apply(params, features)
+        nll = gaussian_nll(mean, logvar, target)
+        return self.weight * jnp.mean(nll), {"nll": nll, "mean": mean, "target": target}
+
+    def metrics(self, out: dict, h: jax.Array) -> dict[str, jax.Array]:
+        """The head's diagnostics of one gradient step (NaN where a split is empty)."""
+        nll = jax.lax.stop_gradient(out["nll"])
+        r2 = r2_per_dim(jax.lax.stop_gradient(out["mean"]), out["target"])
+        row = {"belief_nll": jnp.mean(nll), "belief_r2": jnp.mean(r2)}
+        row |= {f"belief_r2_{k}": r2[k] for k in range(self.state_dim)}
+        if self.split is not None:
+            name, index = self.split
+            per_sample = jnp.mean(nll, axis=-1)
+            on = (h[:, index] > 0.5).astype(per_sample.dtype)
+            for bit, m in ((0, 1.0 - on), (1, on)):
+                n = jnp.sum(m)
+                mean = jnp.sum(m * per_sample) / jnp.maximum(n, 1.0)
+                row[f"belief_nll_{name}{bit}"] = jnp.where(n > 0, mean, jnp.nan)
+        return row
