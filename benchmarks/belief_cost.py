@@ -1,0 +1,90 @@
+"""What the belief head costs per gradient step, against the same algorithm without it.
+
+At HalfCheetah's sizes (batch 100, [256, 256], H = 4, a 17-dimensional state), the
+gradient steps/s of the jitted 50-step update of each algorithm with and without
+``--belief-weight 1``, and the ratio of the two times per step, measured in the same run
+with the arms interleaved (round-robin, ``--repeats`` rounds, medians), so that a load
+that comes and goes hits every arm alike. Issue 44's target: at most 1.2x.
+
+    python benchmarks/belief_cost.py [--repeats 7]
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+
+import argparse  # noqa: E402
+import time  # noqa: E402
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from guidedrl.algos import make_algorithm  # noqa: E402
+from guidedrl.batches import Batch  # noqa: E402
+from guidedrl.config import GuidedSACConfig, SACConfig, TrainConfig  # noqa: E402
+
+OBS, ACT, STEPS, BATCH, HISTORY = 17, 6, 50, 100, 4  # HalfCheetah; one update phase
+TARGET = 1.2
+ROWS = {  # name: (algo, guided section fields)
+    "sac (H = 4)": ("sac", None),
+    "asym-sac": ("asym-sac", None),
+    "guided-sac": ("guided-sac", {}),
+    "guided-sac --tgrl": ("guided-sac", {"tgrl": True}),
+}
+
+
+class Arm:
+    def __init__(self, algo: str, guided: dict | None, weight: float):
+        extra = {"guided": GuidedSACConfig(**guided)} if guided is not None else {}
+        sac = SACConfig(tune_alpha=True, belief_weight=weight)
+        cfg = TrainConfig(algo=algo, env="HalfCheetah-v4", history=HISTORY, sac=sac, **extra)
+        self.algo = make_algorithm(cfg, ACT)
+        x_dim = OBS + HISTORY * (OBS + ACT + 1)
+        self.state = self.algo.init(jax.random.key(0), x_dim, OBS)
+        rng = np.random.default_rng(0)
+
+        def f(*shape):
+            return jnp.asarray(rng.standard_normal((STEPS, BATCH, *shape), dtype=np.float32))
+
+        self.batches = [
+            Batch(
+                f(x_dim), jnp.tanh(f(ACT)), f(), f(x_dim), jnp.zeros((STEPS, BATCH)), f(OBS), f(OBS)
+            )
+            for _ in range(2)
+        ]
+        self.state, m = self.algo.update(self.state, self.batches[0])  # compile
+        jax.block_until_ready(m)
+
+    def seconds_per_step(self, phases: int = 6) -> float:
+        t = time.perf_counter()
+        for i in range(phases):
+            self.state, m = self.algo.update(self.state, self.batches[i % 2])
+        jax.block_until_ready(m)
+        return (time.perf_counter() - t) / (phases * STEPS)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--repeats", type=int, default=7)
+    a = p.parse_args()
+    if a.repeats < 1:
+        p.error(f"--repeats must be >= 1, got {a.repeats}")
+    arms = {
+        (name, w): Arm(algo, guided, w) for name, (algo, guided) in ROWS.items() for w in (0, 1)
+    }
+    times = {key: [] for key in arms}
+    for _ in range(a.repeats):
+        for key, arm in arms.items():
+            times[key].append(arm.seconds_per_step())
+    print(f"{'algorithm':>18} | steps/s without | with the head | time per step ratio | target")
+    for name in ROWS:
+        t0, t1 = (float(np.median(times[(name, w)])) for w in (0, 1))
+        ok = "met" if t1 / t0 <= TARGET else "MISSED"
+        print(f"{name:>18} | {1 / t0:15.1f} | {1 / t1:13.1f} | {t1 / t0:19.2f} | <= {TARGET} {ok}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,190 @@
+"""The belief head (``--belief-weight``, guidedrl.algos.belief): its NLL and statistics by
+value; learned on a task whose hidden bit the history cannot reveal, its variance there
+stays wide while a revealable dimension's narrows and its R² rises; the state reaches
+nothing the deployed policy uses except through the head's loss on the trunk; the policy
+file holds no head; a run resumes exactly mid-way; bad settings are one line."""
+
+import csv
+import math
+import shutil
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from conftest import random_batch
+
+from guidedrl.algos import Batch, Settings
+from guidedrl.algos.belief import (
+    BeliefHead,
+    fresh_stats,
+    gaussian_nll,
+    normalise,
+    r2_per_dim,
+    update_stats,
+)
+from guidedrl.algos.guided_sac import GuidedSAC
+from guidedrl.algos.sac import SAC
+from guidedrl.config import ConfigError, GuidedSACConfig, SACConfig, TrainConfig
+from guidedrl.training.logger import TIMING_COLUMNS
+
+SMALL = Settings(hidden_sizes=(32, 32))
+
+
+def test_gaussian_nll_by_hand():
+    half_log_2pi = 0.5 * math.log(2 * math.pi)
+    assert float(gaussian_nll(0.0, 0.0, 0.0)) == pytest.approx(half_log_2pi)
+    # N(1, 4) at 3: 0.5 (log 4 + (3 - 1)^2 / 4) + 0.5 log 2 pi
+    want = 0.5 * (math.log(4.0) + 1.0) + half_log_2pi
+    assert float(gaussian_nll(1.0, math.log(4.0), 3.0)) == pytest.approx(want, rel=1e-6)
+    # a wider prediction costs less where the miss is large, more where it is small
+    assert float(gaussian_nll(0.0, 2.0, 3.0)) < float(gaussian_nll(0.0, 0.0, 3.0))
+    assert float(gaussian_nll(0.0, 2.0, 0.1)) > float(gaussian_nll(0.0, 0.0, 0.1))
+
+
+def test_running_statistics_are_the_pooled_mean_and_variance():
+    rng = np.random.default_rng(0)
+    parts = [rng.normal(3.0, 2.0, (n, 3)).astype(np.float32) for n in (5, 17, 40)]
+    stats = fresh_stats(3)
+    for x in parts:
+        stats = update_stats(stats, jnp.asarray(x))
+    every = np.concatenate(parts)
+    np.testing.assert_allclose(stats["mean"], every.mean(0), rtol=1e-5)
+    np.testing.assert_allclose(stats["m2"] / stats["count"], every.var(0), rtol=1e-4)
+    z = normalise(stats, jnp.asarray(every))
+    np.testing.assert_allclose(np.mean(z, 0), 0.0, atol=1e-5)
+    np.testing.assert_allclose(np.std(z, 0), 1.0, rtol=1e-4)
+
+
+def test_r2_of_a_perfect_and_of_a_mean_prediction():
+    y = jnp.asarray([[1.0, 2.0], [3.0, 2.0], [5.0, 2.0]])
+    np.testing.assert_allclose(r2_per_dim(y, y), [1.0, 0.0])  # a constant column: 0
+    mean = jnp.broadcast_to(jnp.mean(y, 0), y.shape)
+    np.testing.assert_allclose(r2_per_dim(mean, y), [0.0, 0.0], atol=1e-6)
+
+
+def hidden_bit_batch(rng, n=64):
+    """History h ~ N(0, 1)^4; state = [h0 + h1 (revealed by h), a coin the history never
+    sees]."""
+    h = rng.standard_normal((n, 4)).astype(np.float32)
+    coin = rng.choice([-1.0, 1.0], n).astype(np.float32)
+    state = np.stack([h[:, 0] + h[:, 1], coin], axis=1)
+    z = lambda *s: np.zeros((n, *s), np.float32)  # noqa: E731
+    return Batch(h, np.tanh(rng.standard_normal((n, 2))).astype(np.float32), z(), h, z(),
+                 state, state)  # fmt: skip
+
+
+def stack(batches):
+    return Batch(*(np.stack(parts) for parts in zip(*batches, strict=True)))
+
+
+def test_the_head_learns_what_the_history_reveals_and_stays_wide_where_it_cannot():
+    algo = SAC(SMALL, SACConfig(belief_weight=1.0), act_dim=2)
+    agent = algo.init(jax.random.key(0), 4, 2)
+    rng = np.random.default_rng(1)
+    first = None
+    for _ in range(16):  # 16 x 50 gradient steps
+        agent, metrics = algo.update(agent, stack([hidden_bit_batch(rng) for _ in range(50)]))
+        first = first or {k: float(v) for k, v in metrics.items()}
+    last = {k: float(v) for k, v in metrics.items()}
+    assert last["belief_r2_0"] > 0.9 > first["belief_r2_0"]  # the sum: learned
+    assert abs(last["belief_r2_1"]) < 0.1  # the coin: nothing to learn
+    probe = hidden_bit_batch(np.random.default_rng(2), 256)
+    _, _, features = algo.core.actor_net.apply(agent.actor, probe.history, features=True)
+    _, logvar = BeliefHead(2).apply(agent.belief, features)
+    var = np.exp(np.asarray(logvar)).mean(0)
+    assert var[1] > 0.7  # the coin's normalised variance is 1: the head says it cannot tell
+    assert var[0] < 0.1  # the sum is told by the history
+    assert last["belief_nll"] < first["belief_nll"]
+
+
+def test_the_state_reaches_the_deployed_actor_only_through_the_head_on_its_trunk():
+    """Two batches that differ only in the state: after one gradient step, the actor's
+    output layers (mean, log-std) and the critic are the same; the trunk differs, and
+    only with the head on."""
+    rng = np.random.default_rng(3)
+    b = random_batch(rng, 32, 10, 5, 2)
+    other = b._replace(state=b.state + 3.0 * rng.standard_normal(b.state.shape).astype(np.float32))
+    for weight in (0.0, 1.0):
+        algo = SAC(SMALL, SACConfig(belief_weight=weight), act_dim=2)
+        agent = algo.init(jax.random.key(0), 10, 5)
+        one, _ = algo._gradient_step(agent, b)
+        two, _ = algo._gradient_step(agent, other)
+        p1, p2 = one.actor["params"], two.actor["params"]
+        for layer in ("mean", "log_std"):
+            for x, y in zip(jax.tree.leaves(p1[layer]), jax.tree.leaves(p2[layer]), strict=True):
+                np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+        for x, y in zip(jax.tree.leaves(one.critic), jax.tree.leaves(two.critic), strict=True):
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+        same_trunk = all(
+            np.array_equal(np.asarray(x), np.asarray(y))
+            for x, y in zip(
+                jax.tree.leaves(p1["hidden_0"]), jax.tree.leaves(p2["hidden_0"]), strict=True
+            )  # fmt: skip
+        )
+        assert same_trunk == (weight == 0.0)
+
+
+def test_guided_sac_carries_the_head_on_its_control_actor_beside_tgrl():
+    algo = GuidedSAC(SMALL, SACConfig(belief_weight=0.5), GuidedSACConfig(tgrl=True), 2)
+    agent = algo.init(jax.random.key(0), 6, 4)
+    assert algo.trained == ("control", "guide", "ref", "belief")
+    assert agent.belief is not None and agent.belief_stats["mean"].shape == (4,)
+    # the head's own key: the published networks start where they started
+    plain = GuidedSAC(SMALL, SACConfig(), GuidedSACConfig(tgrl=True), 2).init(
+        jax.random.key(0), 6, 4
+    )
+    for name in ("control", "guide", "ref", "critic"):
+        for x, y in zip(jax.tree.leaves(getattr(plain, name)),
+                        jax.tree.leaves(getattr(agent, name)), strict=True):  # fmt: skip
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    rng = np.random.default_rng(0)
+    new, metrics = algo.update(agent, random_batch(rng, 16, 6, 4, 2, lead=(3,)))
+    assert {"belief_nll", "belief_r2", "belief_r2_3", "ref_actor_loss", "beta"} <= set(metrics)
+    assert float(new.belief_stats["count"]) == 48.0
+    assert algo.actor_names == ("control", "guide", "ref")  # the head does not act
+
+
+def rows(path):
+    with open(path, newline="") as f:
+        return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in csv.DictReader(f)]
+
+
+@pytest.mark.parametrize(
+    "algo,env,extra",
+    [
+        ("sac", "guidedrl/POMDP-Hopper-v4", {"history": 4}),
+        ("guided-sac", "guidedrl/PedestrianCrossing-PO-v2", {"guided": GuidedSACConfig(tgrl=True)}),
+    ],
+)
+def test_a_run_with_the_head_resumes_exactly_mid_way(small, tmp_path, algo, env, extra):
+    from guidedrl.training import resume, train
+
+    cfg = small("whole", algo=algo, env=env, steps=800, eval_every=400, checkpoint_every=300,
+                keep_checkpoints=True, sac=SACConfig(belief_weight=1.0, tune_alpha=True),
+                **extra)  # fmt: skip
+    whole = train(cfg)
+    assert "belief_nll" in rows(whole / "progress.csv")[-1]
+    cut = tmp_path / "cut"
+    shutil.copytree(whole, cut)
+    steps = sorted((cut / "checkpoints").glob("step-*"))
+    assert len(steps) >= 2
+    for later in steps[1:]:
+        shutil.rmtree(later)
+    for f in ("policy.safetensors", "agent.safetensors"):
+        (cut / f).unlink()
+    resume(cut)
+    assert rows(cut / "progress.csv") == rows(whole / "progress.csv")
+    from safetensors import safe_open
+
+    with safe_open(str(whole / "policy.safetensors"), "numpy") as f:
+        assert not [k for k in f.keys() if "belief" in k]  # noqa: SIM118
+
+
+def test_bad_belief_settings_are_one_line():
+    with pytest.raises(ConfigError, match=r"--belief-weight must be >= 0, got -1"):
+        SACConfig(belief_weight=-1)
+    with pytest.raises(ConfigError, match="not built for --algo recurrent-sac"):
+        TrainConfig(algo="recurrent-sac", sac=SACConfig(belief_weight=1.0))
+    with pytest.raises(ConfigError, match="needs --policy-input history"):
+        TrainConfig(policy_input="state", sac=SACConfig(belief_weight=1.0))
