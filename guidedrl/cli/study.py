@@ -77,6 +77,13 @@ def add_parsers(subparsers) -> None:
         "times when its worker or node is lost (default 2; a run that fails by itself is "
         "never retried)",
     )
+    p.add_argument(
+        "--score",
+        action="store_true",
+        help="train nothing: score the finished runs of a study file with a [pilot] table "
+        "and its baselines on the pilot's validation scenarios, and write OUT/pilot.md and "
+        "OUT/pilot.csv with the verdict of the pilot's rule",
+    )
     p.set_defaults(func=cmd_study)
     _add_report_parser(subparsers)
 
@@ -125,6 +132,9 @@ def _add_report_parser(subparsers) -> None:
 
 def cmd_study(ns: argparse.Namespace, argv: list[str]) -> int:
     from guidedrl.experiments.study import run_study
+
+    if ns.score:
+        return _score(ns)
 
     summary = run_study(
         ns.file,
@@ -175,4 +185,21 @@ def cmd_report(ns: argparse.Namespace, argv: list[str]) -> int:
     )
     for path in paths:
         print(f"wrote {path}")
+    return 0
+
+
+def _score(ns: argparse.Namespace) -> int:
+    from guidedrl.errors import GuidedRLError
+    from guidedrl.experiments.pilot import pilot_spec, score_pilot
+    from guidedrl.experiments.study_file import load_study
+
+    spec = pilot_spec(ns.file)
+    if spec is None:
+        raise GuidedRLError(f"--score needs a [pilot] table in {ns.file}")
+    study = load_study(
+        ns.file, ns.out, ns.budget, ns.seeds, tasks=ns.tasks, algorithms=ns.algorithms,
+        observability=ns.observability,
+    )  # fmt: skip
+    path = score_pilot(study, spec)
+    print(f"wrote {path} and {path.with_suffix('.csv')}")
     return 0

@@ -97,6 +97,7 @@ STUDY_KEYS = (
     "eval",
     "defaults",
     "algorithms",
+    "pilot",  # read by guidedrl.experiments.pilot (guidedrl study FILE --score)
 )
 EVAL_KEYS = {"every": "eval_every", "episodes": "eval_episodes"}
 # TrainConfig fields a study file may not set, and why.

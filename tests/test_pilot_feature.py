@@ -1,0 +1,118 @@
+"""A pilot is a study feature: a study file's [pilot] table names the rule, the
+validation scenarios and the baselines; ``guidedrl study FILE --score`` scores the
+finished runs beside them and writes the verdict; the verdict follows the rule by value;
+the reported test set and a missing rule are refused."""
+
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from guidedrl.errors import ConfigError
+from guidedrl.experiments.pilot import Entry, PilotSpec, pilot_spec, verdict
+
+
+def entry(name, crash, success=99.0, timeouts=0.5, slow=1.0, ret=20.0, baseline=False):
+    summary = {"crash_pct": crash, "success_pct": success, "timeout_pct": timeouts,
+               "mean_discounted_return": ret}  # fmt: skip
+    return Entry(name, Path(name), baseline, summary, {"slowdown_kmh": slow})
+
+
+def test_the_verdict_follows_the_rule():
+    spec = PilotSpec(rule=Path("RULE.md"), scenarios=1000)
+    entries = [
+        entry("sac", 0.5, baseline=True),
+        entry("tgrl", 0.8, baseline=True),
+        entry("a", 0.3),  # fewer crashes: beats the bar
+        entry("b", 0.3, slow=3.0),  # as few crashes, slows more near gaps: first
+        entry("c", 0.2, success=98.2),  # fewest crashes, but success 0.8 below the bar's
+        entry("d", 0.1, success=97.0),  # not eligible
+        entry("e", 0.4, timeouts=2.5),  # not eligible
+    ]
+    v = verdict(spec, entries)
+    assert v["order"] == ["c", "b", "a", "sac", "tgrl"]
+    assert v["bar"] == "sac"
+    assert v["beats"] == ["b", "a"]
+    assert verdict(spec, entries[2:])["bar"] is None  # no baseline: nothing to beat
+
+
+def test_the_reported_test_set_and_unknown_keys_are_refused(tmp_path):
+    with pytest.raises(ConfigError, match="scenario-seed 0 is the reported test set"):
+        PilotSpec(rule=Path("x"), scenario_seed=0)
+    f = tmp_path / "s.toml"
+    f.write_text('[pilot]\nrule = "R.md"\nscenario = 5\n')
+    with pytest.raises(ConfigError, match="unknown \\[pilot\\] key 'scenario'"):
+        pilot_spec(f)
+
+
+STUDY = """\
+name = "p"
+env = {{ "guidedrl/PedestrianCrossing-PO-v2" = "partial" }}
+seeds = [0]
+budget = 300
+out = "{out}"
+
+[eval]
+every = 300
+episodes = 1
+
+[defaults]
+start-steps = 100
+update-after = 100
+hidden-sizes = [16]
+tensorboard = false
+
+[algorithms.arm]
+algo = "sac"
+history = 2
+
+[pilot]
+rule = "{rule}"
+scenarios = 20
+scenario-seed = 1
+
+[pilot.baselines]
+base = "{base}"
+"""
+
+
+def guidedrl(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "guidedrl", *args], capture_output=True,
+                          text=True, cwd=cwd, timeout=600)  # fmt: skip
+
+
+def test_score_writes_the_pilot_table_beside_its_baselines(tmp_path):
+    from conftest import small_config
+
+    from guidedrl.training import train
+
+    base = train(small_config(tmp_path / "base", env="guidedrl/PedestrianCrossing-PO-v2"))
+    rule = tmp_path / "RULE.md"
+    study = tmp_path / "pilot.toml"
+    study.write_text(STUDY.format(out=tmp_path / "out", rule=rule, base=base))
+    r = guidedrl("study", str(study), "--score", cwd=tmp_path)
+    assert r.returncode == 2 and "write the rule before" in r.stderr, r.stderr
+    rule.write_text("the rule\n")
+    r = guidedrl("study", str(study), "--score", cwd=tmp_path)  # the arm has not run
+    assert r.returncode == 0, r.stderr
+    text = (tmp_path / "out" / "pilot.md").read_text()
+    assert "| base | baseline |" in text and "Not finished, not scored: arm" in text
+    assert "**Provisional**" in text
+    assert guidedrl("study", str(study), "--workers", "1", cwd=tmp_path).returncode == 0
+    r = guidedrl("study", str(study), "--score", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    text = (tmp_path / "out" / "pilot.md").read_text()
+    assert "| arm | arm |" in text and "Provisional" not in text
+    assert "fixed_scenarios(20, seed=1)" in text and str(rule) in text
+    assert (Path(base) / "driving-eval" / "validation.json").is_file()  # cached
+    header = (tmp_path / "out" / "pilot.csv").read_text().splitlines()[0]
+    assert header.startswith("entry,kind,run,crashes,crash_pct")
+
+
+def test_score_needs_a_pilot_table(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text(textwrap.dedent(STUDY.split("[pilot]")[0]).format(out=tmp_path / "o"))
+    r = guidedrl("study", str(f), "--score", cwd=tmp_path)
+    assert r.returncode == 2 and "--score needs a [pilot] table" in r.stderr, r.stderr
