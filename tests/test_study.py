@@ -467,3 +467,13 @@ def test_a_study_marks_its_output_before_its_first_run_ends(tmp_path, monkeypatc
     with pytest.raises(KeyboardInterrupt):
         run_study(write_study(tmp_path, SMOKE), out=out, backend="local", progress=False)
     assert json.loads((out / "status.json").read_text()) == {}
+
+
+def test_the_hopper_check_is_a_study_whose_runs_are_the_committed_ones():
+    """scripts/hopper_guided_check.py became studies/hopper-guided.toml: the same runs."""
+    from guidedrl.experiments.study import check_finished_runs
+
+    study = load_study(STUDIES / "hopper-guided.toml", out=STUDIES.parent / "results" / "pomdp")
+    assert {r.algorithm for r in study.runs} == {"guided-sac", "asym-sac", "sac-h4", "sac"}
+    check_finished_runs(study)  # each committed run is the same run as the study's
+    assert all((Path(r.config.run_dir) / "policy.safetensors").is_file() for r in study.runs)
