@@ -188,3 +188,21 @@ def test_drive_video_replays_the_episode_eval_driving_counts(tmp_path, capsys):
     )
     crash = {"collision": True, "impact_speed_kmh": 23.14, "min_distance": 0.0}
     assert ending(crash) == "crash at 23.1 km/h, closest approach 0.00 m"
+
+
+def test_eval_driving_counts_by_behaviour_and_contrasts_with_safe_policies(tmp_path, capsys):
+    """The pilot's diagnostics (once scripts): endings by the pedestrian's behaviour, and
+    the scenarios where POLICY crashes and no safe policy does, with drive-video's line."""
+    out = tmp_path / "cs"
+    args = ["eval-driving", "--policy", "constant-speed", "--scenarios", "80", "--out", str(out),
+            "--by-behaviour", "--contrast-safe", "keep-clear", "--show", "ttc-brake"]  # fmt: skip
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    rows = list(csv.DictReader(open(out / "by_behaviour.csv")))
+    assert sum(int(r["episodes"]) for r in rows) == 80
+    episodes = list(csv.DictReader(open(out / "episodes.csv")))
+    crashes = sum(e["collision"] == "True" for e in episodes)
+    assert sum(int(r["crashes"]) for r in rows) == crashes > 0
+    listed = (out / "contrast.csv").read_text().splitlines()[1:]
+    assert 0 < len(listed) <= crashes and f"{len(listed)} of 80 scenarios" in text
+    assert "guidedrl drive-video --policy constant-speed --scenario" in text

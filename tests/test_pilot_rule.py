@@ -80,9 +80,9 @@ def test_stage_2_passes_an_arm_at_95_percent_of_the_bar_on_both_tasks_with_every
 
 
 def test_the_gif_scenarios_are_where_some_crash_and_none_of_the_safe_runs_do():
-    import contrast_scenarios as cs
-
-    from guidedrl.envs.driving.evaluation import EpisodeOutcome
+    """scripts/contrast_scenarios.py became guidedrl eval-driving --contrast-safe, one
+    crashing run a call: the union over the crashing runs is the script's list."""
+    from guidedrl.envs.driving.evaluation import EpisodeOutcome, by_behaviour, contrast
 
     def runs(*crashed):  # a run's outcomes on 4 scenarios, crashing where marked
         return [
@@ -92,5 +92,9 @@ def test_the_gif_scenarios_are_where_some_crash_and_none_of_the_safe_runs_do():
 
     bad = [runs("x", "x", ".", "."), runs(".", "x", ".", "x")]
     good = [runs(".", "x", ".", "."), runs(".", ".", ".", ".")]
-    assert cs.contrast(bad, good) == [0, 3]  # 1: a safe run crashes too; 2: nobody crashes
-    assert cs.word(bad[0][0]) == "crash 20 km/h" and cs.word(good[1][0]) == "success, 2.0 m"
+    union = sorted(set(contrast(bad[0], good)) | set(contrast(bad[1], good)))
+    assert union == [0, 3]  # 1: a safe run crashes too; 2: nobody crashes
+    scenarios = [{"pedestrian_behaviour": b} for b in ("stop", "cross", "stop", "cross")]
+    rows = {r["behaviour"]: r for r in by_behaviour(scenarios, bad[1])}
+    assert (rows["cross"]["crashes"], rows["stop"]["crashes"]) == (2, 0)
+    assert rows["stop"]["successes"] == 2 and rows["stop"]["episodes"] == 2

@@ -477,3 +477,20 @@ def test_the_hopper_check_is_a_study_whose_runs_are_the_committed_ones():
     assert {r.algorithm for r in study.runs} == {"guided-sac", "asym-sac", "sac-h4", "sac"}
     check_finished_runs(study)  # each committed run is the same run as the study's
     assert all((Path(r.config.run_dir) / "policy.safetensors").is_file() for r in study.runs)
+
+
+def test_plan_prints_the_cost_and_trains_nothing(tmp_path):
+    out = tmp_path / "o"
+    r = subprocess.run(
+        [sys.executable, "-m", "guidedrl", "study", str(STUDIES / "thesis.toml"), "--budget",
+         "1000000", "--seeds", "10", "--out", str(out), "--plan", "--nodes", "4", "--cores",
+         "8"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert "250 runs at 1,000,000 steps" in r.stdout and "core-hours" in r.stdout
+    assert "a cluster of 4 nodes x 8 runs each" in r.stdout and "MB per run" in r.stdout
+    assert not out.exists()  # nothing trained, nothing written
+    from guidedrl.experiments.plan import buffer_bytes
+
+    assert buffer_bytes(1_000_000, 17, 17, 6) == 1_000_000 * (4 * (34 + 34 + 6) + 17)

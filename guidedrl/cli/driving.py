@@ -133,7 +133,67 @@ def cmd_eval_driving(ns: argparse.Namespace, argv: list[str]) -> int:
     write_episodes_csv(episodes, out / "episodes.csv")
     print(summary_markdown(table))
     print(f"{named} on {env_id}; written to {out}/summary.csv, summary.md")
+    if ns.by_behaviour:
+        _print_by_behaviour(scenarios, episodes, out)
+    if ns.contrast_safe:
+        _print_contrast(ns, scenarios, episodes, out, env_id)
     return 0
+
+
+def _print_by_behaviour(scenarios, episodes, out: Path) -> None:
+    """``--by-behaviour``: the episodes by the pedestrian's behaviour (by_behaviour.csv)."""
+    import csv
+
+    from guidedrl.envs.driving.evaluation import by_behaviour
+
+    rows = by_behaviour(scenarios, episodes)
+    with open(out / "by_behaviour.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    print("| behaviour | episodes | crashes | time-outs | successes | discounted return, "
+          "time-outs | successes |")  # fmt: skip
+    print("|---|---:|---:|---:|---:|---:|---:|")
+    for r in rows:
+        print(
+            f"| {r['behaviour']} | {r['episodes']} | {r['crashes']} | {r['timeouts']} "
+            f"| {r['successes']} | {r['timeout_discounted_return']:.2f} "
+            f"| {r['success_discounted_return']:.2f} |"
+        )
+
+
+def _print_contrast(ns, scenarios, episodes, out: Path, env_id: str) -> None:
+    """``--contrast-safe RUN...``: the scenarios where POLICY crashes and none of the safe
+    runs does (contrast.csv), each ``--show`` run's ending beside them, and the
+    ``drive-video`` command of the first."""
+    from guidedrl.driving_policy import load_driving_policy
+    from guidedrl.envs.driving import evaluate_driving
+    from guidedrl.envs.driving.evaluation import contrast
+
+    def outcomes(run: str):  # a built-in controller runs on POLICY's id
+        _, actor, trained_on = load_driving_policy(run)
+        return evaluate_driving(actor, scenarios, env_id=trained_on or env_id, seed=ns.seed)[0]
+
+    safe = [outcomes(r) for r in ns.contrast_safe]
+    shown = {r: outcomes(r) for r in ns.show}
+    listed = contrast(episodes, safe)
+    print(f"{len(listed)} of {len(scenarios)} scenarios: {ns.policy} crashes, none of "
+          f"{', '.join(ns.contrast_safe)}")  # fmt: skip
+    with open(out / "contrast.csv", "w") as f:
+        f.write("scenario," + ",".join(ns.show) + "\n")
+        for i in listed:
+            f.write(f"{i}," + ",".join(_word(shown[r][i]) for r in ns.show) + "\n")
+            print(f"scenario {i}: " + "; ".join(f"{r}: {_word(shown[r][i])}" for r in ns.show))
+    if listed:
+        print(f"guidedrl drive-video --policy {ns.policy} --scenario {listed[0]} --out ...")
+
+
+def _word(e) -> str:
+    if e.collision:
+        return f"crash {e.impact_speed_kmh:.0f} km/h"
+    if e.timeout:
+        return "time-out"
+    return f"{'success' if e.success else 'off road'} {e.min_distance_m:.1f} m"
 
 
 def cmd_drive_video(ns: argparse.Namespace, argv: list[str]) -> int:
@@ -228,6 +288,27 @@ def add_parsers(sub) -> None:
         default=None,
         help="directory for summary.csv, summary.md and episodes.csv (default: "
         "driving-eval/<policy>, or driving-eval/<policy>-<suite or file stem>)",
+    )
+    p.add_argument(
+        "--by-behaviour",
+        action="store_true",
+        help="also count crashes, time-outs and successes by the scenario's pedestrian "
+        "behaviour (by_behaviour.csv), with the discounted return of each ending",
+    )
+    p.add_argument(
+        "--contrast-safe",
+        nargs="+",
+        default=[],
+        metavar="RUN_DIR",
+        help="also list the scenarios where POLICY crashes and none of these runs does, "
+        "on the same scenarios and sensor noise (contrast.csv), with drive-video's command",
+    )
+    p.add_argument(
+        "--show",
+        nargs="+",
+        default=[],
+        metavar="RUN_DIR",
+        help="with --contrast-safe: runs whose ending is printed beside each listed scenario",
     )
     p.set_defaults(func=cmd_eval_driving)
 

@@ -84,6 +84,15 @@ def add_parsers(subparsers) -> None:
         "and its baselines on the pilot's validation scenarios, and write OUT/pilot.md and "
         "OUT/pilot.csv with the verdict of the pilot's rule",
     )
+    p.add_argument(
+        "--plan",
+        action="store_true",
+        help="train nothing: print what the study (with the slices and overrides given) "
+        "costs - runs, hours per run at the reference rates, core-hours, hours here and on "
+        "a cluster (--nodes, --cores), replay-buffer memory",
+    )
+    p.add_argument("--nodes", type=int, default=8, help="with --plan: nodes (default 8)")
+    p.add_argument("--cores", type=int, default=16, help="with --plan: runs per node (default 16)")
     p.set_defaults(func=cmd_study)
     _add_report_parser(subparsers)
 
@@ -135,6 +144,8 @@ def cmd_study(ns: argparse.Namespace, argv: list[str]) -> int:
 
     if ns.score:
         return _score(ns)
+    if ns.plan:
+        return _plan(ns)
 
     summary = run_study(
         ns.file,
@@ -202,4 +213,19 @@ def _score(ns: argparse.Namespace) -> int:
     )  # fmt: skip
     path = score_pilot(study, spec)
     print(f"wrote {path} and {path.with_suffix('.csv')}")
+    return 0
+
+
+def _plan(ns: argparse.Namespace) -> int:
+    from guidedrl.errors import check_count
+    from guidedrl.experiments.plan import plan_lines
+    from guidedrl.experiments.study_file import load_study
+
+    for flag, value in (("--workers", ns.workers), ("--nodes", ns.nodes), ("--cores", ns.cores)):
+        check_count(flag, value)
+    study = load_study(
+        ns.file, ns.out, ns.budget, ns.seeds, tasks=ns.tasks, algorithms=ns.algorithms,
+        observability=ns.observability,
+    )  # fmt: skip
+    print("\n".join(plan_lines(study, ns.workers, ns.nodes, ns.cores)))
     return 0

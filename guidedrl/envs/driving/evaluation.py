@@ -219,6 +219,45 @@ def evaluate_driving(
     return episodes, summarise(episodes, observability)
 
 
+def by_behaviour(
+    scenarios: Sequence[Mapping[str, Any]], episodes: Sequence[EpisodeOutcome]
+) -> list[dict[str, Any]]:
+    """Episodes, crashes, time-outs and successes by the scenario's pedestrian behaviour,
+    with the mean discounted return of the time-outs and of the successes (where a
+    waiting pedestrian makes waiting or passing the choice the objective prices)."""
+    groups: dict[str, list[EpisodeOutcome]] = {}
+    for scenario, e in zip(scenarios, episodes, strict=True):
+        groups.setdefault(str(scenario["pedestrian_behaviour"]), []).append(e)
+
+    def mean(values: list[float]) -> float:
+        return float(np.mean(values)) if values else math.nan
+
+    return [
+        {
+            "behaviour": name,
+            "episodes": len(group),
+            "crashes": sum(e.collision for e in group),
+            "timeouts": sum(e.timeout for e in group),
+            "successes": sum(e.success for e in group),
+            "timeout_discounted_return": mean([e.discounted_return for e in group if e.timeout]),
+            "success_discounted_return": mean([e.discounted_return for e in group if e.success]),
+        }
+        for name, group in sorted(groups.items())
+    ]
+
+
+def contrast(
+    crashing: Sequence[EpisodeOutcome], safe: Sequence[Sequence[EpisodeOutcome]]
+) -> list[int]:
+    """Indices of the scenarios where ``crashing`` (one run's outcomes) crashes and none of
+    the ``safe`` runs does, in scenario order."""
+    return [
+        i
+        for i, e in enumerate(crashing)
+        if e.collision and not any(run[i].collision for run in safe)
+    ]
+
+
 def summarise(episodes: Sequence[EpisodeOutcome], observability: str = "") -> dict[str, Any]:
     """Rates in percent and means; a mean over no episodes is NaN."""
     n = len(episodes)
