@@ -116,3 +116,29 @@ def test_score_needs_a_pilot_table(tmp_path):
     f.write_text(textwrap.dedent(STUDY.split("[pilot]")[0]).format(out=tmp_path / "o"))
     r = guidedrl("study", str(f), "--score", cwd=tmp_path)
     assert r.returncode == 2 and "--score needs a [pilot] table" in r.stderr, r.stderr
+
+
+def test_a_mujoco_pilot_scores_final_returns_against_the_report_as_issue_26s_stage_2(tmp_path):
+    """studies/imitation-pilot.toml's [pilot] (kind mujoco) gives the committed stage-2
+    table's numbers (results/pomdp/pilots/imitation/stage2.md, written by the script it
+    replaces), and the non-privileged bar of issue 44 is the stricter one."""
+    import shutil
+
+    from guidedrl.experiments.pilot import mujoco_verdict
+    from guidedrl.experiments.study_file import load_study
+
+    root = Path(__file__).resolve().parent.parent
+    runs = tmp_path / "imitation"
+    shutil.copytree(root / "results" / "pomdp" / "pilots" / "imitation", runs)
+    study = load_study(root / "studies" / "imitation-pilot.toml", out=runs)
+    spec = pilot_spec(root / "studies" / "imitation-pilot.toml")
+    spec = PilotSpec(**{**spec.__dict__, "bar_table": root / spec.bar_table})
+    rows, passed = mujoco_verdict(study, spec)
+    table = (runs / "stage2.md").read_text()
+    for arm, task, k, _, value, name, bar, ratio in rows:
+        assert f"| {arm} | {task} | {k}/3 |" in table and f"| {value:.1f} |" in table
+        assert f"{name} ({bar:.1f}) | {ratio:.2f} |" in table
+    assert passed == []
+    strict = PilotSpec(**{**spec.__dict__, "bar": "non-privileged"})
+    walker = next(r for r in mujoco_verdict(study, strict)[0] if r[1] == "Walker2d")
+    assert walker[5] == "sac"  # asymmetric SAC reads the state: it cannot set this bar

@@ -37,6 +37,10 @@ from pathlib import Path
 from guidedrl.errors import ConfigError
 
 PILOT_KEYS = {
+    "kind": "kind",
+    "bar-table": "bar_table",
+    "ratio": "ratio",
+    "bar": "bar",
     "rule": "rule",
     "scenarios": "scenarios",
     "scenario-seed": "scenario_seed",
@@ -52,6 +56,16 @@ class PilotSpec:
     """A study file's ``[pilot]`` table (module docs)."""
 
     rule: Path
+    kind: str = "driving"
+    """``driving``: validation scenarios (below); ``mujoco``: the final-return IQM of each
+    arm's seeds against the best non-privileged row of ``bar_table`` (a report's
+    table.csv at the same budget), passing at ``ratio`` on every task."""
+    bar_table: Path | None = None
+    ratio: float = 0.95
+    bar: str = "non-privileged"
+    """Which rows of ``bar_table`` may set a MuJoCo bar: ``non-privileged`` (trained
+    without the state: issue 44's rule) or ``non-guided`` (all but guided SAC's rows:
+    issue 26's)."""
     scenarios: int = 5000
     scenario_seed: int = 1
     min_success: float = 98.0
@@ -60,6 +74,12 @@ class PilotSpec:
     baselines: dict[str, Path] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        if self.kind not in ("driving", "mujoco"):
+            raise ConfigError(f"[pilot] kind must be driving or mujoco, got {self.kind!r}")
+        if self.bar not in ("non-privileged", "non-guided"):
+            raise ConfigError(f"[pilot] bar must be non-privileged or non-guided, got {self.bar!r}")
+        if self.kind == "mujoco" and self.bar_table is None:
+            raise ConfigError("[pilot] kind mujoco needs bar-table (a report's table.csv)")
         if self.scenario_seed == 0:
             raise ConfigError(
                 "[pilot] scenario-seed 0 is the reported test set: a pilot scores on "
@@ -87,6 +107,8 @@ def pilot_spec(path: str | Path) -> PilotSpec | None:
     fields = {PILOT_KEYS[k]: v for k, v in data.items()}
     fields["rule"] = Path(fields.get("rule", ""))
     fields["baselines"] = {k: Path(v) for k, v in fields.get("baselines", {}).items()}
+    if "bar_table" in fields:
+        fields["bar_table"] = Path(fields["bar_table"])
     return PilotSpec(**fields)
 
 
@@ -227,6 +249,8 @@ def score_pilot(study, spec: PilotSpec, log=print) -> Path:
         raise ConfigError(
             f"[pilot] rule {spec.rule} not found: write the rule before the pilot is scored"
         )
+    if spec.kind == "mujoco":
+        return score_mujoco(study, spec)
     n, seed = spec.scenarios, spec.scenario_seed
     entries, missing = [], []
     for name, run in spec.baselines.items():
@@ -250,3 +274,99 @@ def score_pilot(study, spec: PilotSpec, log=print) -> Path:
         entries.append(Entry(name, run, False, v["summary"], v["speeds"]))
     study.out.mkdir(parents=True, exist_ok=True)
     return write_pilot(study.out, spec, entries, missing)
+
+
+# --- a MuJoCo pilot: final returns against a report's best non-privileged row -------------
+
+
+def best_row(table: Path, budget: int, bar: str) -> dict[str, tuple[str, float]]:
+    """``{task: (row, final-return IQM)}`` of the best row of a report's ``table.csv``,
+    partially observable, at ``budget`` steps, among those whose algorithm trains without
+    the privileged state (``bar="non-privileged"``) or is not guided SAC (``"non-guided"``)."""
+    from guidedrl.config.algorithms import ALGORITHMS
+
+    best: dict[str, tuple[str, float]] = {}
+    with open(table, newline="") as f:
+        for r in csv.DictReader(f):
+            row = ALGORITHMS.get(r["algo"])
+            if row is None or r["observability"] != "partial":
+                continue
+            if row.privileged if bar == "non-privileged" else row.role == "guided":
+                continue
+            if int(r["budget"]) != budget or not r["iqm_final"]:
+                continue
+            value = float(r["iqm_final"])
+            if r["task"] not in best or value > best[r["task"]][1]:
+                best[r["task"]] = (r["algorithm"], value)
+    return best
+
+
+def _final_return(run: Path) -> float:
+    with open(run / "progress.csv", newline="") as f:
+        return float(list(csv.DictReader(f))[-1]["eval_return_mean"])
+
+
+def mujoco_verdict(study, spec: PilotSpec):
+    """``(rows, passed)``: per arm and task, the finished seeds' final returns, their IQM,
+    the bar and the ratio; the arms at ``spec.ratio`` or more on every task with every
+    seed finished."""
+    import numpy as np
+
+    from guidedrl.experiments.report.statistics import iqm
+    from guidedrl.lock import is_finished
+
+    bars = best_row(spec.bar_table, study.budget, spec.bar)
+    finals: dict[str, dict[str, list[float]]] = {}
+    for r in study.runs:
+        run = Path(r.config.run_dir)
+        got = finals.setdefault(r.algorithm, {}).setdefault(r.task, [])
+        if is_finished(run):
+            got.append(_final_return(run))
+    rows, passed = [], []
+    for arm, tasks in finals.items():
+        ok = True
+        for task, got in tasks.items():
+            name, bar = bars.get(task, ("none", float("nan")))
+            value = float(iqm(np.asarray(got, float))) if got else float("nan")
+            ratio = value / bar
+            ok = ok and len(got) == len(study.seeds) and ratio >= spec.ratio
+            rows.append((arm, task, len(got), got, value, name, bar, ratio))
+        if ok:
+            passed.append(arm)
+    return rows, passed
+
+
+def score_mujoco(study, spec: PilotSpec) -> Path:
+    """``OUT/pilot.md``: :func:`mujoco_verdict` as a table."""
+    rows, passed = mujoco_verdict(study, spec)
+    n = len(study.seeds)
+    lines = [
+        "# The pilot's MuJoCo stage",
+        "",
+        f"Each arm's final-return IQM over seeds {list(study.seeds)} at {study.budget:,} "
+        f"steps against the best {spec.bar} row of `{spec.bar_table}` (the same budget); "
+        f"an arm passes at a ratio >= {spec.ratio} on every task with every seed finished. "
+        f"The rule: `{spec.rule}`.",
+        "",
+        f"| arm | task | seeds finished | final returns | IQM | best {spec.bar} row (IQM) "
+        "| ratio |",
+        "|---|---|---|---|---:|---|---:|",
+    ]
+    for arm, task, k, got, value, name, bar, ratio in rows:
+        finals = " / ".join(f"{x:.0f}" for x in got) or "—"
+        lines.append(
+            f"| {arm} | {task} | {k}/{n} | {finals} | {value:.1f} | {name} ({bar:.1f}) "
+            f"| {ratio:.2f} |"
+        )
+    lines += ["", f"- Pass: {', '.join(passed) or 'none'}"]
+    study.out.mkdir(parents=True, exist_ok=True)
+    with open(study.out / "pilot.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["arm", "task", "seeds_finished", "final_returns", "iqm", "bar_row", "bar",
+                    "ratio", "passes"])  # fmt: skip
+        for arm, task, k, got, value, name, bar, ratio in rows:
+            w.writerow([arm, task, k, " ".join(f"{x:.6g}" for x in got), value, name, bar,
+                        ratio, arm in passed])  # fmt: skip
+    path = study.out / "pilot.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
