@@ -16,17 +16,12 @@ import os
 os.environ["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
 
 import argparse  # noqa: E402
-import time  # noqa: E402
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
+from update_arms import HISTORY, Arm  # noqa: E402
 
-from guidedrl.algos import make_algorithm  # noqa: E402
-from guidedrl.batches import Batch  # noqa: E402
 from guidedrl.config import GuidedSACConfig, SACConfig, TrainConfig  # noqa: E402
 
-OBS, ACT, STEPS, BATCH, HISTORY = 17, 6, 50, 100, 4  # HalfCheetah; one update phase
 TARGET = 1.2
 ROWS = {  # name: (algo, guided section fields)
     "sac (H = 4)": ("sac", None),
@@ -36,34 +31,10 @@ ROWS = {  # name: (algo, guided section fields)
 }
 
 
-class Arm:
-    def __init__(self, algo: str, guided: dict | None, weight: float):
-        extra = {"guided": GuidedSACConfig(**guided)} if guided is not None else {}
-        sac = SACConfig(tune_alpha=True, belief_weight=weight)
-        cfg = TrainConfig(algo=algo, env="HalfCheetah-v4", history=HISTORY, sac=sac, **extra)
-        self.algo = make_algorithm(cfg, ACT)
-        x_dim = OBS + HISTORY * (OBS + ACT + 1)
-        self.state = self.algo.init(jax.random.key(0), x_dim, OBS)
-        rng = np.random.default_rng(0)
-
-        def f(*shape):
-            return jnp.asarray(rng.standard_normal((STEPS, BATCH, *shape), dtype=np.float32))
-
-        self.batches = [
-            Batch(
-                f(x_dim), jnp.tanh(f(ACT)), f(), f(x_dim), jnp.zeros((STEPS, BATCH)), f(OBS), f(OBS)
-            )
-            for _ in range(2)
-        ]
-        self.state, m = self.algo.update(self.state, self.batches[0])  # compile
-        jax.block_until_ready(m)
-
-    def seconds_per_step(self, phases: int = 6) -> float:
-        t = time.perf_counter()
-        for i in range(phases):
-            self.state, m = self.algo.update(self.state, self.batches[i % 2])
-        jax.block_until_ready(m)
-        return (time.perf_counter() - t) / (phases * STEPS)
+def make_arm(algo: str, guided: dict | None, weight: float) -> Arm:
+    extra = {"guided": GuidedSACConfig(**guided)} if guided is not None else {}
+    sac = SACConfig(tune_alpha=True, belief_weight=weight)
+    return Arm(TrainConfig(algo=algo, env="HalfCheetah-v4", history=HISTORY, sac=sac, **extra))
 
 
 def main() -> None:
@@ -73,7 +44,9 @@ def main() -> None:
     if a.repeats < 1:
         p.error(f"--repeats must be >= 1, got {a.repeats}")
     arms = {
-        (name, w): Arm(algo, guided, w) for name, (algo, guided) in ROWS.items() for w in (0, 1)
+        (name, w): make_arm(algo, guided, w)
+        for name, (algo, guided) in ROWS.items()
+        for w in (0, 1)
     }
     times = {key: [] for key in arms}
     for _ in range(a.repeats):

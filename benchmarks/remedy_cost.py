@@ -17,17 +17,12 @@ import os
 os.environ["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
 
 import argparse  # noqa: E402
-import time  # noqa: E402
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
+from update_arms import HISTORY, Arm  # noqa: E402
 
-from guidedrl.algos import make_algorithm  # noqa: E402
-from guidedrl.batches import Batch  # noqa: E402
 from guidedrl.config import GuidedSACConfig, SACConfig, TrainConfig  # noqa: E402
 
-OBS, ACT, STEPS, BATCH, HISTORY = 17, 6, 50, 100, 4  # HalfCheetah; one update phase
 ARMS = {  # name: (GuidedSACConfig fields, target ratio)
     "published": ({}, None),
     "imitation none": ({"imitation": "none"}, 1.3),
@@ -44,38 +39,15 @@ ARMS = {  # name: (GuidedSACConfig fields, target ratio)
 }
 
 
-class Arm:
-    def __init__(self, fields: dict):
-        cfg = TrainConfig(
-            algo="guided-sac",
-            env="HalfCheetah-v4",
-            history=HISTORY,
-            sac=SACConfig(tune_alpha=True),
-            guided=GuidedSACConfig(**fields),
-        )
-        self.algo = make_algorithm(cfg, ACT)
-        x_dim = OBS + HISTORY * (OBS + ACT + 1)
-        self.state = self.algo.init(jax.random.key(0), x_dim, OBS)
-        rng = np.random.default_rng(0)
-
-        def f(*shape):
-            return jnp.asarray(rng.standard_normal((STEPS, BATCH, *shape), dtype=np.float32))
-
-        self.batches = [
-            Batch(
-                f(x_dim), jnp.tanh(f(ACT)), f(), f(x_dim), jnp.zeros((STEPS, BATCH)), f(OBS), f(OBS)
-            )
-            for _ in range(2)
-        ]
-        self.state, m = self.algo.update(self.state, self.batches[0])  # compile
-        jax.block_until_ready(m)
-
-    def seconds_per_step(self, phases: int = 6) -> float:
-        t = time.perf_counter()
-        for i in range(phases):
-            self.state, m = self.algo.update(self.state, self.batches[i % 2])
-        jax.block_until_ready(m)
-        return (time.perf_counter() - t) / (phases * STEPS)
+def make_arm(fields: dict) -> Arm:
+    cfg = TrainConfig(
+        algo="guided-sac",
+        env="HalfCheetah-v4",
+        history=HISTORY,
+        sac=SACConfig(tune_alpha=True),
+        guided=GuidedSACConfig(**fields),
+    )
+    return Arm(cfg)
 
 
 def main() -> None:
@@ -84,7 +56,7 @@ def main() -> None:
     a = p.parse_args()
     if a.repeats < 1:
         p.error(f"--repeats must be >= 1, got {a.repeats}")
-    arms = {name: Arm(fields) for name, (fields, _) in ARMS.items()}
+    arms = {name: make_arm(fields) for name, (fields, _) in ARMS.items()}
     times = {name: [] for name in arms}
     for _ in range(a.repeats):
         for name, arm in arms.items():

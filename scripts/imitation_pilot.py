@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import os
 import platform
 import shlex
@@ -27,7 +26,6 @@ from pathlib import Path
 
 import numpy as np
 
-from guidedrl.experiments.report.driving import hidden_speeds
 from guidedrl.experiments.report.statistics import wilson
 
 OUT = Path("results/driving/v2/pilot")
@@ -95,24 +93,10 @@ def configs(arms: dict[str, dict | None]) -> dict[str, object]:
 
 def validation(run: Path) -> dict:
     """The run's summary and hidden-pedestrian speeds on the validation scenarios, cached
-    in ``run/driving-eval/validation.json``."""
-    cache = run / "driving-eval" / "validation.json"
-    n, seed = VALIDATION
-    if cache.is_file():
-        saved = json.loads(cache.read_text())
-        if (saved.get("scenarios"), saved.get("seed")) == VALIDATION:
-            return saved
-    from guidedrl.driving_policy import load_driving_policy
-    from guidedrl.envs.driving import evaluate_driving, fixed_scenarios
+    in ``run/driving-eval/validation.json`` (the pilot feature's scorer)."""
+    from guidedrl.experiments.pilot import validation as scored
 
-    scenarios = fixed_scenarios(n, seed)
-    _, actor, env_id = load_driving_policy(str(run))
-    summary = evaluate_driving(actor, scenarios, env_id=env_id, seed=seed)[1]
-    speeds = hidden_speeds(actor, env_id, scenarios, seed=seed)
-    saved = {"scenarios": n, "seed": seed, "summary": summary, "speeds": speeds}
-    cache.parent.mkdir(exist_ok=True)
-    cache.write_text(json.dumps(saved, indent=1))
-    return saved
+    return scored(run, *VALIDATION)
 
 
 def verdict(scores: dict[str, dict]) -> list[str]:

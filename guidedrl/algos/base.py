@@ -159,6 +159,19 @@ def scan_gradient_steps(gradient_step, agent, batches: Batch):
     return agent, jax.tree.map(lambda m: jnp.nanmean(m, axis=0), metrics)
 
 
+def split_means(values: jax.Array, h: jax.Array, index: int, prefix: str) -> dict:
+    """The mean of per-sample ``values`` where entry ``index`` of the inputs ``h`` is 0
+    and where it is 1 (``{prefix}0``, ``{prefix}1``; NaN where a side is empty): metrics
+    split by a 0/1 observation such as the driving task's ``seen``."""
+    on = (h[:, index] > 0.5).astype(values.dtype)
+    out = {}
+    for bit, m in ((0, 1.0 - on), (1, on)):
+        n = jnp.sum(m)
+        mean = jnp.sum(m * values) / jnp.maximum(n, 1.0)
+        out[f"{prefix}{bit}"] = jnp.where(n > 0, mean, jnp.nan)
+    return out
+
+
 def copy_tree(tree):
     """A real copy, so target parameters never alias (or get donated with) the online ones."""
     return jax.tree.map(jnp.array, tree)

@@ -36,6 +36,8 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
+from guidedrl.algos.base import split_means
+
 LOGVAR_MIN, LOGVAR_MAX = -10.0, 5.0
 """Clip of the predicted log-variance (of the normalised state: 0 is "as wide as the data")."""
 VAR_FLOOR = 1e-6
@@ -140,10 +142,5 @@ class Belief:
         row |= {f"belief_r2_{k}": r2[k] for k in range(self.state_dim)}
         if self.split is not None:
             name, index = self.split
-            per_sample = jnp.mean(nll, axis=-1)
-            on = (h[:, index] > 0.5).astype(per_sample.dtype)
-            for bit, m in ((0, 1.0 - on), (1, on)):
-                n = jnp.sum(m)
-                mean = jnp.sum(m * per_sample) / jnp.maximum(n, 1.0)
-                row[f"belief_nll_{name}{bit}"] = jnp.where(n > 0, mean, jnp.nan)
+            row |= split_means(jnp.mean(nll, axis=-1), h, index, f"belief_nll_{name}")
         return row

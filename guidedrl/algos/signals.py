@@ -51,7 +51,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from guidedrl.algos.base import adam_step, clipped_double_q, sac_actor_loss
+from guidedrl.algos.base import adam_step, clipped_double_q, sac_actor_loss, split_means
 from guidedrl.algos.belief import Belief, fresh_stats, normalise, update_stats
 from guidedrl.algos.imitation import (
     IMITATION,
@@ -219,11 +219,7 @@ class Advisor(Signal):
         out = {"imitation_weight": jnp.mean(w), "aux_imitation_loss": stats["aux_imitation_loss"]}
         if self.split is not None:
             name, index = self.split
-            on = (h[:, index] > 0.5).astype(w.dtype)
-            for bit, m in ((0, 1.0 - on), (1, on)):
-                n = jnp.sum(m)
-                mean = jnp.sum(m * w) / jnp.maximum(n, 1.0)
-                out[f"imitation_weight_{name}{bit}"] = jnp.where(n > 0, mean, jnp.nan)
+            out |= split_means(w, h, index, f"imitation_weight_{name}")
         return out
 
 

@@ -1,0 +1,45 @@
+"""The arm of a gradient-step cost benchmark (``remedy_cost.py``, ``belief_cost.py``): an
+algorithm built from a config, its agent, two stacks of random batches at HalfCheetah's
+sizes, and the seconds per gradient step of its jitted update."""
+
+from __future__ import annotations
+
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from guidedrl.algos import make_algorithm
+from guidedrl.batches import Batch
+
+OBS, ACT, STEPS, BATCH, HISTORY = 17, 6, 50, 100, 4  # HalfCheetah; one update phase
+
+
+class Arm:
+    """``cfg``'s algorithm on random batches; :meth:`seconds_per_step` times it."""
+
+    def __init__(self, cfg):
+        self.algo = make_algorithm(cfg, ACT)
+        x_dim = OBS + HISTORY * (OBS + ACT + 1)
+        self.state = self.algo.init(jax.random.key(0), x_dim, OBS)
+        rng = np.random.default_rng(0)
+
+        def f(*shape):
+            return jnp.asarray(rng.standard_normal((STEPS, BATCH, *shape), dtype=np.float32))
+
+        self.batches = [
+            Batch(
+                f(x_dim), jnp.tanh(f(ACT)), f(), f(x_dim), jnp.zeros((STEPS, BATCH)), f(OBS), f(OBS)
+            )
+            for _ in range(2)
+        ]
+        self.state, m = self.algo.update(self.state, self.batches[0])  # compile
+        jax.block_until_ready(m)
+
+    def seconds_per_step(self, phases: int = 6) -> float:
+        t = time.perf_counter()
+        for i in range(phases):
+            self.state, m = self.algo.update(self.state, self.batches[i % 2])
+        jax.block_until_ready(m)
+        return (time.perf_counter() - t) / (phases * STEPS)
