@@ -2,6 +2,7 @@
 --driving`` tabulates it: the committed runs are that study's runs, its tables come back
 from them digit for digit, its intervals are the textbook's, and bad input is one line."""
 
+import json
 from pathlib import Path
 
 import pytest
@@ -106,6 +107,13 @@ def test_a_small_driving_study_is_reported_with_its_rows(tmp_path, capsys):
     assert "`crashes.png` draws each learner's crash %" in text
     cached = tmp_path / "out" / "guidedrl-PedestrianCrossing-PO-v2-partial" / "sac" / "seed0"
     assert (cached / "driving-eval" / "summary.json").is_file()
+    assert "second test set" not in text  # only when asked: it costs N episodes a run
+    assert main([*args, "--scenarios", "5", "--second-test", "7"]) == 0
+    text = (report / "table.md").read_text()
+    assert "## The second test set (7 scenarios of seed 44)" in text
+    assert "| sac-partial | 1 | 7 |" in text
+    saved = json.loads((cached / "driving-eval" / "second-test.json").read_text())
+    assert (saved["scenarios"], saved["seed"]) == (7, 44)
 
     # A second study into the same OUT adds its rows after the first's (its runs not
     # trained yet), and a run directory given after OUT is a row of its own beside them.

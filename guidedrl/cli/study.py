@@ -136,6 +136,15 @@ def _add_report_parser(subparsers) -> None:
         default=1000,
         help="with --driving: fixed test scenarios (seed 0) to score on (default 1000)",
     )
+    p.add_argument(
+        "--second-test",
+        type=int,
+        default=0,
+        metavar="N",
+        help="with --driving: also score every learned row on N scenarios of seed 44, a "
+        "second test set no choice has seen (issue 44: 10000), pooled and seed-bootstrap "
+        "intervals (default 0: not scored)",
+    )
     p.set_defaults(func=cmd_report)
 
 
@@ -182,9 +191,12 @@ def cmd_report(ns: argparse.Namespace, argv: list[str]) -> int:
         check_count("--scenarios", ns.scenarios)
         command = shlex.join(["guidedrl", *argv])
         out_dir, *beside = ns.dirs
+        if ns.second_test:
+            check_count("--second-test", ns.second_test)
         paths = make_driving_report(
-            out_dir, out, scenarios=ns.scenarios, command=command, beside=beside
-        )
+            out_dir, out, scenarios=ns.scenarios, command=command, beside=beside,
+            second_test=ns.second_test,
+        )  # fmt: skip
         for path in paths:
             print(f"wrote {path}")
         return 0

@@ -38,7 +38,7 @@ import numpy as np
 
 from guidedrl.config import ALWAYS_TUNED
 from guidedrl.errors import GuidedRLError
-from guidedrl.experiments.report.statistics import wilson
+from guidedrl.experiments.report.statistics import mean_ci, wilson
 from guidedrl.lock import is_finished
 
 METRICS = (
@@ -282,6 +282,41 @@ def pooled_lines(rows: list[Row], scenarios: list) -> list[str]:
     return lines
 
 
+SECOND_TEST_SEED = 44
+"""The scenario seed of the second test set (issue 44; results/privileged-targets/RULE.md):
+one that no table or choice had used when it was chosen."""
+
+
+def second_test_lines(rows: list[Row], n: int) -> list[str]:
+    """Each learned row's crashes on the second test set, ``fixed_scenarios(n, seed=44)``
+    with the episodes' sensor noise of seed 44 (cached in each run's
+    ``driving-eval/second-test.json``): pooled over its seeds with the 95 % Wilson
+    interval, and the seed-level 95 % bootstrap interval of the seeds' crash rates."""
+    from guidedrl.envs.driving import fixed_scenarios
+
+    scenarios = fixed_scenarios(n, SECOND_TEST_SEED)
+    lines = [
+        "| run | seeds | episodes | crashes | crash % pooled (95 % Wilson) "
+        "| crash % over seeds (95 % seed bootstrap) | success % |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        if not row.runs:
+            continue
+        sums = [evaluate_run(r, scenarios, SECOND_TEST_SEED, "second-test") for r in row.runs]
+        episodes = n * len(row.runs)
+        k = round(sum(s["crash_pct"] for s in sums) * n / 100)
+        lo, hi = wilson(k, episodes)
+        mean, blo, bhi = mean_ci(np.array([s["crash_pct"] for s in sums]))
+        seeds = f"{mean:.2f} ({blo:.2f}–{bhi:.2f})" if len(sums) > 1 else f"{mean:.2f}"
+        success = float(np.mean([s["success_pct"] for s in sums]))
+        lines.append(
+            f"| {row.name} | {len(row.runs)} | {episodes:,} | {k} "
+            f"| {100 * k / episodes:.2f} ({lo:.2f}–{hi:.2f}) | {seeds} | {success:.2f} |"
+        )
+    return lines
+
+
 def speed_lines(rows: list[Row], version: str, scenarios: list) -> list[str]:
     """The partially observable rows' speeds while the pedestrian is hidden, references
     first: does a policy slow where it cannot see?"""
@@ -430,6 +465,7 @@ def make_driving_report(
     scenarios: int = 1000,
     command: str = "",
     beside: list | tuple = (),
+    second_test: int = 0,
 ) -> list[Path]:
     """Write the driving report of the studies whose output is ``out``, and of the run
     directories ``beside`` (a row each, after the studies' rows), into ``report_dir``;
@@ -485,6 +521,17 @@ def make_driving_report(
         *markdown(course),
         "",
     ]
+    if second_test:
+        text += [
+            f"## The second test set ({second_test:,} scenarios of seed {SECOND_TEST_SEED})",
+            "",
+            f"`fixed_scenarios({second_test}, seed={SECOND_TEST_SEED})`, drawn with a seed no "
+            "table or choice had used, so that a difference of a few tenths of a point in "
+            "crash rate can be told from noise; the seed bootstrap resamples the seeds.",
+            "",
+            *second_test_lines(rows, second_test),
+            "",
+        ]
     report = Path(report_dir)
     report.mkdir(parents=True, exist_ok=True)
     (report / "table.md").write_text("\n".join(text))
