@@ -15,12 +15,32 @@ from guidedrl.config.reflect import flags
 from guidedrl.policy import Policy, PolicyInput, RecurrentPolicy
 
 
+@pytest.fixture(scope="module")
+def teacher(tmp_path_factory):
+    """A finished state-reading run on Pendulum-v1: what distilled-sac distils from."""
+    from guidedrl.training import train
+
+    out = tmp_path_factory.mktemp("teacher") / "run"
+    return train(TrainConfig(env="Pendulum-v1", policy_input="state", steps=200, start_steps=200,
+                             eval_every=200, eval_episodes=1, hidden_sizes=(8,), out=str(out),
+                             progress=False, tensorboard=False))  # fmt: skip
+
+
+def needs(name: str, teacher) -> dict:
+    """The fields a row needs besides its name: a teacher for the distilled student."""
+    from guidedrl.config import DistillConfig
+
+    return (
+        {"distill": DistillConfig(str(teacher))} if "distill" in ALGORITHMS[name].sections else {}
+    )
+
+
 @pytest.mark.parametrize("name", list(ALGORITHMS))
-def test_each_rows_class_is_the_algorithm_the_row_describes(name):
+def test_each_rows_class_is_the_algorithm_the_row_describes(name, teacher):
     row = ALGORITHMS[name]
     cls = row.load()
     assert issubclass(cls, Algorithm) and cls.name == name
-    cfg = TrainConfig(algo=name, env="Pendulum-v1")
+    cfg = TrainConfig(algo=name, env="Pendulum-v1", **needs(name, teacher))
     algo = make_algorithm(cfg, act_dim=1)
     assert type(algo) is cls
     critic_input = getattr(algo.core, "critic_input", None)  # the SAC family's critic
@@ -33,11 +53,12 @@ def test_each_rows_class_is_the_algorithm_the_row_describes(name):
 
 
 @pytest.mark.parametrize("name", list(ALGORITHMS))
-def test_each_algorithms_policy_acts_from_its_agent(name):
+def test_each_algorithms_policy_acts_from_its_agent(name, teacher):
     import jax
     import numpy as np
 
-    algo = make_algorithm(TrainConfig(algo=name, env="Pendulum-v1", hidden_sizes=(8,)), 1)
+    cfg = TrainConfig(algo=name, env="Pendulum-v1", hidden_sizes=(8,), **needs(name, teacher))
+    algo = make_algorithm(cfg, 1)
     history = 0 if ALGORITHMS[name].recurrent else ALGORITHMS[name].default_history
     inp = PolicyInput(algo.actor_inputs[0], 3, 1, history)
     agent = algo.init(jax.random.key(0), inp.history_spec.dim, 5)
@@ -54,7 +75,7 @@ def test_the_cli_choices_and_config_sections_come_from_the_table():
     assert ALGOS == tuple(ALGORITHMS)
     assert typing.get_args(flags()["algo"].type) == ALGOS
     for name, row in ALGORITHMS.items():
-        for section in ("sac", "td3", "guided", "recurrent"):
+        for section in ("sac", "td3", "guided", "recurrent", "distill"):
             assert (misplaced_section(name, section) is None) == (section in row.sections)
     with pytest.raises(ConfigError, match="--algo must be one of sac, td3, guided-sac"):
         TrainConfig(algo="ppo")

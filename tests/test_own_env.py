@@ -173,11 +173,17 @@ def test_every_algorithm_starts_from_the_cli_with_the_progress_bar_on(user_dir, 
     """The progress bar is on by default; its start-of-run estimate knows every algorithm
     (it once raised KeyError for the recurrent ones). No update is due in 100 steps, so
     the run is the start, acting, an evaluation and the files (updates are tested
-    elsewhere; their compilation would be most of this test's time)."""
-    r = guidedrl("train", "--algo", algo, "--env", ID, "--steps", "100", "--start-steps", "100",
-                 "--update-after", "1000", "--eval-every", "100", "--eval-episodes", "1",
-                 "--hidden-sizes", "16", "--no-tensorboard", "--checkpoint-every", "0",
-                 "--out", "run", cwd=user_dir)  # fmt: skip
+    elsewhere; their compilation would be most of this test's time). The distilled
+    student's teacher (a run on the state) trains first, the same way."""
+    tiny = ["--env", ID, "--steps", "100", "--start-steps", "100", "--update-after", "1000",
+            "--eval-every", "100", "--eval-episodes", "1", "--hidden-sizes", "16",
+            "--no-tensorboard", "--checkpoint-every", "0"]  # fmt: skip
+    extra = []
+    if algo == "distilled-sac":
+        r = guidedrl("train", "--policy-input", "state", *tiny, "--out", "teacher", cwd=user_dir)
+        assert r.returncode == 0, r.stderr
+        extra = ["--teacher", "teacher"]
+    r = guidedrl("train", "--algo", algo, *tiny, *extra, "--out", "run", cwd=user_dir)
     assert r.returncode == 0, r.stderr
     assert f"training {algo} on {ID}" in r.stderr
 

@@ -87,6 +87,13 @@ class Algorithm:
         """The NumPy policy that acts (and is deployed) with actor parameters ``params``."""
         return Policy(self.policy_kind, params, input, low, high, meta=meta)
 
+    def second_actor_share(self) -> tuple[float, float, int] | None:
+        """``(start, final, steps)``: the second acting policy acts with a probability
+        that falls linearly from ``start`` to ``final`` over the first ``steps``
+        environment steps (the distilled student's teacher), where the algorithm sets
+        it; None (default): the wiring's own schedule (one actor, or guided SAC's)."""
+        return None
+
     def after_evaluation(self, agent: Any, row: dict[str, Any], steps: int) -> Any:
         """The agent after the progress row ``row`` of an evaluation, ``steps`` environment
         steps after the previous one (TGRL moves its imitation weight here); by default

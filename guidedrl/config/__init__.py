@@ -37,7 +37,13 @@ from guidedrl.config.provenance import (
     provenance,
     without_provenance,
 )
-from guidedrl.config.sections import GuidedSACConfig, RecurrentConfig, SACConfig, TD3Config
+from guidedrl.config.sections import (
+    DistillConfig,
+    GuidedSACConfig,
+    RecurrentConfig,
+    SACConfig,
+    TD3Config,
+)
 from guidedrl.config.train import TrainConfig, budget_notes, config_from_flags
 from guidedrl.config.validate import check_env_id, flag, misplaced_section
 from guidedrl.errors import ConfigError, check_count
@@ -55,6 +61,7 @@ __all__ = [
     "SECTIONS",
     "AlgoName",
     "ConfigError",
+    "DistillConfig",
     "GuidedSACConfig",
     "RecurrentConfig",
     "SACConfig",

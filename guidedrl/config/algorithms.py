@@ -79,13 +79,19 @@ ALGORITHMS: dict[str, AlgorithmRow] = {
         AlgorithmRow(
             "guided-sac", "guidedrl.algos.guided_sac:GuidedSAC", ("sac", "guided"),
             "a guide on history + state and a control actor on history, one twin critic",
-            reference_rate=250, report_order=5, role="guided", always_tuned=True,
+            reference_rate=250, report_order=6, role="guided", always_tuned=True,
             default_history=4, reference_history=4,
         ),
         AlgorithmRow(
             "asym-sac", "guidedrl.algos.sac:AsymmetricSAC", ("sac",),
             "asymmetric actor-critic (Pinto et al. 2018): critic on history + state",
             reference_rate=250, report_order=2, role="privileged", default_history=4,
+        ),
+        AlgorithmRow(
+            "distilled-sac", "guidedrl.algos.distill:DistilledSAC", ("sac", "distill"),
+            "a history-only student distilled from a teacher on the state by DAgger, then "
+            "SAC on its (history, state) critic",
+            reference_rate=250, report_order=5, role="privileged", default_history=4,
         ),
         AlgorithmRow(
             "recurrent-sac", "guidedrl.algos.recurrent_sac:RecurrentSAC", ("sac", "recurrent"),

@@ -140,16 +140,18 @@ def _as_of_0_5(d: dict[str, Any], declared: dict[str, Any]) -> dict[str, Any] | 
     declared default: such a run cannot have been written then)."""
     out = {}
     for key, value in d.items():
+        if key not in FIELDS_0_5[""]:  # a field or section added since
+            if value != declared.get(key):
+                return None
+            continue
         if key in SECTIONS_OF and isinstance(value, dict):
             known = FIELDS_0_5.get(key, frozenset())
             extra = {k: v for k, v in value.items() if k not in known}
             if any(v != declared[key].get(k) for k, v in extra.items()):
                 return None
             out[key] = {k: v for k, v in value.items() if k in known}
-        elif key in FIELDS_0_5[""]:
+        else:
             out[key] = value
-        elif value != declared.get(key):
-            return None
     return out
 
 

@@ -272,3 +272,24 @@ class RecurrentConfig:
             raise ConfigError(
                 f"--embed-dim must be >= 2 (the others are half), got {self.embed_dim}"
             )
+
+
+@dataclass(frozen=True)
+class DistillConfig:
+    """A distilled student (guidedrl.algos.distill): a teacher that reads the state, a
+    student on the history trained by DAgger, then fine-tuned by SAC on its own
+    (history, state) critic."""
+
+    teacher: str = ""
+    """Run directory of the teacher: a finished run on the same environment whose policy
+    reads the privileged state (--policy-input state); required by distilled-sac. Its own
+    environment steps are part of the method's cost (its progress.csv has them)."""
+    dagger_steps: int = 100_000
+    """Environment steps of the DAgger phase: the teacher's share of acting falls from 1
+    to 0 over them, and the student regresses the teacher's action on every state the
+    buffer holds (its own included); then SAC fine-tunes the student."""
+
+    def __post_init__(self) -> None:
+        check_count(flag("dagger_steps"), self.dagger_steps)
+        if not isinstance(self.teacher, str):
+            raise ConfigError(f"--teacher must be a run directory, got {self.teacher!r}")

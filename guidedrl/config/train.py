@@ -22,7 +22,13 @@ from guidedrl.config.algorithms import (
     AlgoName,
 )
 from guidedrl.config.fingerprints import defaults, differences, digest, legacy_match, results_of
-from guidedrl.config.sections import GuidedSACConfig, RecurrentConfig, SACConfig, TD3Config
+from guidedrl.config.sections import (
+    DistillConfig,
+    GuidedSACConfig,
+    RecurrentConfig,
+    SACConfig,
+    TD3Config,
+)
 from guidedrl.config.tasks import task_episodes, task_gamma
 from guidedrl.config.validate import (
     check_env_id,
@@ -130,6 +136,7 @@ class TrainConfig:
     td3: TD3Config = field(default_factory=TD3Config)
     guided: GuidedSACConfig = field(default_factory=GuidedSACConfig)
     recurrent: RecurrentConfig = field(default_factory=RecurrentConfig)
+    distill: DistillConfig = field(default_factory=DistillConfig)
 
     def __post_init__(self) -> None:
         choice("algo", self.algo, ALGOS)
@@ -178,7 +185,7 @@ class TrainConfig:
                 f"--algo {self.algo} keeps alpha fixed at {sac.alpha}; --target-entropy and "
                 "--target-entropy-scale need --tune-alpha"
             )
-        self._check_belief()
+        self._check_learning_targets()
         if self.policy_input == "state" and self.history > 0:
             raise ConfigError(
                 f"--history {self.history} needs --policy-input observation "
@@ -210,9 +217,15 @@ class TrainConfig:
             raise ConfigError(f"--env must be a Gymnasium id, got {self.env!r}")
         check_env_id(self.env)
 
-    def _check_belief(self) -> None:
-        """--belief-weight needs a history-reading actor with a trunk: not the recurrent
-        algorithms yet, not --policy-input state."""
+    def _check_learning_targets(self) -> None:
+        """The state as a learning target: distilled-sac needs its teacher; --belief-weight
+        needs a history-reading actor with a trunk (not the recurrent algorithms yet, not
+        --policy-input state)."""
+        if "distill" in SECTIONS[self.algo] and not self.distill.teacher:
+            raise ConfigError(
+                f"--algo {self.algo} needs --teacher RUN_DIR (a finished run whose policy "
+                "reads the state, --policy-input state, on the same environment)"
+            )
         if not (self.sac.belief_weight > 0 and "sac" in SECTIONS[self.algo]):
             return
         if self.algo in RECURRENT_ALGOS:

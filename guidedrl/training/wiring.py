@@ -161,7 +161,7 @@ class Training:
             cfg.tensorboard,
             resume_step=state.step if found is not None else None,
         )
-        schedule = make_schedule(cfg, len(actors), state)
+        schedule = make_schedule(cfg, len(actors), state, algo.second_actor_share())
         training = cls(
             cfg, run, env, eval_env, algo, agent, actors, schedule, buffer, logger, state,
             resumed=found is not None,
@@ -298,12 +298,17 @@ def acting_actors(cfg: TrainConfig, algo: Algorithm, agent, env, hist: HistorySp
 
 
 def make_schedule(
-    cfg: TrainConfig, n_actors: int, state: LoopState
+    cfg: TrainConfig, n_actors: int, state: LoopState, share=None
 ) -> Schedule | WithReference | SingleActor:
-    """Which actor acts at each step: guided SAC's schedule (with TGRL's reference actor on
-    every other episode), or the one actor."""
+    """Which actor acts at each step: the one actor; the algorithm's own share of the
+    second (``share``: ``Algorithm.second_actor_share``, the distilled student's teacher);
+    or guided SAC's schedule (with TGRL's reference actor on every other episode)."""
     if n_actors == 1:
         return SingleActor()
+    if share is not None:
+        start, final, steps = share
+        rng = state.rng["schedule"]
+        return Schedule("guide-prob", start, rng, final=final, decay=1.0, steps=steps)
     g = cfg.guided
     schedule = Schedule(
         g.schedule,

@@ -317,6 +317,20 @@ def second_test_lines(rows: list[Row], n: int) -> list[str]:
     return lines
 
 
+def second_test_section(rows: list[Row], n: int) -> list[str]:
+    """The report's section of :func:`second_test_lines`."""
+    return [
+        f"## The second test set ({n:,} scenarios of seed {SECOND_TEST_SEED})",
+        "",
+        f"`fixed_scenarios({n}, seed={SECOND_TEST_SEED})`, drawn with a seed no table or "
+        "choice had used, so that a difference of a few tenths of a point in crash rate "
+        "can be told from noise; the seed bootstrap resamples the seeds.",
+        "",
+        *second_test_lines(rows, n),
+        "",
+    ]
+
+
 def speed_lines(rows: list[Row], version: str, scenarios: list) -> list[str]:
     """The partially observable rows' speeds while the pedestrian is hidden, references
     first: does a policy slow where it cannot see?"""
@@ -522,16 +536,7 @@ def make_driving_report(
         "",
     ]
     if second_test:
-        text += [
-            f"## The second test set ({second_test:,} scenarios of seed {SECOND_TEST_SEED})",
-            "",
-            f"`fixed_scenarios({second_test}, seed={SECOND_TEST_SEED})`, drawn with a seed no "
-            "table or choice had used, so that a difference of a few tenths of a point in "
-            "crash rate can be told from noise; the seed bootstrap resamples the seeds.",
-            "",
-            *second_test_lines(rows, second_test),
-            "",
-        ]
+        text += second_test_section(rows, second_test)
     report = Path(report_dir)
     report.mkdir(parents=True, exist_ok=True)
     (report / "table.md").write_text("\n".join(text))

@@ -1,0 +1,170 @@
+"""A distilled student (``../shared/spec/privileged-targets.md``, design 2): the robotics
+recipe of Chen et al. 2019 ("Learning by Cheating"), Lee et al. 2020 and RMA (Kumar et
+al. 2021) on our harness.
+
+A *teacher* — a finished run whose policy reads the privileged state (``--policy-input
+state``) on the same task, trained first by the same command — is frozen. The student
+reads the history only (it is the deployed policy). For ``--dagger-steps`` environment
+steps the two act in turn, the teacher with a share that falls linearly from 1 to 0 (a
+decaying mixture, DAgger's β schedule), and every gradient step regresses the student's
+deterministic action ``tanh(mu_f(h))`` onto the teacher's ``tanh(mu_t(s))`` on the
+batch's states: uniform draws of the whole buffer, so the states the student visited
+itself are labelled by the teacher too (DAgger, not behaviour cloning of the teacher's
+episodes). Meanwhile the critic learns by the soft backup on (history, state), as
+asymmetric SAC's does, so that it is ready when the second phase starts: SAC fine-tunes
+the student on its own critic (``bc_loss`` stays logged as the distance to the
+teacher).
+
+Adapted: Learning by Cheating and RMA distil by supervised learning alone; the spec asks
+for SAC fine-tuning after it, whose critic we train from the start rather than from
+scratch at the switch. The teacher's environment steps are the method's cost too: its
+run's ``progress.csv`` holds them (``teacher_steps`` in this run's progress rows).
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from guidedrl.algos.base import (
+    Algorithm,
+    Batch,
+    Settings,
+    adam_step,
+    sac_actor_loss,
+    scan_gradient_steps,
+    temperature_loss,
+)
+from guidedrl.algos.soft import SoftCore, tune_from
+from guidedrl.config import ConfigError, DistillConfig, SACConfig
+from guidedrl.inputs import Source
+from guidedrl.networks import GaussianActor
+
+if TYPE_CHECKING:
+    from guidedrl.config import TrainConfig
+
+
+class DistilledAgent(struct.PyTreeNode):
+    actor: Any  # the student, on the history
+    actor_opt: Any
+    critic: Any  # on (history, state)
+    critic_target: Any
+    critic_opt: Any
+    log_alpha: jax.Array
+    alpha_opt: Any
+    key: jax.Array
+    step: jax.Array
+    teacher: Any = None  # frozen: the teacher run's actor, on the state
+
+
+def load_teacher(run: str | Path, env: str):
+    """``(flax parameters, hidden sizes, environment steps)`` of a teacher run; one line
+    for a run that is not a finished state-reading SAC run of ``env``."""
+    from guidedrl.policy import Policy
+
+    run = Path(run)
+    if not (run / "policy.safetensors").is_file():
+        raise ConfigError(f"--teacher {run}: not a finished run (no policy.safetensors)")
+    policy = Policy.load(run / "policy.safetensors")
+    if policy.input.source is not Source.STATE or policy.kind != "gaussian":
+        raise ConfigError(
+            f"--teacher {run}: its policy reads {policy.input.source} ({policy.kind}); a "
+            "teacher is a SAC run on the state (--policy-input state)"
+        )
+    if policy.meta.get("env") != env:
+        raise ConfigError(f"--teacher {run} was trained on {policy.meta.get('env')!r}, not {env!r}")
+    layers = {}
+    for name, value in policy.params.items():
+        layer, _, leaf = name.rpartition(".")
+        layers.setdefault(layer, {})[leaf] = jnp.asarray(value)
+    sizes = tuple(w.shape[1] for w, _ in policy._hidden)
+    with open(run / "progress.csv", newline="") as f:
+        steps = int(list(csv.DictReader(f))[-1]["step"])
+    return {"params": layers}, sizes, steps
+
+
+class DistilledSAC(Algorithm):
+    """The student and its teacher (module docs); the deployed policy is the student."""
+
+    name = "distilled-sac"
+    policy_kind = "gaussian"
+    actor_names = ("control", "teacher")
+    actor_inputs = (Source.HISTORY, Source.STATE)
+    metric_names = (
+        "critic_loss", "actor_loss", "bc_loss", "alpha", "entropy", "q_mean", "teacher_steps",
+    )  # fmt: skip
+
+    def __init__(self, settings: Settings, sac: SACConfig, distill: DistillConfig, act_dim: int,
+                 env: str, update_after: int, tune_from: int = 0):  # fmt: skip
+        self.tune_alpha = sac.tune_alpha
+        self.core = SoftCore(settings, sac, act_dim, Source.HISTORY_STATE, tune_from)
+        self.teacher_params, sizes, self.teacher_steps = load_teacher(distill.teacher, env)
+        self.teacher_net = GaussianActor(sizes, act_dim)
+        self.dagger_steps = distill.dagger_steps
+        # one gradient step per environment step once update_after steps are stored
+        self.dagger_updates = max(0, distill.dagger_steps - update_after)
+        self.update = jax.jit(self._update, donate_argnums=0)
+
+    @classmethod
+    def from_config(cls, cfg: TrainConfig, act_dim: int) -> DistilledSAC:
+        return cls(Settings.of(cfg), cfg.sac, cfg.distill, act_dim, cfg.env, cfg.update_after,
+                   tune_from=tune_from(cfg))  # fmt: skip
+
+    def second_actor_share(self) -> tuple[float, float, int]:
+        """The teacher's share of acting: 1 at the start, 0 after ``--dagger-steps``."""
+        return 1.0, 0.0, self.dagger_steps
+
+    def init(self, key: jax.Array, history_dim: int, state_dim: int) -> DistilledAgent:
+        core = self.core
+        k_actor, k_critic, key = jax.random.split(key, 3)
+        actor = core.init_actor(k_actor, Source.HISTORY.width(history_dim, state_dim))
+        critic = core.init_critic(k_critic, core.critic_input.width(history_dim, state_dim))
+        teacher = jax.tree.map(jnp.array, self.teacher_params)
+        agent = core.fresh_agent(DistilledAgent, critic, core.initial_log_alpha(), key, actor=actor)
+        return agent.replace(teacher=teacher)
+
+    def actor_params(self, agent: DistilledAgent) -> list[Any]:
+        return [agent.actor, agent.teacher]
+
+    def _gradient_step(self, agent: DistilledAgent, batch: Batch):
+        core = self.core
+        key, k_target, k_actor = jax.random.split(agent.key, 3)
+        alpha = jnp.exp(agent.log_alpha)
+        y = core.soft_target(agent.actor, Source.HISTORY, alpha, agent.critic_target, batch,
+                             k_target)  # fmt: skip
+        critic, critic_opt, critic_loss, q_mean = core.critic_step(
+            agent.critic, agent.critic_opt, batch, y
+        )
+        h, cx = Source.HISTORY.select(batch), core.critic_input.select(batch)
+        label = jnp.tanh(self.teacher_net.apply(agent.teacher, batch.state)[0])  # DAgger's
+        dagger = agent.step < self.dagger_updates
+
+        def objective(actor):
+            a, logp, mean, _ = core.sample_with_stats(actor, h, k_actor)
+            sac = sac_actor_loss(alpha, logp, core.critic_net.apply(critic, cx, a))
+            bc = jnp.mean((jnp.tanh(mean) - jax.lax.stop_gradient(label)) ** 2)
+            return jnp.where(dagger, bc, sac), (sac, bc, logp)
+
+        (_, (sac, bc, logp)), grads = jax.value_and_grad(objective, has_aux=True)(agent.actor)
+        actor, actor_opt = adam_step(core.actor_tx, agent.actor, agent.actor_opt, grads)
+        log_alpha, alpha_opt = agent.log_alpha, agent.alpha_opt
+        if self.tune_alpha:
+            log_alpha, alpha_opt = core.tune(
+                agent, lambda la, lp: temperature_loss(la, lp, core.target_entropy), logp
+            )
+        agent = core.advance(agent, critic, critic_opt, log_alpha, alpha_opt, key, actor=actor,
+                             actor_opt=actor_opt)  # fmt: skip
+        steps = jnp.asarray(self.teacher_steps, jnp.float32)
+        values = (critic_loss, sac, bc, alpha, -jnp.mean(logp), q_mean, steps)
+        return agent, dict(zip(self.metric_names, values, strict=True))
+
+    def _update(self, agent: DistilledAgent, batches: Batch):
+        return scan_gradient_steps(self._gradient_step, agent, batches)
+
+
+__all__ = ["DistilledSAC", "load_teacher"]
