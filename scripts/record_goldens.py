@@ -30,8 +30,24 @@ COMMON = [
 
 
 def golden_argv(name: str, out: str) -> list[str]:
+    """``guidedrl train`` argv of golden run ``name`` into ``out``; an argument
+    ``{run:OTHER}`` is the directory of golden run OTHER beside ``out`` (a teacher), which
+    :func:`prerequisites` trains first."""
     commands = json.loads((GOLDEN / "commands.json").read_text())
-    return ["train", *commands[name], *COMMON, "--out", out]
+    args = [_beside(a, out) for a in commands[name]]
+    return ["train", *args, *COMMON, "--out", out]
+
+
+def prerequisites(name: str) -> list[str]:
+    """The golden runs that ``name``'s command names as ``{run:OTHER}``, in order."""
+    commands = json.loads((GOLDEN / "commands.json").read_text())
+    return [a[5:-1] for a in commands[name] if a.startswith("{run:") and a.endswith("}")]
+
+
+def _beside(arg: str, out: str) -> str:
+    if arg.startswith("{run:") and arg.endswith("}"):
+        return str(Path(out).parent / arg[5:-1])
+    return arg
 
 
 def names() -> list[str]:
@@ -54,6 +70,9 @@ def main(argv: list[str]) -> int:
     for name in argv or names():
         with tempfile.TemporaryDirectory() as tmp:
             out = str(Path(tmp) / name)
+            for other in prerequisites(name):  # a teacher, trained first beside it
+                if cli(golden_argv(other, str(Path(tmp) / other))) != 0:
+                    return 1
             if cli(golden_argv(name, out)) != 0:
                 return 1
             shutil.copy(Path(out) / "progress.csv", into / f"{name}.csv")

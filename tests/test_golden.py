@@ -25,7 +25,7 @@ from guidedrl.config import PROVENANCE_PACKAGES, cpu
 from guidedrl.training.logger import TIMING_COLUMNS
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
-from record_goldens import golden_argv, names, variants  # noqa: E402
+from record_goldens import golden_argv, names, prerequisites, variants  # noqa: E402
 
 
 def rows(path: Path) -> list[dict[str, str]]:
@@ -62,6 +62,8 @@ def test_golden_progress(tmp_path, name):
             f"{name} is recorded for {', '.join(p.parent.name for p in recorded)} only, not "
             f"this CPU's {isa}: python scripts/record_goldens.py --variant {name}"
         )
+    for other in prerequisites(name):  # a distilled student's teacher, trained first
+        assert main(golden_argv(other, str(tmp_path / other))) == 0
     out = tmp_path / name
     assert main(golden_argv(name, str(out))) == 0
     got = rows(out / "progress.csv")
