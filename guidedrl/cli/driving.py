@@ -23,21 +23,24 @@ from guidedrl.driving_policy import BUILTIN, load_driving_policy  # re-exported
 from guidedrl.errors import GuidedRLError, check_count
 
 
-def driving_id(trained_on: str | None, observability: str | None, env: str | None) -> str:
+def resolve_env_id(trained_on: str | None, observability: str | None, env: str | None) -> str:
     """The id to evaluate on: ``--env``, else the trained id in ``--observability``'s
     variant, else (a built-in controller) the v0 id of ``--observability``."""
     from guidedrl.envs.driving import DRIVING_IDS
-    from guidedrl.envs.driving.register import driving_task_id, variant
+    from guidedrl.envs.driving.register import driving_task_id, observability_and_version
 
     if env is not None:
         if env not in DRIVING_IDS:
             raise GuidedRLError(f"--env {env!r} is not a driving id ({', '.join(DRIVING_IDS)})")
-        if observability is not None and variant(env)[0] != observability:
+        seen = observability_and_version(env)[0]
+        if observability is not None and seen != observability:
             raise GuidedRLError(
-                f"--env {env} is {variant(env)[0]}ly observable, not --observability "
-                f"{observability}"
+                f"--env {env} is {seen}ly observable, not --observability {observability}"
             )
-        if trained_on is not None and variant(env)[1] != variant(trained_on)[1]:
+        if (
+            trained_on is not None
+            and observability_and_version(env)[1] != observability_and_version(trained_on)[1]
+        ):
             raise GuidedRLError(
                 f"--env {env} is another version than the policy's {trained_on} "
                 "(its decision interval and observation differ)"
@@ -46,7 +49,7 @@ def driving_id(trained_on: str | None, observability: str | None, env: str | Non
     base = trained_on or DRIVING_IDS[1]
     if observability is None:
         return base
-    return driving_task_id(observability, variant(base)[1])
+    return driving_task_id(observability, observability_and_version(base)[1])
 
 
 def _policy_and_id(ns: argparse.Namespace) -> tuple[str, Any, str]:
@@ -55,11 +58,11 @@ def _policy_and_id(ns: argparse.Namespace) -> tuple[str, Any, str]:
     from guidedrl.envs.driving.register import task_spec
 
     if ns.policy in BUILTIN:  # any id: made once the id is known
-        env_id = driving_id(None, ns.observability, ns.env)
+        env_id = resolve_env_id(None, ns.observability, ns.env)
         name, policy, _ = load_driving_policy(ns.policy, task_spec(env_id)[0])
         return name, policy, env_id
     name, policy, trained_on = load_driving_policy(ns.policy)
-    return name, policy, driving_id(trained_on, ns.observability, ns.env)
+    return name, policy, resolve_env_id(trained_on, ns.observability, ns.env)
 
 
 SUITES = ("fixed", "collision-course")
@@ -115,12 +118,12 @@ def cmd_eval_driving(ns: argparse.Namespace, argv: list[str]) -> int:
         write_summary_markdown,
     )
     from guidedrl.envs.driving.evaluation import write_episodes_csv
-    from guidedrl.envs.driving.register import variant
+    from guidedrl.envs.driving.register import observability_and_version
 
     check_count("--seed", ns.seed, minimum=0)
     scenarios, named = _scenarios(ns)
     name, policy, env_id = _policy_and_id(ns)
-    observability = variant(env_id)[0]
+    observability = observability_and_version(env_id)[0]
     try:
         episodes, summary = evaluate_driving(policy, scenarios, env_id=env_id, seed=ns.seed)
     except ValueError as e:  # a bad option of a user's scenario, named by check_options
@@ -235,7 +238,7 @@ def ending(info: dict) -> str:
 
 
 def _add_policy_flags(p) -> None:
-    """The flags that say which policy runs on which task (read by :func:`driving_id`)."""
+    """The flags that say which policy runs on which task (read by :func:`resolve_env_id`)."""
     p.add_argument("--policy", required=True, help=f"run directory, or one of {', '.join(BUILTIN)}")
     p.add_argument("--seed", type=int, default=0, help="scenario seed (default: 0)")
     p.add_argument(

@@ -45,11 +45,14 @@ DRIVING_IDS_V1 = (FULL_ID_V1, PARTIAL_ID_V1)
 DRIVING_IDS_V2 = (FULL_ID_V2, PARTIAL_ID_V2)
 
 
-def variant(env_id: str) -> tuple[str, str]:
+def observability_and_version(env_id: str) -> tuple[str, str]:
     """``(observability, version)`` of a driving id: ``("partial", "v1")`` for
     ``guidedrl/PedestrianCrossing-PO-v1``; ValueError naming the known ids."""
     _, observability, version = _task(env_id)
     return observability, version
+
+
+variant = observability_and_version  # the name until issue 42 (one word for one idea)
 
 
 def driving_task_id(observability: str, version: str) -> str:
@@ -57,7 +60,7 @@ def driving_task_id(observability: str, version: str) -> str:
     (``v0``, ``v1``, ``v2``); ValueError naming the known pairs."""
     env_id = driving_id(observability, version)
     if env_id not in _TASKS:
-        known = sorted(variant(i) for i in DRIVING_IDS)
+        known = sorted(observability_and_version(i) for i in DRIVING_IDS)
         raise ValueError(f"no driving id is {observability!r} in {version!r}; known: {known}")
     return env_id
 

@@ -135,7 +135,7 @@ def _check_driving(env: str, where: Path | str) -> None:
 def beside_row(run: str | Path) -> Row:
     """A finished run directory's own row, named after its parent directory (the
     algorithm's), its observability and the run itself: ``tgrl-partial (…/tgrl/seed0)``."""
-    from guidedrl.envs.driving.register import variant
+    from guidedrl.envs.driving.register import observability_and_version
 
     run = Path(run)
     if not is_finished(run) or not (run / "config.json").is_file():
@@ -144,7 +144,7 @@ def beside_row(run: str | Path) -> Row:
         )
     env = json.loads((run / "config.json").read_text()).get("env", "")
     _check_driving(env, run / "config.json")
-    obs = variant(env)[0]
+    obs = observability_and_version(env)[0]
     algorithm = f"{run.parent.name}-{obs}"
     label = f"{algorithm} {run.name}, beside"
     return Row(f"{algorithm} ({run})", obs, env, [run], label, run.parent.name, beside=True)
@@ -486,10 +486,10 @@ def make_driving_report(
     returns the paths of ``table.md``, ``table.csv``, ``collision_course.csv``,
     ``crashes.png``, ``crashes.csv`` and ``curves.png``."""
     from guidedrl.envs.driving import collision_course_scenarios, fixed_scenarios
-    from guidedrl.envs.driving.register import variant
+    from guidedrl.envs.driving.register import observability_and_version
 
     rows, studies = study_rows(out, beside)
-    versions = {variant(row.env_id)[1] for row in rows}
+    versions = {observability_and_version(row.env_id)[1] for row in rows}
     if len(versions) != 1:
         raise GuidedRLError(
             f"{out}: one report covers one task version, got {', '.join(sorted(versions))}"
