@@ -7,9 +7,10 @@
 - ``history+state``: ``h_t`` then ``s_t``, concatenated (guided SAC's guide; the critic
   of guided and asymmetric SAC).
 
-The configuration's public spellings map onto it: ``--policy-input observation`` is
-``history`` (the history of observations; ``o_t`` when H = 0), and policy files written
-before 0.3 say ``observation`` / ``observation+state``; :meth:`Source.parse` reads both.
+The configuration's spelling is the same: ``--policy-input history`` (the history of
+observations; ``o_t`` when H = 0), saved as ``history`` since 0.6 (``observation`` before,
+still read); policy files written before 0.3 say ``observation`` / ``observation+state``;
+:meth:`Source.parse` reads both.
 Selecting an input is written once for NumPy (acting, evaluation) and once for JAX
 (:meth:`Source.select`, on a :class:`~guidedrl.batches.Batch`).
 """

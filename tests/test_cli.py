@@ -59,7 +59,7 @@ def test_help_is_generated_from_docstrings():
     ):
         assert flag in out
     assert "Minibatch size of each gradient step" in out
-    assert "{sac,td3,guided-sac,asym-sac,recurrent-sac,recurrent-td3}" in out
+    assert "{sac,td3,guided-sac,asym-sac,distilled-sac,recurrent-sac,recurrent-td3}" in out
 
 
 def run_main(capsys, *args):

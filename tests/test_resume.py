@@ -287,3 +287,19 @@ def test_a_checkpoints_record_is_compared_field_by_field_with_declared_defaults(
     ]
     # a record of a field this version does not have is another run
     assert cfg.differences_from({**record, "belief": 1.0}) == ["belief 1.0 -> (not a field)"]
+
+
+def test_policy_input_is_saved_as_its_flag_and_the_old_spelling_still_reads():
+    """--policy-input history is saved as "history" since 0.6 ("observation" before): an
+    old config.json, an old checkpoint record and an old hash all still match."""
+    import json
+
+    from guidedrl.config import TrainConfig
+
+    new = TrainConfig(env="Pendulum-v1")
+    assert new.policy_input == "history" and new.to_dict()["policy_input"] == "history"
+    old = json.loads(json.dumps({**new.to_dict(), "policy_input": "observation"}))
+    assert TrainConfig.from_dict(old).fingerprint() == new.fingerprint()
+    record = json.loads(json.dumps({**new.results_dict(), "policy_input": "observation"}))
+    assert new.differences_from(record) == []
+    assert new.same_results_as("41d9cb87b48dfdac")  # 0.4.0's hash, "observation" in it

@@ -34,6 +34,7 @@ from guidedrl.config.provenance import (
     PROVENANCE,
     PROVENANCE_PACKAGES,
     cpu,
+    current_names,
     provenance,
     without_provenance,
 )
@@ -72,6 +73,7 @@ __all__ = [
     "check_env_id",
     "config_from_flags",
     "cpu",
+    "current_names",
     "flag",
     "misplaced_section",
     "provenance",

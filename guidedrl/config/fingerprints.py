@@ -176,7 +176,11 @@ def legacy_match(fingerprint: str, every: dict[str, Any], declared: dict[str, An
     run whose whole config dict is ``every``: 0.4.1-0.5.0 hashed the results dict less
     :data:`ADDED_SINCE_0_4` at defaults; 0.3-0.4.0 the results dict; 0.2 every field but
     out, overwrite, progress, tensorboard and keep_checkpoints (no recurrent section)."""
-    every = _as_of_0_5(json.loads(json.dumps(every)), declared)
+    every = json.loads(json.dumps(every))
+    if every.get("policy_input") == "history":  # saved as "observation" before 0.6
+        every["policy_input"] = "observation"
+    declared = {**declared, "policy_input": "observation"}
+    every = _as_of_0_5(every, declared)
     if every is None:
         return False
     current = _without_added(results_of(every), declared)

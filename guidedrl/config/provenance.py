@@ -64,3 +64,11 @@ def cpu() -> dict[str, str]:
 def without_provenance(saved: dict[str, Any]) -> dict[str, Any]:
     """A saved config.json less its :data:`PROVENANCE` keys: what TrainConfig reads."""
     return {k: v for k, v in saved.items() if k not in PROVENANCE}
+
+
+def current_names(saved: dict[str, Any]) -> dict[str, Any]:
+    """A saved config.json with the values renamed since it was written, as this version
+    writes them: ``policy_input`` ``"observation"`` (until 0.6) is ``"history"``."""
+    if saved.get("policy_input") == "observation":
+        return {**saved, "policy_input": "history"}
+    return saved

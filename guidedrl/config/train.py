@@ -87,9 +87,10 @@ class TrainConfig:
     4 for guided-sac/asym-sac."""
     history_actions: bool = True
     """Include the previous actions in the history."""
-    policy_input: Literal["history", "observation", "state"] = "observation"
-    """What the actor and critic see: the history of observations (history; its earlier
-    spelling observation is kept and is what config.json records), or the full state."""
+    policy_input: Literal["history", "observation", "state"] = "history"
+    """What the actor and critic see: the history of observations (history, what
+    config.json records since 0.6; the earlier spelling observation is still read), or
+    the full state."""
 
     gamma: float | None = None
     """Discount factor; default 0.99, and 0.98 for the pedestrian-crossing task (its spec)."""
@@ -142,14 +143,14 @@ class TrainConfig:
         choice("algo", self.algo, ALGOS)
         if self.history is None:
             object.__setattr__(self, "history", ALGORITHMS[self.algo].default_history)
-        if self.policy_input == "history":  # the name that says what it is; saved as before
-            object.__setattr__(self, "policy_input", "observation")
-        if self.algo in PRIVILEGED_ALGOS and self.policy_input != "observation":
+        if self.policy_input == "observation":  # the saved value until 0.6, read as ever
+            object.__setattr__(self, "policy_input", "history")
+        if self.algo in PRIVILEGED_ALGOS and self.policy_input != "history":
             raise ConfigError(
                 f"--algo {self.algo} trains a control actor on observations; "
                 f"--policy-input {self.policy_input} is not allowed"
             )
-        choice("policy_input", self.policy_input, ("observation", "state"))
+        choice("policy_input", self.policy_input, ("history", "state"))
         for name in (
             "steps",
             "batch_size",
@@ -170,7 +171,7 @@ class TrainConfig:
                 f"--algo {self.algo} remembers through its recurrent encoder; "
                 f"--history {self.history} is not allowed (it takes --seq-len)"
             )
-        if self.algo in RECURRENT_ALGOS and self.policy_input != "observation":
+        if self.algo in RECURRENT_ALGOS and self.policy_input != "history":
             raise ConfigError(
                 f"--algo {self.algo} reads observations; --policy-input state is not allowed"
             )
@@ -188,7 +189,7 @@ class TrainConfig:
         self._check_learning_targets()
         if self.policy_input == "state" and self.history > 0:
             raise ConfigError(
-                f"--history {self.history} needs --policy-input observation "
+                f"--history {self.history} needs --policy-input history "
                 "(the full state is Markov; it needs no history)"
             )
         if self.episodes is None:  # the task's preset (the driving task: 10,000)
@@ -261,6 +262,8 @@ class TrainConfig:
         """Where this run's results dict differs from a checkpoint's ``recorded`` one; a
         field the record lacks (added since) counts as its declared default."""
         current = json.loads(json.dumps(self.results_dict()))
+        if recorded.get("policy_input") == "observation":  # recorded before 0.6
+            recorded = {**recorded, "policy_input": "history"}
         return differences(recorded, current, defaults(self))
 
     def same_results_as(self, fingerprint: str) -> bool:

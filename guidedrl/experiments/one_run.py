@@ -14,7 +14,7 @@ import time
 import traceback
 from pathlib import Path
 
-from guidedrl.config import TrainConfig, results_of, without_provenance
+from guidedrl.config import TrainConfig, current_names, results_of, without_provenance
 from guidedrl.errors import GuidedRLError
 from guidedrl.experiments.status import DONE, FINISHED, RunStatus, failed, in_use
 from guidedrl.lock import RunFinished, RunInUse
@@ -34,7 +34,7 @@ def config_differences(cfg: TrainConfig) -> list[str] | None:
         known = TrainConfig.from_dict({**without_provenance(saved), "out": cfg.out})
         saved = json.loads(json.dumps(known.results_dict()))
     except (GuidedRLError, TypeError, ValueError):
-        saved = results_of(saved)
+        saved = results_of(current_names(saved))
     keys = sorted(set(saved) | set(want))
     return [f"{k} {saved.get(k)!r} -> {want.get(k)!r}" for k in keys if saved.get(k) != want.get(k)]
 

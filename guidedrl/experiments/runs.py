@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from guidedrl.config.provenance import current_names
 from guidedrl.errors import GuidedRLError
 
 
@@ -41,7 +42,7 @@ def read_run(path: str | Path) -> RunDir:
     if not (path / "progress.csv").is_file():
         raise GuidedRLError(f"no progress.csv in {path}")
     try:
-        cfg = json.loads((path / "config.json").read_text())
+        cfg = current_names(json.loads((path / "config.json").read_text()))
         with open(path / "progress.csv", newline="") as f:
             rows = list(csv.DictReader(f))
     except (OSError, ValueError) as e:

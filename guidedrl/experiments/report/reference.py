@@ -82,8 +82,10 @@ def _not_compared() -> frozenset[str]:
 
 def flat(config: dict) -> dict:
     """``config.json`` as ``{"sac.alpha": 0.2, ...}``, without :func:`_not_compared` keys."""
+    from guidedrl.config import current_names
+
     out = {}
-    for k, v in config.items():
+    for k, v in current_names(config).items():
         if k in _not_compared():
             continue
         if isinstance(v, dict):
