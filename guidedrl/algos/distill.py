@@ -29,7 +29,6 @@ from typing import TYPE_CHECKING, Any
 
 import jax
 import jax.numpy as jnp
-from flax import struct
 
 from guidedrl.algos.base import (
     Algorithm,
@@ -40,6 +39,7 @@ from guidedrl.algos.base import (
     scan_gradient_steps,
     temperature_loss,
 )
+from guidedrl.algos.sac import SACAgent
 from guidedrl.algos.soft import SoftCore, tune_from
 from guidedrl.config import ConfigError, DistillConfig, SACConfig
 from guidedrl.inputs import Source
@@ -49,17 +49,11 @@ if TYPE_CHECKING:
     from guidedrl.config import TrainConfig
 
 
-class DistilledAgent(struct.PyTreeNode):
-    actor: Any  # the student, on the history
-    actor_opt: Any
-    critic: Any  # on (history, state)
-    critic_target: Any
-    critic_opt: Any
-    log_alpha: jax.Array
-    alpha_opt: Any
-    key: jax.Array
-    step: jax.Array
-    teacher: Any = None  # frozen: the teacher run's actor, on the state
+class DistilledAgent(SACAgent):
+    """SAC's agent (``actor``: the student, on the history; ``critic``: on (history,
+    state)) and the frozen teacher, on the state."""
+
+    teacher: Any = None
 
 
 def load_teacher(run: str | Path, env: str):
