@@ -22,8 +22,8 @@ import pytest
 from conftest import random_batch
 
 from guidedrl.algos import Settings
-from guidedrl.algos.guided_sac import (
-    GuidedSAC,
+from guidedrl.algos.guided_sac import GuidedSAC
+from guidedrl.algos.imitation import (
     advisor_weight,
     gaussian_kl_mean,
     gaussian_log_ratio,
@@ -520,3 +520,19 @@ def test_tgrl_moves_beta_by_each_evaluation_and_resumes_exactly(tmp_path):
         assert float(row["beta"]) == pytest.approx(want, abs=1e-6)
     assert all(row["ref_actor_loss"] != "" for row in rows)
     assert_kill_and_resume_reproduce(args, ref, tmp_path / "killed")
+
+
+def test_every_flag_of_the_guided_section_is_the_cores_or_one_signals():
+    """A signal owns its flags (``Signal.fields``): each field of GuidedSACConfig is read
+    by the guided core or declared by exactly one signal, and every declared flag exists."""
+    import dataclasses
+
+    from guidedrl.algos.signals import GUIDED_SIGNALS, SAC_SIGNALS
+
+    core = {"critic_input", "schedule", "guide_prob", "imitation", "imitation_weight",
+            "alpha_mode", "target_actor", "guide_prob_final", "guide_prob_decay"}  # fmt: skip
+    owned = [f for s in GUIDED_SIGNALS for f in s.fields]
+    assert len(owned) == len(set(owned)) and not core & set(owned)
+    assert {f.name for f in dataclasses.fields(GuidedSACConfig)} == core | set(owned)
+    sac = {f.name for f in dataclasses.fields(SACConfig)}
+    assert all(f in sac for s in SAC_SIGNALS for f in s.fields)

@@ -493,4 +493,6 @@ def test_plan_prints_the_cost_and_trains_nothing(tmp_path):
     assert not out.exists()  # nothing trained, nothing written
     from guidedrl.experiments.plan import buffer_bytes
 
-    assert buffer_bytes(1_000_000, 17, 17, 6) == 1_000_000 * (4 * (34 + 34 + 6) + 17)
+    # float32 obs, next obs, state, next state, action, reward, terminated; int32 episode
+    # step, int64 time, int8 actor (the buffer's own account, ReplayBuffer.nbytes)
+    assert buffer_bytes(1_000_000, 17, 17, 6) == 1_000_000 * (4 * (34 + 34 + 6 + 2) + 4 + 8 + 1)

@@ -117,10 +117,15 @@ class Belief:
             names += tuple(f"belief_nll_{self.split[0]}{b}" for b in (0, 1))
         return names
 
-    def init(self, key: jax.Array, feature_dim: int, state_dim: int, tx) -> dict[str, Any]:
-        """The head's fields of a fresh agent (its own key: the others are unchanged)."""
+    def init_head(self, key: jax.Array, feature_dim: int, state_dim: int):
+        """The head's parameters for a trunk ``feature_dim`` wide (its own key: the others
+        are unchanged)."""
         self.state_dim = state_dim
-        params = BeliefHead(state_dim).init(key, jnp.zeros((1, feature_dim)))
+        return BeliefHead(state_dim).init(key, jnp.zeros((1, feature_dim)))
+
+    def init(self, key: jax.Array, feature_dim: int, state_dim: int, tx) -> dict[str, Any]:
+        """The head's fields of a fresh agent: parameters, Adam state, statistics."""
+        params = self.init_head(key, feature_dim, state_dim)
         return {
             "belief": params,
             "belief_opt": tx.init(params),

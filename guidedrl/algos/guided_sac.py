@@ -79,20 +79,7 @@ from guidedrl.algos.base import (
     scan_gradient_steps,
     temperature_loss,
 )
-from guidedrl.algos.imitation import (  # noqa: F401  (the losses, importable from here too)
-    IMITATION,
-    PER_SAMPLE,
-    advisor_weight,
-    gaussian_kl_mean,
-    gaussian_log_ratio,
-    imitation_weight_loss,
-    kl_imitation,
-    kl_per_sample,
-    mse_imitation,
-    mse_per_sample,
-    tgrl_weight_update,
-    trust_region_loss,
-)
+from guidedrl.algos.imitation import IMITATION
 from guidedrl.algos.signals import GUIDED_SIGNALS, SAC_SIGNALS, ActorStep, Signal
 from guidedrl.algos.soft import SoftCore, tune_from
 from guidedrl.config import GuidedSACConfig, SACConfig

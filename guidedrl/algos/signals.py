@@ -391,8 +391,7 @@ class BeliefSignal(Signal):
 
     def init_actors(self, core, k_f, width, state_dim):
         features = core.actor_net.hidden_sizes[-1]
-        head = self.belief.init(jax.random.fold_in(k_f, 3), features, state_dim, core.actor_tx)
-        return {"belief": head["belief"]}
+        return {"belief": self.belief.init_head(jax.random.fold_in(k_f, 3), features, state_dim)}
 
     def init_values(self, agent, state_dim):
         return {"belief_stats": fresh_stats(state_dim)}

@@ -18,15 +18,15 @@ from collections import Counter
 
 from guidedrl.config.algorithms import ALGORITHMS
 
-# float32 columns per transition (obs, next obs, state, next state, action, reward,
-# terminated) plus the int32 episode step and time and the int8 actor: see ReplayBuffer
-_FIXED_BYTES = 4 + 4 + 4 + 4 + 1
-
 
 def buffer_bytes(capacity: int, obs_dim: int, state_dim: int, act_dim: int) -> int:
-    """The replay buffer's arrays for ``capacity`` transitions."""
-    per = 4 * (2 * obs_dim + 2 * state_dim + act_dim) + _FIXED_BYTES
-    return capacity * per
+    """The replay buffer's arrays for ``capacity`` transitions: a one-row buffer's bytes
+    (``ReplayBuffer.nbytes``, the one account of its columns) times ``capacity``."""
+    from guidedrl.history import HistorySpec
+    from guidedrl.training.buffer import ReplayBuffer
+
+    row = ReplayBuffer(1, obs_dim, state_dim, act_dim, HistorySpec(obs_dim, act_dim, 0))
+    return capacity * row.nbytes
 
 
 def _dims(env_id: str) -> tuple[int, int, int]:
