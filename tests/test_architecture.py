@@ -260,3 +260,12 @@ def late():
     }
     graph = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}
     assert circles(graph) == [["a", "b", "c"]]
+
+
+def test_scripts_holds_only_entry_points():
+    """Package logic lives in the package: scripts/ keeps the README's two commands and
+    the goldens' recorder (a pilot, a study's order, a diagnostic are study features or
+    CLI options: issue 42)."""
+    root = Path(__file__).resolve().parents[1]
+    held = sorted(p.name for p in (root / "scripts").iterdir() if p.name != "__pycache__")
+    assert held == ["quickstart.sh", "record_goldens.py", "test.sh"]

@@ -118,27 +118,40 @@ def test_score_needs_a_pilot_table(tmp_path):
     assert r.returncode == 2 and "--score needs a [pilot] table" in r.stderr, r.stderr
 
 
-def test_a_mujoco_pilot_scores_final_returns_against_the_report_as_issue_26s_stage_2(tmp_path):
-    """studies/imitation-pilot.toml's [pilot] (kind mujoco) gives the committed stage-2
-    table's numbers (results/pomdp/pilots/imitation/stage2.md, written by the script it
-    replaces), and the non-privileged bar of issue 44 is the stricter one."""
-    import shutil
+@pytest.mark.parametrize(
+    "study_file", ["studies/imitation-gap-pilot.toml", "studies/imitation-pilot.toml"]
+)
+def test_a_committed_pilot_table_is_what_score_writes_from_its_runs(
+    tmp_path, monkeypatch, study_file
+):
+    """Issue 26's two stages (driving validation, then MuJoCo final returns), once a
+    script, are study files: ``--score`` writes from the committed runs exactly the
+    committed pilot.md (the driving scores from each run's cached validation.json)."""
+    import dataclasses
 
+    from guidedrl.experiments.pilot import score_pilot
+    from guidedrl.experiments.study_file import load_study
+
+    root = Path(__file__).resolve().parent.parent
+    monkeypatch.chdir(root)  # the [pilot] table's paths are the repository's
+    study = load_study(study_file)
+    spec = pilot_spec(study_file)
+    written = score_pilot(dataclasses.replace(study, out=tmp_path), spec, log=lambda *_: None)
+    assert written.read_text() == (study.out / "pilot.md").read_text()
+
+
+def test_the_non_privileged_bar_is_the_stricter_one():
+    """Issue 44's MuJoCo bar leaves out every row that reads the state (asymmetric SAC
+    set issue 26's Walker2d bar; SAC sets this one)."""
     from guidedrl.experiments.pilot import mujoco_verdict
     from guidedrl.experiments.study_file import load_study
 
     root = Path(__file__).resolve().parent.parent
-    runs = tmp_path / "imitation"
-    shutil.copytree(root / "results" / "pomdp" / "pilots" / "imitation", runs)
-    study = load_study(root / "studies" / "imitation-pilot.toml", out=runs)
+    study = load_study(root / "studies" / "imitation-pilot.toml")
     spec = pilot_spec(root / "studies" / "imitation-pilot.toml")
     spec = PilotSpec(**{**spec.__dict__, "bar_table": root / spec.bar_table})
-    rows, passed = mujoco_verdict(study, spec)
-    table = (runs / "stage2.md").read_text()
-    for arm, task, k, _, value, name, bar, ratio in rows:
-        assert f"| {arm} | {task} | {k}/3 |" in table and f"| {value:.1f} |" in table
-        assert f"{name} ({bar:.1f}) | {ratio:.2f} |" in table
-    assert passed == []
+    walker = next(r for r in mujoco_verdict(study, spec)[0] if r[1] == "Walker2d")
+    assert walker[5] == "asym-sac"
     strict = PilotSpec(**{**spec.__dict__, "bar": "non-privileged"})
     walker = next(r for r in mujoco_verdict(study, strict)[0] if r[1] == "Walker2d")
     assert walker[5] == "sac"  # asymmetric SAC reads the state: it cannot set this bar

@@ -5,7 +5,6 @@ without stopping the others; bad files are rejected before any run directory exi
 import csv
 import json
 import os
-import re
 import shlex
 import signal
 import subprocess
@@ -321,7 +320,8 @@ def test_presets_derive_every_run():
     ]
     assert {r.config.seed for r in gap} == {1, 2, 3}
     chosen = next(r.config for r in gap if r.algorithm == "guided-tgrl" and r.seed == 1)
-    pilot_run = ROOT / "results/driving/v2/pilot/runs/tgrl/seed0/config.json"
+    pilot = ROOT / "results/driving/v2/pilot/guidedrl-PedestrianCrossing-PO-v2-partial"
+    pilot_run = pilot / "tgrl/seed0/config.json"
     trained = json.loads(pilot_run.read_text())
     assert chosen.guided.tgrl and chosen.sac.tune_alpha and chosen.episodes == trained["episodes"]
     assert asdict(chosen.guided) == trained["guided"]
@@ -409,33 +409,52 @@ def test_a_run_from_other_library_releases_is_the_same_run(tmp_path):
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.mark.parametrize("script", ["pomdp_study.sh", "fair_study.sh", "imitation_result_set.sh"])
-def test_study_scripts_name_what_their_study_files_have(script):
-    """Every ``studies/X.toml ... --algorithms A,B --tasks T`` call of the results scripts
-    loads: a renamed algorithm or task would otherwise surface hours into a study."""
-    text = (ROOT / "scripts" / script).read_text().replace("\\\n", " ")
-    calls = [line for line in text.splitlines() if re.match(r"\s*(guidedrl )?study studies/", line)]
-    assert calls, f"{script} runs no study"
-    for line in calls:
-        words = line.split()
-        path = next(w for w in words if w.startswith("studies/"))
+def test_an_algorithm_may_run_on_some_tasks_and_cells_with_its_own_seeds(tmp_path):
+    """``tasks`` and ``seeds`` in an algorithm's table: the task names or cells
+    (``<task>-<observability>``) it runs on, and its seeds (a count, a list, or a table by
+    cell, task and ``default``); a name the file does not have is one line naming it."""
+    text = (
+        'tasks = ["Hopper", "Swimmer"]\nobservability = ["partial", "full"]\n'
+        "seeds = 2\nbudget = 1000\n"
+        '[algorithms.sac]\nalgo = "sac"\ntasks = ["Hopper", "Swimmer-full"]\n'
+        'seeds = { default = 3, "Hopper-full" = [7] }\n'
+        '[algorithms.td3]\nalgo = "td3"\ntasks = ["Swimmer"]\n'
+    )
+    study = load_study(write_study(tmp_path, text), out=tmp_path / "out")
+    runs = sorted((r.algorithm, r.task, r.observability, r.seed) for r in study.runs)
+    assert runs == [
+        *[("sac", "Hopper", "full", 7)],
+        *[("sac", "Hopper", "partial", s) for s in range(3)],
+        *[("sac", "Swimmer", "full", s) for s in range(3)],
+        *[("td3", "Swimmer", o, s) for o in ("full", "partial") for s in range(2)],
+    ]
+    assert len(load_study(write_study(tmp_path, text), out=tmp_path / "o", seeds=1).runs) == 5
+    bad = write_study(tmp_path, text.replace('"Swimmer-full"', '"Swimer"'), "bad.toml")
+    with pytest.raises(ConfigError, match=r"bad.toml:7: algorithms.sac.tasks: .*'Swimer'"):
+        load_study(bad, out=tmp_path / "out")
+    bad = write_study(tmp_path, text.replace('"Hopper-full" = [7]', "Hopper = -1"), "bad.toml")
+    with pytest.raises(ConfigError, match=r"bad.toml:8: algorithms.sac.seeds.Hopper: .*-1"):
+        load_study(bad, out=tmp_path / "out")
 
-        def flag(name, words=words):
-            if name not in words:
-                return None
-            value = words[words.index(name) + 1]
-            return None if value.startswith('"$') else value.split(",")
 
-        tasks = flag("--tasks")  # None: every task of the file
-        study = load_study(
-            ROOT / path,
-            budget=1000,
-            seeds=1,
-            tasks=tasks,
-            algorithms=flag("--algorithms"),
-            observability=flag("--observability"),
-        )
-        assert study.runs, line
+@pytest.mark.parametrize(
+    "order, first",
+    [
+        ("algorithm", [("sac", "Hopper", 0), ("sac", "Hopper", 1), ("sac", "Swimmer", 0)]),
+        ("task", [("sac", "Hopper", 0), ("sac", "Hopper", 1), ("td3", "Hopper", 0)]),
+        ("seed", [("sac", "Hopper", 0), ("sac", "Swimmer", 0), ("td3", "Hopper", 0)]),
+    ],
+)
+def test_the_order_says_which_runs_train_first(tmp_path, order, first):
+    text = (
+        f'tasks = ["Hopper", "Swimmer"]\nseeds = 2\nbudget = 1000\norder = "{order}"\n'
+        '[algorithms.sac]\nalgo = "sac"\n[algorithms.td3]\nalgo = "td3"\n'
+    )
+    study = load_study(write_study(tmp_path, text), out=tmp_path / "out")
+    assert [(r.algorithm, r.task, r.seed) for r in study.runs[:3]] == first
+    bad = write_study(tmp_path, text.replace(f'"{order}"', '"random"'), "bad.toml")
+    with pytest.raises(ConfigError, match=r"bad.toml:4: order: unknown order 'random'"):
+        load_study(bad, out=tmp_path / "out")
 
 
 def test_an_algorithm_may_limit_itself_to_some_observabilities(tmp_path):

@@ -24,6 +24,19 @@ algorithms and seeds to cross, at which budget::
     algo = "sac"
     history = 4
 
+    [algorithms.sac-tuned-alpha]          # where a row runs, if not everywhere:
+    algo = "sac"
+    tune-alpha = true
+    tasks = ["Hopper"]                    #   some of the file's tasks / env ids only,
+    seeds = 5                             #   its own seeds (a count or a list),
+    observability = ["partial"]           #   some observabilities only
+
+``order`` (top level) says which runs train first: ``"algorithm"`` (the default: the
+tables in the file's order), ``"task"`` (cell by cell: a study cut short leaves whole
+tasks) or ``"seed"`` (seed 0 of every row, then seed 1: a study cut short leaves a
+comparable slice). One file can so be the whole recipe of a results directory whose
+rows have different tasks and seeds (``studies/pomdp.toml`` is ``results/pomdp``'s).
+
 ``env`` names environments by id, beside or instead of ``tasks``: a list (each id's
 observability is then ``custom``) or a table that says it, ``[env]`` with
 ``"mymod:acme/Arm-v1" = "partial"`` (one of partial, full, custom). What it says labels
@@ -94,12 +107,20 @@ STUDY_KEYS = (
     "seeds",
     "budget",
     "out",
+    "order",
     "eval",
     "defaults",
     "algorithms",
     "pilot",  # read by guidedrl.experiments.pilot (guidedrl study FILE --score)
 )
 EVAL_KEYS = {"every": "eval_every", "episodes": "eval_episodes"}
+ORDERS = ("algorithm", "task", "seed")
+"""The study's ``order``: which runs train first. ``algorithm``: the file's algorithm
+tables in turn (each on every cell, seed by seed); ``task``: cell by cell (a study cut
+short leaves whole tasks); ``seed``: seed 0 of every row first, then seed 1, ... (a study
+cut short leaves a comparable slice)."""
+# keys of an [algorithms.NAME] table that say where it runs, not how it trains
+PLACEMENT_KEYS = ("observability", "tasks", "seeds")
 # TrainConfig fields a study file may not set, and why.
 RESERVED = {
     "env": "the study sets it from tasks, observability and version, or from env",
@@ -315,20 +336,23 @@ def _read(path: Path) -> tuple[Where, dict]:
     return where, data
 
 
+def _seeds_value(where: Where, keys: tuple[str, ...], value: Any) -> list[int]:
+    """A ``seeds`` value: a count (seeds 0..N-1) or a list of distinct seeds >= 0."""
+    if isinstance(value, int) and not isinstance(value, bool):
+        return list(range(_positive_int(where, keys, value)))
+    if not (
+        isinstance(value, list)
+        and value
+        and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in value)
+        and len(set(value)) == len(value)
+    ):
+        raise where.error(keys, f"expected a count or a list of distinct seeds >= 0, got {value!r}")
+    return value
+
+
 def _seed_list(where: Where, data: dict, seeds: int | None, path: Path) -> list[int]:
     """The file's seeds (a count or a list), the first ``seeds`` of them if given."""
-    seed_list = data.get("seeds", 1)
-    if isinstance(seed_list, int) and not isinstance(seed_list, bool):
-        seed_list = list(range(_positive_int(where, ("seeds",), seed_list)))
-    elif not (
-        isinstance(seed_list, list)
-        and seed_list
-        and all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seed_list)
-        and len(set(seed_list)) == len(seed_list)
-    ):
-        raise where.error(
-            ("seeds",), f"expected a count or a list of distinct seeds >= 0, got {seed_list!r}"
-        )
+    seed_list = _seeds_value(where, ("seeds",), data.get("seeds", 1))
     if seeds is not None:
         check_count("--seeds", seeds)
         if seeds > len(seed_list):
@@ -399,22 +423,72 @@ def _cells(where: Where, data: dict, path: Path, only_tasks, only_observability)
     ]
 
 
+@dataclass(frozen=True)
+class _Placement:
+    """Where one algorithm table runs: its ``observability``, ``tasks`` and ``seeds``
+    keys. ``tasks`` names tasks (or env ids: every observability) or cells
+    (``<task>-<observability>``); ``seeds`` maps such a name, or ``default``, to seeds.
+    None: every cell / the study's seeds."""
+
+    observabilities: tuple[str, ...] | None = None
+    tasks: tuple[str, ...] | None = None
+    seeds: dict[str, tuple[int, ...]] | None = None
+
+    def keeps(self, task: str, obs: str, cell: str) -> bool:
+        return (self.observabilities is None or obs in self.observabilities) and (
+            self.tasks is None or task in self.tasks or cell in self.tasks
+        )
+
+    def seeds_of(self, task: str, cell: str, study: list[int]) -> list[int]:
+        """The cell's seeds: its own entry, its task's, ``default``, or the study's."""
+        for name in (cell, task, "default"):
+            if self.seeds is not None and name in self.seeds:
+                return list(self.seeds[name])
+        return study
+
+
+def _placement(where: Where, keys: tuple[str, ...], table: dict, names: list[str]) -> _Placement:
+    """The table's placement keys, validated (``names``: the tasks, env ids and cells the
+    file may name)."""
+    obs = tasks = seeds = None
+    if "observability" in table:
+        obs = tuple(_str_list(where, table, "observability", None))
+        for o in obs:
+            _choose(where, (*keys, "observability"), o, STUDY_OBSERVABILITIES, "observability")
+    if "tasks" in table:
+        tasks = tuple(_str_list(where, table, "tasks", None))
+        for task in tasks:
+            _choose(where, (*keys, "tasks"), task, tuple(names), "task or cell of this study")
+    if "seeds" in table:
+        value = table["seeds"]
+        entries = value if isinstance(value, dict) else {"default": value}
+        seeds = {}
+        for name, v in entries.items():
+            if name != "default":
+                _choose(where, (*keys, "seeds", name), name, tuple(names), "task or cell")
+            seeds[name] = tuple(_seeds_value(where, (*keys, "seeds", name), v))
+    return _Placement(obs, tasks, seeds)
+
+
+def _names(data: dict, envs: dict[str, str]) -> list[str]:
+    """What an algorithm table's ``tasks`` and ``seeds`` may name: the file's tasks and
+    env ids, and their cells ``<task>-<observability>``."""
+    tasks = [t for t in data.get("tasks", []) if isinstance(t, str)]
+    cells = [f"{t}-{o}" for t in tasks for o in OBSERVABILITIES]
+    return [*tasks, *envs, *cells, *(f"{env_dir(e)}-{o}" for e, o in envs.items())]
+
+
 def _algorithm(
-    where: Where, alg_name: str, table: Any, default_flags: dict
-) -> tuple[str, dict, tuple[str, ...] | None]:
-    """``(algo, flags, observabilities)`` of the table ``[algorithms.<alg_name>]``,
-    validated; ``observabilities`` (the table's ``observability = [...]``) limits the
-    algorithm to those cells, None to every cell."""
+    where: Where, alg_name: str, table: Any, default_flags: dict, cells: list[str]
+) -> tuple[str, dict, _Placement]:
+    """``(algo, flags, placement)`` of the table ``[algorithms.<alg_name>]``, validated;
+    the placement (its ``observability``, ``tasks`` and ``seeds`` keys) limits the
+    algorithm to those cells and seeds."""
     keys = ("algorithms", alg_name)
     if not isinstance(table, dict):
         raise where.error(keys, "expected a table with algo = ... and flags")
-    only = None
-    if "observability" in table:
-        table = dict(table)
-        only = tuple(_str_list(where, table, "observability", None))
-        for obs in only:
-            _choose(where, (*keys, "observability"), obs, STUDY_OBSERVABILITIES, "observability")
-        del table["observability"]
+    placement = _placement(where, keys, table, cells)
+    table = {k: v for k, v in table.items() if k not in PLACEMENT_KEYS}
     if not _NAME.fullmatch(alg_name):
         raise where.error(keys, "algorithm names become directory names: use A-Z a-z 0-9 _ . + -")
     algo = table.get("algo")
@@ -424,7 +498,7 @@ def _algorithm(
         raise where.error((*keys, "algo"), f"expected a string, got {algo!r}")
     _choose(where, (*keys, "algo"), algo, ALGOS, "algorithm")
     own = _flags(where, {k: v for k, v in table.items() if k != "algo"}, keys, algo)
-    return algo, {**default_flags, **own}, only
+    return algo, {**default_flags, **own}, placement
 
 
 def load_study(
@@ -462,15 +536,20 @@ def load_study(
         raise where.error(
             ("algorithms",), "expected one or more tables [algorithms.NAME] with algo = ..."
         )
+    order = data.get("order", "algorithm")
+    if not isinstance(order, str):
+        raise where.error(("order",), f"expected one of {', '.join(ORDERS)}, got {order!r}")
+    _choose(where, ("order",), order, ORDERS, "order")
+    names = _names(data, _envs(where, data))
     runs: list[StudyRun] = []
     skipped: list[str] = []
     keep = set(_slice(path, "--algorithms", algorithms, list(tables)))
     for alg_name, table in tables.items():
-        algo, flags, only = _algorithm(where, alg_name, table, default_flags)
+        algo, flags, placed = _algorithm(where, alg_name, table, default_flags, names)
         if alg_name not in keep:
             continue  # validated above all the same: a slice of a bad file is refused too
         for task, obs, env, cell_dir in cells:
-            if only is not None and obs not in only:
+            if not placed.keeps(task, obs, cell_dir):
                 continue
             if obs == "full" and algo in PRIVILEGED_ALGOS and not reports_state_when_full(env):
                 what = "fully observable tasks" if task != env else f"{env} (full)"
@@ -481,11 +560,17 @@ def load_study(
                 if note not in skipped:
                     skipped.append(note)
                 continue
-            for seed in seed_list:
+            own = placed.seeds_of(task, cell_dir, seed_list)
+            for seed in own if own is seed_list else own[:seeds]:
                 run_dir = out_dir / cell_dir / alg_name / f"seed{seed}"
                 cell = {**fixed, "env": env, "seed": seed, "out": str(run_dir)}
                 cfg = _build_config(where, algo, flags, ("algorithms", alg_name), cell)
                 runs.append(StudyRun(task, obs, alg_name, seed, cfg))
     if not runs:
         raise where.error((), "no runs: every algorithm was skipped")
+    if order == "task":
+        place = {(task, obs): i for i, (task, obs, *_) in enumerate(cells)}
+        runs.sort(key=lambda r: place[r.task, r.observability])  # stable: file order within
+    elif order == "seed":
+        runs.sort(key=lambda r: r.seed)
     return Study(path, name, out_dir, budget, tuple(seed_list), tuple(runs), tuple(skipped))

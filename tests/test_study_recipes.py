@@ -1,0 +1,47 @@
+"""A committed results directory and the study files that made it are one recipe: every
+run the directory holds is one a file names, with the config it trained with, and a
+complete file's every run is there; so ``guidedrl study FILE`` skips every committed run
+(and resumes what is missing) and the file, not a shell script, says how the directory
+came to be."""
+
+from pathlib import Path
+
+import pytest
+
+from guidedrl.experiments.one_run import config_differences
+from guidedrl.experiments.study_file import load_study
+
+ROOT = Path(__file__).resolve().parents[1]
+# results directory: {study file: complete (every run it names is committed)}
+RECIPES = {
+    "results/pomdp": {"studies/pomdp.toml": True},
+    "results/pomdp/pilots/imitation": {"studies/imitation-pilot.toml": True},
+    "results/pomdp/pilots/temperature": {"studies/temperature.toml": True},
+    "results/pomdp-1m": {"studies/pomdp-1m.toml": False},  # issue 41: training
+    "results/driving/v2/pilot": {"studies/imitation-gap-pilot.toml": True},
+    "results/privileged-targets/pilot": {"studies/privileged-targets-pilot.toml": False},
+    "results/driving/v2/study": {
+        "studies/driving-v2.toml": True,
+        "studies/imitation-gap.toml": True,
+        "studies/privileged-targets.toml": False,  # issue 44: seed 0 of sac-h4 so far
+    },
+}
+
+
+@pytest.mark.parametrize("results", sorted(RECIPES))
+def test_the_study_files_are_their_results_directory(results):
+    out = (ROOT / results).resolve()
+    wanted, complete = {}, set()
+    for study_file, is_complete in RECIPES[results].items():
+        study = load_study(ROOT / study_file)
+        assert study.out == out, f"{study_file} writes to {study.out}"
+        runs = {Path(r.config.run_dir).relative_to(out): r for r in study.runs}
+        wanted |= runs
+        complete |= set(runs) if is_complete else set()
+    held = {p.parent.relative_to(out) for p in out.glob("*-*/*/seed*/policy.safetensors")}
+    assert sorted(map(str, held - set(wanted))) == [], "committed runs no file names"
+    assert sorted(map(str, complete - held)) == [], "runs a complete file names, not committed"
+    differ = {
+        str(d): c for d, r in wanted.items() if d in held and (c := config_differences(r.config))
+    }
+    assert differ == {}
