@@ -78,9 +78,10 @@ def run_sb3(env_id: str, seed: int, steps: int, out: Path) -> None:
 
 def run_ours(env_id: str, seed: int, steps: int, out: Path) -> None:
     from guidedrl.config import TrainConfig
+    from guidedrl.envs.ids import env_dir
     from guidedrl.training import train
 
-    run = out.parent / "runs" / f"guidedrl-seed{seed}"
+    run = out.parent / f"{env_dir(env_id)}-full" / "sac" / f"seed{seed}"  # the results layout
     cfg = TrainConfig(
         algo="sac",
         env=env_id,
