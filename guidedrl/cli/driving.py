@@ -24,8 +24,9 @@ from guidedrl.errors import GuidedRLError, check_count
 
 
 def resolve_env_id(trained_on: str | None, observability: str | None, env: str | None) -> str:
-    """The id to evaluate on: ``--env``, else the trained id in ``--observability``'s
-    variant, else (a built-in controller) the v0 id of ``--observability``."""
+    """The id to evaluate on: ``--env``, else the trained id at ``--observability``
+    (its PO or fully observable id), else (a built-in controller) the v0 id of
+    ``--observability``."""
     from guidedrl.envs.driving import DRIVING_IDS
     from guidedrl.envs.driving.register import driving_task_id, observability_and_version
 
@@ -245,14 +246,15 @@ def _add_policy_flags(p) -> None:
         "--observability",
         choices=("full", "partial"),
         default=None,
-        help="fully or partially observable variant (default: the run's own, or partial "
+        help="evaluate on the fully or partially observable id (default: the run's own, or partial "
         "for a built-in controller)",
     )
     p.add_argument(
         "--env",
         default=None,
         help="driving id to run on (default: the run's own id; built-in controllers: "
-        "guidedrl/PedestrianCrossing-PO-v0, or its -v0 variant with --observability full)",
+        "guidedrl/PedestrianCrossing-PO-v0, or guidedrl/PedestrianCrossing-v0 with "
+        "--observability full)",
     )
 
 

@@ -1,7 +1,7 @@
 """Figures: learning curves and interval plots.
 
 :func:`plot_panels` is the one plotter of curves: ``guidedrl plot`` (runs grouped by
-condition, mean over seeds with a ± 1 std band, Spinning Up style) and the report's
+algorithm and history, mean over seeds with a ± 1 std band, Spinning Up style) and the report's
 figures (a curve's own centre and band: the IQM over seeds with its bootstrap CI) both
 build :class:`Panel` objects for it. :func:`plot_intervals` draws rows of horizontal
 intervals (:class:`IntervalPanel`), rliable's style. :func:`algorithm_colours` gives an
@@ -300,7 +300,8 @@ def seeds_label(label: str, n: int) -> str:
 
 
 def plot_runs(run_dirs: list[str], out: str | Path) -> Path:
-    """One panel per environment; per condition the mean over seeds and a ±1 std band."""
+    """One panel per environment; per algorithm and history the mean over seeds and a
+    ±1 std band."""
     groups: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
     for d in run_dirs:
         run = read_run(d)

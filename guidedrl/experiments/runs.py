@@ -22,7 +22,7 @@ class RunDir:
 
     @property
     def label(self) -> str:
-        """A condition's name: the algorithm and its history length."""
+        """A plotted line's name: the algorithm and its history length."""
         return f"{self.config['algo']} H={self.config.get('history') or 0}"
 
     @property

@@ -118,7 +118,7 @@ class Collection:
 
 
 def mixing_error(cells: list[Cell]) -> str | None:
-    """Why some cell pools runs that are not seeds of one condition, or None."""
+    """Why some cell pools runs that are not seeds of one configuration, or None."""
     for c in cells:
         first = c.runs[0]
         for r in c.runs[1:]:

@@ -73,7 +73,7 @@ REFERENCE: dict[tuple[str, str], dict[str, tuple[float, float | None]]] = {
 REFERENCE_SEEDS = 10
 
 
-# Keys of config.json that differ between the runs of one condition, or are not results.
+# Keys of config.json that differ between the seeds of one cell, or are not results.
 def _not_compared() -> frozenset[str]:
     from guidedrl.config import NOT_RESULTS, PROVENANCE
 
