@@ -81,3 +81,19 @@ def random_batch(rng, n, history_dim, state_dim, act_dim, lead=(), terminated=No
 def small(tmp_path):
     """``small("name", **fields)``: :func:`small_config` writing to ``tmp_path / name``."""
     return lambda name="run", **fields: small_config(tmp_path / name, **fields)
+
+
+def guidedrl_cli(*args, cwd=None, timeout=600, **kw):
+    """``python -m guidedrl ARGS`` in a subprocess, its output captured as text: what a
+    user's shell sees (the exit status, the one-line error on stderr)."""
+    import subprocess
+    import sys
+
+    return subprocess.run(
+        [sys.executable, "-m", "guidedrl", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=timeout,
+        **kw,
+    )

@@ -3,10 +3,10 @@
 import csv
 import json
 import subprocess
-import sys
 from importlib.metadata import version
 
 import pytest
+from conftest import guidedrl_cli
 
 from guidedrl.cli import main
 from guidedrl.config import cpu
@@ -30,13 +30,7 @@ TINY = [
 
 
 def cli(*args, cwd=None):
-    return subprocess.run(
-        [sys.executable, "-m", "guidedrl", *args],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-        timeout=300,
-    )
+    return guidedrl_cli(*args, cwd=cwd, timeout=300)
 
 
 def test_help_is_generated_from_docstrings():

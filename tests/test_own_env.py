@@ -50,11 +50,7 @@ TINY = ["--steps", "300", "--start-steps", "100", "--update-after", "100", "--ev
         "--checkpoint-every", "0"]  # fmt: skip
 
 
-def guidedrl(*args, cwd, timeout=600):
-    return subprocess.run(
-        [sys.executable, "-m", "guidedrl", *args], capture_output=True, text=True,
-        timeout=timeout, cwd=cwd,
-    )  # fmt: skip
+from conftest import guidedrl_cli as guidedrl  # noqa: E402
 
 
 @pytest.fixture

@@ -3,8 +3,6 @@ validation scenarios and the baselines; ``guidedrl study FILE --score`` scores t
 finished runs beside them and writes the verdict; the verdict follows the rule by value;
 the reported test set and a missing rule are refused."""
 
-import subprocess
-import sys
 import textwrap
 from pathlib import Path
 
@@ -78,9 +76,7 @@ base = "{base}"
 """
 
 
-def guidedrl(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "guidedrl", *args], capture_output=True,
-                          text=True, cwd=cwd, timeout=600)  # fmt: skip
+from conftest import guidedrl_cli as guidedrl  # noqa: E402
 
 
 def test_score_writes_the_pilot_table_beside_its_baselines(tmp_path):

@@ -41,10 +41,7 @@ ARGS = [
 ]
 
 
-def cli(*args, **kw):
-    return subprocess.run(
-        [sys.executable, "-m", "guidedrl", *args], capture_output=True, text=True, timeout=600, **kw
-    )
+from conftest import guidedrl_cli as cli  # noqa: E402
 
 
 def start(out: Path) -> subprocess.Popen:
