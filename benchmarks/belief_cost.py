@@ -17,10 +17,9 @@ os.environ["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false intra_op_paralleli
 
 import argparse  # noqa: E402
 
-import numpy as np  # noqa: E402
-from update_arms import HISTORY, Arm  # noqa: E402
+from update_arms import halfcheetah_arm, median_seconds  # noqa: E402
 
-from guidedrl.config import GuidedSACConfig, SACConfig, TrainConfig  # noqa: E402
+from guidedrl.config import GuidedSACConfig  # noqa: E402
 
 TARGET = 1.2
 ROWS = {  # name: (algo, guided section fields)
@@ -31,10 +30,9 @@ ROWS = {  # name: (algo, guided section fields)
 }
 
 
-def make_arm(algo: str, guided: dict | None, weight: float) -> Arm:
+def make_arm(algo: str, guided: dict | None, weight: float):
     extra = {"guided": GuidedSACConfig(**guided)} if guided is not None else {}
-    sac = SACConfig(tune_alpha=True, belief_weight=weight)
-    return Arm(TrainConfig(algo=algo, env="HalfCheetah-v4", history=HISTORY, sac=sac, **extra))
+    return halfcheetah_arm(algo, {"belief_weight": weight}, **extra)
 
 
 def main() -> None:
@@ -48,13 +46,10 @@ def main() -> None:
         for name, (algo, guided) in ROWS.items()
         for w in (0, 1)
     }
-    times = {key: [] for key in arms}
-    for _ in range(a.repeats):
-        for key, arm in arms.items():
-            times[key].append(arm.seconds_per_step())
+    median = median_seconds(arms, a.repeats)
     print(f"{'algorithm':>18} | steps/s without | with the head | time per step ratio | target")
     for name in ROWS:
-        t0, t1 = (float(np.median(times[(name, w)])) for w in (0, 1))
+        t0, t1 = (median[(name, w)] for w in (0, 1))
         ok = "met" if t1 / t0 <= TARGET else "MISSED"
         print(f"{name:>18} | {1 / t0:15.1f} | {1 / t1:13.1f} | {t1 / t0:19.2f} | <= {TARGET} {ok}")
 

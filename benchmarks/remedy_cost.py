@@ -18,10 +18,9 @@ os.environ["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false intra_op_paralleli
 
 import argparse  # noqa: E402
 
-import numpy as np  # noqa: E402
-from update_arms import HISTORY, Arm  # noqa: E402
+from update_arms import halfcheetah_arm, median_seconds  # noqa: E402
 
-from guidedrl.config import GuidedSACConfig, SACConfig, TrainConfig  # noqa: E402
+from guidedrl.config import GuidedSACConfig  # noqa: E402
 
 ARMS = {  # name: (GuidedSACConfig fields, target ratio)
     "published": ({}, None),
@@ -39,15 +38,8 @@ ARMS = {  # name: (GuidedSACConfig fields, target ratio)
 }
 
 
-def make_arm(fields: dict) -> Arm:
-    cfg = TrainConfig(
-        algo="guided-sac",
-        env="HalfCheetah-v4",
-        history=HISTORY,
-        sac=SACConfig(tune_alpha=True),
-        guided=GuidedSACConfig(**fields),
-    )
-    return Arm(cfg)
+def make_arm(fields: dict):
+    return halfcheetah_arm("guided-sac", {}, guided=GuidedSACConfig(**fields))
 
 
 def main() -> None:
@@ -57,14 +49,11 @@ def main() -> None:
     if a.repeats < 1:
         p.error(f"--repeats must be >= 1, got {a.repeats}")
     arms = {name: make_arm(fields) for name, (fields, _) in ARMS.items()}
-    times = {name: [] for name in arms}
-    for _ in range(a.repeats):
-        for name, arm in arms.items():
-            times[name].append(arm.seconds_per_step())
-    base = float(np.median(times["published"]))
+    median = median_seconds(arms, a.repeats)
+    base = median["published"]
     print(f"{'arm':>20} | steps/s | time per step / published | target")
     for name, (_, target) in ARMS.items():
-        t = float(np.median(times[name]))
+        t = median[name]
         ok = "" if target is None else f"<= {target} {'met' if t / base <= target else 'MISSED'}"
         print(f"{name:>20} | {1 / t:7.1f} | {t / base:5.2f} | {ok}")
 

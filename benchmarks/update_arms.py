@@ -43,3 +43,22 @@ class Arm:
             self.state, m = self.algo.update(self.state, self.batches[i % 2])
         jax.block_until_ready(m)
         return (time.perf_counter() - t) / (phases * STEPS)
+
+
+def halfcheetah_arm(algo: str, sac: dict, **fields) -> Arm:
+    """An arm of ``algo`` at HalfCheetah's sizes on the 4-step history, tuned temperature
+    (SAC's section ``sac`` plus ``fields``; ``guided=GuidedSACConfig(...)`` for guided SAC)."""
+    from guidedrl.config import SACConfig, TrainConfig
+
+    config = SACConfig(tune_alpha=True, **sac)
+    return Arm(TrainConfig(algo=algo, env="HalfCheetah-v4", history=HISTORY, sac=config, **fields))
+
+
+def median_seconds(arms: dict, repeats: int) -> dict:
+    """Each arm's median seconds per gradient step over ``repeats`` rounds, the arms
+    interleaved within a round (a machine's drift reaches them all alike)."""
+    times = {key: [] for key in arms}
+    for _ in range(repeats):
+        for key, arm in arms.items():
+            times[key].append(arm.seconds_per_step())
+    return {key: float(np.median(t)) for key, t in times.items()}

@@ -115,3 +115,20 @@ def test_a_bad_teacher_is_one_line(small, teacher, tmp_path):
         train(student_config(small, "b", history))
     with pytest.raises(ConfigError, match="was trained on 'guidedrl/POMDP-Hopper-v4'"):
         train(student_config(small, "c", teacher, env="guidedrl/POMDP-Walker2d-v4"))
+
+
+def test_the_reports_show_the_teachers_steps_beside_the_students(small, teacher, tmp_path):
+    """Issue 44: the teacher's environment steps are the method's cost too; the MuJoCo
+    report's budget and the driving report's timing line give them and the total."""
+    from guidedrl.experiments.report import make_report
+    from guidedrl.experiments.report.driving import Row, timing_lines
+    from guidedrl.experiments.runs import read_run
+
+    run = guidedrl.train(student_config(small, "student", teacher))
+    own = read_run(teacher).steps[-1]
+    assert read_run(run).teacher_steps == own == 400
+    assert read_run(teacher).teacher_steps is None
+    table = make_report([run], tmp_path / "report")[0].read_text()
+    assert "| 800 + 400 teacher |" in table
+    (line,) = timing_lines([Row("student", "partial", ENV, [run])])
+    assert "(800 decisions; + 400 of its teacher = 1,200 in all)" in line

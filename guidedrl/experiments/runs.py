@@ -33,6 +33,19 @@ class RunDir:
     def returns(self) -> np.ndarray:
         return self.progress.get("eval_return_mean", np.zeros(0))
 
+    @property
+    def teacher_steps(self) -> int | None:
+        """The environment steps of the teacher a distilled student learned from (the
+        method's cost beside its own steps), or None for a run without one."""
+        return teacher_steps(self.progress)
+
+
+def teacher_steps(progress: dict[str, np.ndarray]) -> int | None:
+    """The last ``teacher_steps`` of a run's progress columns (None: not a student)."""
+    column = progress.get("teacher_steps")
+    kept = column[~np.isnan(column)] if column is not None else np.zeros(0)
+    return int(round(kept[-1])) if kept.size else None
+
 
 def read_run(path: str | Path) -> RunDir:
     """Read a run directory; :class:`GuidedRLError` names what is missing or malformed."""

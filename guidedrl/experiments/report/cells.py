@@ -62,6 +62,10 @@ class CellRun:
         return int(self.config["steps"])
 
     @property
+    def teacher_steps(self) -> int | None:
+        return self.dir.teacher_steps
+
+    @property
     def complete(self) -> bool:
         return len(self.steps) > 0 and int(self.steps[-1]) == self.budget
 

@@ -260,6 +260,15 @@ def suite_rows(rows: list[Row], version: str, scenarios: list, suite: str) -> li
     return reference_rows(version, scenarios) + learned_rows(rows, scenarios, suite)
 
 
+def pooled(summaries: list[dict], key: str, per_run: int) -> tuple[int, int, float, float]:
+    """A rate (``key``, in percent) pooled over runs of ``per_run`` episodes each: the
+    count of events, the episodes, and the 95 % Wilson interval in percent."""
+    n = per_run * len(summaries)
+    k = round(sum(s[key] for s in summaries) * per_run / 100)
+    lo, hi = wilson(k, n)
+    return k, n, lo, hi
+
+
 def pooled_lines(rows: list[Row], scenarios: list) -> list[str]:
     """Crashes and successes of each row pooled over its finished seeds, with 95 % Wilson
     intervals: whether two rows' crash rates differ by more than chance."""
@@ -272,11 +281,9 @@ def pooled_lines(rows: list[Row], scenarios: list) -> list[str]:
         if not row.runs:
             continue
         sums = [evaluate_run(r, scenarios, 0) for r in row.runs]
-        n = len(scenarios) * len(row.runs)
-        cells = [row.name, str(len(row.runs)), f"{n:,}"]
+        cells = [row.name, str(len(row.runs)), f"{len(scenarios) * len(row.runs):,}"]
         for key in ("crash_pct", "success_pct"):
-            k = round(sum(s[key] for s in sums) * len(scenarios) / 100)
-            lo, hi = wilson(k, n)
+            k, n, lo, hi = pooled(sums, key, len(scenarios))
             cells += [str(k), f"{100 * k / n:.2f} ({lo:.2f}–{hi:.2f})"]
         lines.append("| " + " | ".join(cells) + " |")
     return lines
@@ -304,9 +311,7 @@ def second_test_lines(rows: list[Row], n: int) -> list[str]:
         if not row.runs:
             continue
         sums = [evaluate_run(r, scenarios, SECOND_TEST_SEED, "second-test") for r in row.runs]
-        episodes = n * len(row.runs)
-        k = round(sum(s["crash_pct"] for s in sums) * n / 100)
-        lo, hi = wilson(k, episodes)
+        k, episodes, lo, hi = pooled(sums, "crash_pct", n)
         mean, blo, bhi = mean_ci(np.array([s["crash_pct"] for s in sums]))
         seeds = f"{mean:.2f} ({blo:.2f}–{bhi:.2f})" if len(sums) > 1 else f"{mean:.2f}"
         success = float(np.mean([s["success_pct"] for s in sums]))
@@ -429,10 +434,19 @@ def write_figures(rows: list[Row], fixed: list, report: Path) -> list[Path]:
 
 
 def timing_lines(rows: list[Row]) -> list[str]:
-    times = [(row.name, *run_time(r)) for row in rows for r in row.runs]
-    lines = [
-        f"- `{n}`: {t / 60:.0f} min for {e:,} episodes ({st:,} decisions)" for n, t, e, st in times
-    ]
+    """Each run's training time and budget; a distilled student's with its teacher's
+    steps and the method's total (issue 44: the teacher is part of the cost)."""
+    from guidedrl.experiments.runs import read_run
+
+    lines = []
+    for row in rows:
+        for r in row.runs:
+            t, e, st = run_time(r)
+            teacher = read_run(r).teacher_steps
+            also = f"; + {teacher:,} of its teacher = {st + teacher:,} in all" if teacher else ""
+            lines.append(
+                f"- `{row.name}`: {t / 60:.0f} min for {e:,} episodes ({st:,} decisions{also})"
+            )
     return lines or ["- none finished yet"]
 
 

@@ -50,6 +50,13 @@ CSV_COLUMNS = (
 )
 
 
+def _budget(c) -> str:
+    """A cell's budget; a distilled student's with its teacher's steps beside it (the
+    method's total is both: issue 44)."""
+    teachers = [t for r in c.runs if (t := r.teacher_steps) is not None]
+    return f"{c.budget:,}" + (f" + {max(teachers):,} teacher" if teachers else "")
+
+
 def _pm(x: np.ndarray) -> str:
     return f"{x.mean():.2f} ± {x.std():.2f}"
 
@@ -160,7 +167,7 @@ def _results_table(cells: list[Cell], found: Collection) -> list[str]:
         gain = f"{c.gain_pct:+.1f}% vs {c.best_baseline}" if c.best_baseline else ""
         task = f"{c.task} ({c.version})" if c.version else c.task
         row = (
-            f"| {task} | {c.observability} | {c.algorithm} | {c.budget:,} | {len(c.runs)} | "
+            f"| {task} | {c.observability} | {c.algorithm} | {_budget(c)} | {len(c.runs)} | "
             f"{_pm(c.max_avgs)} | {_pm(c.finals)} | {point:.2f} {ci} | {gain} |"
         )
         if show_ref:
