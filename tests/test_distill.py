@@ -128,7 +128,9 @@ def test_the_reports_show_the_teachers_steps_beside_the_students(small, teacher,
     own = read_run(teacher).steps[-1]
     assert read_run(run).teacher_steps == own == 400
     assert read_run(teacher).teacher_steps is None
-    table = make_report([run], tmp_path / "report")[0].read_text()
+    table, csv_table = (p.read_text() for p in make_report([run], tmp_path / "report")[:2])
     assert "| 800 + 400 teacher |" in table
+    assert csv_table.splitlines()[0].endswith(",teacher_steps")
+    assert csv_table.splitlines()[1].endswith(",400")
     (line,) = timing_lines([Row("student", "partial", ENV, [run])])
     assert "(800 decisions; + 400 of its teacher = 1,200 in all)" in line

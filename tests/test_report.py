@@ -384,6 +384,6 @@ def test_each_guided_row_meets_the_best_non_guided_row_by_final_return_iqm(tmp_p
     assert weak["iqm_cis"] == ("below" if w_hi < a_lo else "overlap")
     assert {guided["iqm_cis"], weak["iqm_cis"]} == {"above", "below"}  # these seeds are apart
     md = (tmp_path / "rep" / "table.md").read_text()
-    assert "## Each guided variant against each task's best baseline" in md
+    assert "## Each guided row against each task's best baseline" in md
     assert "| Hopper | partial | 200 | guided-weak | 4 | 2.50 [" in md
     assert "| asym-sac | 4 | 5.50 [" in md and "| 0.45 | below |" in md

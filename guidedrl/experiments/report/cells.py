@@ -113,6 +113,13 @@ class Cell:
         return sorted(int(r.config["seed"]) for r in self.runs)
 
     @property
+    def teacher_steps(self) -> int | None:
+        """The most environment steps a teacher of its runs took (a distilled student's
+        cost beside its own budget: issue 44); None when no run had a teacher."""
+        steps = [t for r in self.runs if (t := r.teacher_steps) is not None]
+        return max(steps) if steps else None
+
+    @property
     def max_avgs(self) -> np.ndarray:
         return np.array([r.max_avg for r in self.runs])
 

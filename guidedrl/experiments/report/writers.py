@@ -47,14 +47,15 @@ CSV_COLUMNS = (
     "iqm_best_baseline",
     "iqm_ratio",
     "iqm_cis",
+    "teacher_steps",
 )
 
 
 def _budget(c) -> str:
     """A cell's budget; a distilled student's with its teacher's steps beside it (the
     method's total is both: issue 44)."""
-    teachers = [t for r in c.runs if (t := r.teacher_steps) is not None]
-    return f"{c.budget:,}" + (f" + {max(teachers):,} teacher" if teachers else "")
+    teacher = c.teacher_steps
+    return f"{c.budget:,}" + (f" + {teacher:,} teacher" if teacher is not None else "")
 
 
 def _pm(x: np.ndarray) -> str:
@@ -100,6 +101,7 @@ def write_csv(cells: list[Cell], path: Path) -> Path:
                 c.iqm_baseline,
                 float(c.iqm_ratio),
                 c.iqm_cis,
+                c.teacher_steps,
             )
             w.writerow([_csv_value(v) for v in row])
     return path
@@ -234,7 +236,7 @@ def _iqm_table(cells: list[Cell]) -> list[str]:
         return []
     lines = [
         "",
-        "## Each guided variant against each task's best baseline",
+        "## Each guided row against each task's best baseline",
         "",
         "The final-return IQM of every guided row against the best of every non-guided row "
         "(any algorithm, history and temperature) of the same task, observability and "
