@@ -515,3 +515,30 @@ def test_plan_prints_the_cost_and_trains_nothing(tmp_path):
     # float32 obs, next obs, state, next state, action, reward, terminated; int32 episode
     # step, int64 time, int8 actor (the buffer's own account, ReplayBuffer.nbytes)
     assert buffer_bytes(1_000_000, 17, 17, 6) == 1_000_000 * (4 * (34 + 34 + 6 + 2) + 4 + 8 + 1)
+
+
+def test_a_study_publishes_each_finished_run_without_its_checkpoints(tmp_path):
+    """``publish``: the unfinished runs' checkpoints stay in OUT (outside a work tree,
+    where any checkout resumes them); each finished run is copied to the published
+    directory without checkpoints or whole-agent files, with the study's status."""
+    text = SMOKE.replace("seeds = 2\n", "seeds = 1\n")
+    text = text.replace("[defaults]\n", "[defaults]\nkeep-checkpoints = true\n")
+    head = f'out = "{tmp_path / "runs"}"\npublish = "{tmp_path / "results"}"\n'
+    summary = run_study(write_study(tmp_path, head + text), workers=1, progress=False,
+                        algorithms=["sac-h2"])  # fmt: skip
+    assert summary.ok
+    run = tmp_path / "runs" / CELL / "sac-h2" / "seed0"
+    published = tmp_path / "results" / CELL / "sac-h2" / "seed0"
+    assert (run / "agent.safetensors").is_file() and (run / "checkpoints").is_dir()
+    kept = sorted(
+        p.name for p in run.iterdir() if p.name not in ("agent.safetensors", "checkpoints")
+    )
+    assert sorted(p.name for p in published.iterdir()) == kept
+    assert (published / "policy.safetensors").read_bytes() == (
+        run / "policy.safetensors"
+    ).read_bytes()
+    status = json.loads((tmp_path / "results" / "status.json").read_text())
+    assert status == {f"{CELL}/sac-h2/seed0": "done"}
+    inside = head.replace(str(tmp_path / "results"), str(tmp_path / "runs" / "results"))
+    with pytest.raises(ConfigError, match=r"in.toml:2: publish: .* must lie outside out"):
+        load_study(write_study(tmp_path, inside + text, "in.toml"))

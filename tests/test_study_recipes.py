@@ -34,8 +34,9 @@ def test_the_study_files_are_their_results_directory(results):
     wanted, complete = {}, set()
     for study_file, is_complete in RECIPES[results].items():
         study = load_study(ROOT / study_file)
-        assert study.out == out, f"{study_file} writes to {study.out}"
-        runs = {Path(r.config.run_dir).relative_to(out): r for r in study.runs}
+        results_dir = study.publish or study.out  # where its finished runs are committed
+        assert results_dir == out, f"{study_file} writes to {results_dir}"
+        runs = {Path(r.config.run_dir).relative_to(study.out): r for r in study.runs}
         wanted |= runs
         complete |= set(runs) if is_complete else set()
     held = {p.parent.relative_to(out) for p in out.glob("*-*/*/seed*/policy.safetensors")}

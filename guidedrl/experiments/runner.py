@@ -253,6 +253,7 @@ def run_all(
     progress: bool = False,
     retries: int | None = None,
     notes: list[str] | None = None,
+    on_end=None,
 ) -> dict[str, RunStatus]:
     """Train every config not yet finished; returns ``{run_dir: status}``, a
     :class:`~guidedrl.experiments.status.RunStatus`: done, finished before (``skipped
@@ -262,7 +263,7 @@ def run_all(
     ``retries``: how often the Ray backend submits a run again whose worker or node was
     lost (default :data:`~.cluster.DEFAULT_RETRIES`). ``notes`` gets a line for each
     thing the summary should say that no run's status does (a node that did not see the
-    run directories)."""
+    run directories). ``on_end(config, status)`` is called as each started run ends."""
     if backend not in BACKENDS:
         raise GuidedRLError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
     check_workers(workers)
@@ -287,6 +288,8 @@ def run_all(
         pending.pop(cfg.run_dir, None)
         claims.release(cfg.run_dir)
         monitor.finished(cfg, st, list(pending.values()))
+        if on_end is not None:
+            on_end(cfg, st)
 
     try:
         while queue or pending:

@@ -113,20 +113,14 @@ def run_study(
 
     OUT keeps a copy of the study file (under its own name), ``status.json`` (every run
     this or an earlier call of a study into OUT ran, with its status) and, when
-    ``command`` is given, the command line appended to ``commands.txt``.
+    ``command`` is given, the command line appended to ``commands.txt``. A study with a
+    ``publish`` directory copies every finished run there as it finishes (and those
+    finished before, at the start), without checkpoints or whole-agent files
+    (:func:`publish_runs`).
     """
-    from guidedrl.experiments.cluster import require_ray
-    from guidedrl.experiments.runner import BACKENDS, check_workers, run_all
+    from guidedrl.experiments.runner import run_all
 
-    if backend not in BACKENDS:
-        raise ConfigError(f"--backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
-    check_workers(workers)
-    if address is not None and backend != "ray":
-        raise ConfigError("--address needs --backend ray")
-    if retries is not None and backend != "ray":
-        raise ConfigError("--retries needs --backend ray (a local run is not retried)")
-    if backend == "ray":
-        require_ray()
+    _check_backend(backend, workers, address, retries)
     study = load_study(
         path, out, budget, seeds, tasks=tasks, algorithms=algorithms, observability=observability
     )
@@ -142,7 +136,13 @@ def run_study(
     if command is not None:
         with open(study.out / "commands.txt", "a") as f:
             f.write(command + "\n")
+    publish_runs(study)
     notes: list[str] = []
+
+    def on_end(cfg, st: RunStatus) -> None:
+        if st.kind is Kind.DONE:
+            publish_runs(study, [cfg.run_dir])
+
     status = run_all(
         [r.config for r in study.runs],
         workers,
@@ -152,12 +152,59 @@ def run_study(
         progress=progress,
         retries=retries,
         notes=notes,
+        on_end=on_end if study.publish is not None else None,
     )
     summary = StudySummary(
         study, {r.config.run_dir: status[r.config.run_dir] for r in study.runs}, notes
     )
     _record_status(study.out, summary)
+    publish_runs(study, [])
     return summary
+
+
+# What a published run leaves behind: resumable state, whole-agent files, locks.
+UNPUBLISHED = ("checkpoints", "agent.safetensors", ".*.lock", ".*.claim")
+
+
+def publish_runs(study: Study, run_dirs: list[str] | None = None) -> list[Path]:
+    """Copy the study's finished runs (``run_dirs`` of them; None: every one) from OUT
+    to its ``publish`` directory, without checkpoints, whole-agent files or locks, with
+    OUT's study file, ``status.json`` and ``commands.txt``; the directories written.
+    Nothing without a ``publish`` directory."""
+    import shutil
+
+    from guidedrl.lock import is_finished
+
+    if study.publish is None:
+        return []
+    wanted = [r.config.run_dir for r in study.runs] if run_dirs is None else run_dirs
+    written = []
+    for run in map(Path, wanted):
+        if not is_finished(run):
+            continue
+        dest = study.publish / run.resolve().relative_to(study.out)
+        shutil.copytree(run, dest, ignore=shutil.ignore_patterns(*UNPUBLISHED), dirs_exist_ok=True)
+        written.append(dest)
+    study.publish.mkdir(parents=True, exist_ok=True)
+    for name in (study.path.name, "status.json", "commands.txt"):
+        if (study.out / name).is_file():
+            shutil.copy2(study.out / name, study.publish / name)
+    return written
+
+
+def _check_backend(backend: str, workers: int, address: str | None, retries) -> None:
+    from guidedrl.experiments.cluster import require_ray
+    from guidedrl.experiments.runner import BACKENDS, check_workers
+
+    if backend not in BACKENDS:
+        raise ConfigError(f"--backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    check_workers(workers)
+    if address is not None and backend != "ray":
+        raise ConfigError("--address needs --backend ray")
+    if retries is not None and backend != "ray":
+        raise ConfigError("--retries needs --backend ray (a local run is not retried)")
+    if backend == "ray":
+        require_ray()
 
 
 def _record_status(out: Path, summary: StudySummary) -> None:
@@ -231,4 +278,11 @@ def _under(out: Path, run_dir: str | Path) -> str:
         return str(run_dir)
 
 
-__all__ = ["StudySummary", "check_finished_runs", "load_study", "read_status", "run_study"]
+__all__ = [
+    "StudySummary",
+    "check_finished_runs",
+    "load_study",
+    "publish_runs",
+    "read_status",
+    "run_study",
+]

@@ -36,6 +36,9 @@ tables in the file's order), ``"task"`` (cell by cell: a study cut short leaves 
 tasks) or ``"seed"`` (seed 0 of every row, then seed 1: a study cut short leaves a
 comparable slice). One file can so be the whole recipe of a results directory whose
 rows have different tasks and seeds (``studies/pomdp.toml`` is ``results/pomdp``'s).
+``publish = "results/x"`` (top level) copies each run there as it finishes, without its
+checkpoints, while ``out`` (``"~/..."`` allowed) keeps the runs being trained: a long
+study trains outside the work tree and commits from inside it.
 
 ``env`` names environments by id, beside or instead of ``tasks``: a list (each id's
 observability is then ``custom``) or a table that says it, ``[env]`` with
@@ -107,6 +110,7 @@ STUDY_KEYS = (
     "seeds",
     "budget",
     "out",
+    "publish",
     "order",
     "eval",
     "defaults",
@@ -166,6 +170,10 @@ class Study:
     runs: tuple[StudyRun, ...]
     skipped: tuple[str, ...]
     """Notes on algorithm x observability combinations left out (privileged on full)."""
+    publish: Path | None = None
+    """Where each finished run is copied without its checkpoints (the study file's
+    ``publish``): the results a work tree commits, while ``out`` (outside it) keeps the
+    unfinished runs' checkpoints for whichever checkout resumes them."""
 
 
 # --- flags ----------------------------------------------------------------------------
@@ -372,7 +380,22 @@ def _budget_and_out(where: Where, data: dict, budget, out, path: Path) -> tuple[
         out = data.get("out", f"results/{path.stem}")
         if not isinstance(out, str) or not out:
             raise where.error(("out",), f"expected a directory name, got {out!r}")
-    return budget, Path(out).resolve()  # absolute: Ray workers need not share our cwd
+    # absolute (Ray workers need not share our cwd); "~" is the home directory
+    return budget, Path(out).expanduser().resolve()
+
+
+def _publish(where: Where, data: dict, out: Path) -> Path | None:
+    value = data.get("publish")
+    if value is None:
+        return None
+    if not isinstance(value, str) or not value:
+        raise where.error(("publish",), f"expected a directory name, got {value!r}")
+    publish = Path(value).expanduser().resolve()
+    if publish == out or out in publish.parents or publish in out.parents:
+        raise where.error(
+            ("publish",), f"{value!r} must lie outside out ({out}), and out outside it"
+        )
+    return publish
 
 
 def _fixed(where: Where, data: dict, budget: int) -> dict[str, Any]:
@@ -573,4 +596,7 @@ def load_study(
         runs.sort(key=lambda r: place[r.task, r.observability])  # stable: file order within
     elif order == "seed":
         runs.sort(key=lambda r: r.seed)
-    return Study(path, name, out_dir, budget, tuple(seed_list), tuple(runs), tuple(skipped))
+    publish = _publish(where, data, out_dir)
+    return Study(
+        path, name, out_dir, budget, tuple(seed_list), tuple(runs), tuple(skipped), publish
+    )
