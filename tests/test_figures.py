@@ -339,3 +339,25 @@ def test_driving_crash_figure_and_its_numbers(tmp_path, kept):
         (lo, hi), abs=1e-4
     )
     assert 0.0 <= float(first["seed_bootstrap_low"]) < 1.0 < float(first["seed_bootstrap_high"])
+
+
+def test_curves_beyond_100k_mark_the_100k_cut_and_no_curve_more(tmp_path, kept):
+    """Issue 41: a panel whose runs go beyond 100,000 steps marks where the 100k study's
+    ranking was read — a dotted line that is no curve (no gid: no colour, no line of the
+    panel's six) — and a panel of 100k runs marks nothing."""
+    from types import SimpleNamespace
+
+    from guidedrl.experiments.report.figures import cut_marks
+
+    assert cut_marks([SimpleNamespace(budget=1_000_000), SimpleNamespace(budget=100_000)])
+    assert cut_marks([SimpleNamespace(budget=100_000)]) == ()
+    steps = np.array([0.0, 5e5, 1e6])
+    curve = plots.Curve("sac", steps, np.ones((2, 3)), "#1f77b4", gid="sac")
+    panel = plots.Panel("to 1M", [curve], marks=((100_000, "100k"),))
+    plots.plot_panels([[panel]], tmp_path / "cut.png")
+    check_panels(kept)
+    ax = next(ax for fig in kept for ax in fig.axes if ax.get_title() == "to 1M")
+    assert [line.get_gid() for line in ax.lines] == ["sac"]
+    marks = [c for c in ax.collections if c.get_gid() is None and c.get_linestyle()[0][1]]
+    assert len(marks) == 1 and marks[0].get_segments()[0][0][0] == 100_000
+    assert any(t.get_text().strip() == "100k" for t in ax.texts)

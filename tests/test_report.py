@@ -136,6 +136,10 @@ def test_reference_numbers_only_for_the_original_protocol(tmp_path):
     cell("guided-no-imitation", "guided-sac", full={"guided": GuidedSACConfig(imitation="none")})
     cell("guided-sac", "guided-sac")  # a fixture's config.json: most keys missing
     cell("sac", "sac", env="guidedrl/POMDP-Swimmer-v5", task="Swimmer-partial", full={})
+    for config in (root / "Hopper-partial" / "sac").glob("seed*/config.json"):
+        older = json.loads(config.read_text())  # as a run written before 0.6 saved it
+        del older["sac"]["belief_weight"], older["distill"]
+        config.write_text(json.dumps(older))
     make_report([root], tmp_path / "rep")
     rows = {
         (r["task"], r["algorithm"]): r for r in csv.DictReader(open(tmp_path / "rep/table.csv"))
@@ -155,6 +159,9 @@ def test_reference_numbers_only_for_the_original_protocol(tmp_path):
     assert "guided-no-imitation at 1,000,000 steps: guided.imitation none (the original: mse)" in md
     assert "partial guided-sac at 1,000,000 steps: config.json has no " in md
     assert "Swimmer (v5) partial sac at 1,000,000 steps: task version v5" in md
+    # a cell off the protocol in the number of seeds alone stands beside the original's
+    assert "| Hopper | partial | td3 | 2 / 10 | 1400.50 ± 0.50 | 1586.35 ± 460.00 |" in md
+    assert "| Hopper | partial | sac-h4 |" not in md
 
 
 def test_report_says_how_many_runs_it_read_from_where(study_dir, tmp_path):

@@ -44,6 +44,8 @@ class Panel:
     ylabel: str = "evaluation return (deterministic)"
     legend: str = "auto"  # "below": under the axes, whatever the number of curves
     band_alpha: float | None = None  # None: fainter bands in a crowded panel
+    marks: tuple[tuple[float, str], ...] = ()
+    """Vertical marks ``(step, label)``: a dotted grey line, not a curve (no gid)."""
 
 
 # One colour per algorithm (a study's row name) in every figure of every report: these
@@ -178,6 +180,11 @@ def _draw_panel(ax, panel: Panel) -> None:
     ax.set_xlabel(panel.xlabel)
     ax.set_ylabel(panel.ylabel)
     ax.grid(alpha=0.3)
+    for x, label in panel.marks:
+        on_x = ax.get_xaxis_transform()  # x in data, y in axes units
+        ax.vlines(x, 0, 1, transform=on_x, colors="0.35", linestyles=":", lw=1.2)
+        ax.text(x, 0.97, f" {label}", transform=on_x, ha="left", va="top", fontsize=7,
+                color="0.35")  # fmt: skip
     if panel.legend == "below":
         ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=1)
     elif crowded:

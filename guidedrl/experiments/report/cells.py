@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from guidedrl.config.algorithms import BASELINE_ALGOS, GUIDED_ALGO, SAME_TEMPERATURE_ALGOS
-from guidedrl.experiments.report.reference import REFERENCE, off_protocol
+from guidedrl.experiments.report.reference import REFERENCE, off_protocol, seeds_reason
 from guidedrl.experiments.report.statistics import iqm_ci
 from guidedrl.experiments.runs import RunDir
 
@@ -92,6 +92,9 @@ class Cell:
     same_temperature_gain_pct: float = math.nan
     reference: tuple[float, float | None] | None = None
     off_protocol: list[str] = field(default_factory=list)  # why no reference is shown
+    reference_fewer_seeds: tuple[float, float | None] | None = None
+    """The original's numbers of a cell that departs from its protocol only in the number
+    of seeds (shown apart, with that difference named)."""
     # Issue 26's comparison: a guided row's best non-guided row by final-return IQM.
     iqm_rival: Cell | None = field(default=None, repr=False)
     _iqm_ci: tuple[float, float, float] | None = field(default=None, repr=False)
@@ -254,4 +257,6 @@ def build_cells(runs: list[CellRun]) -> list[Cell]:
         c.off_protocol = off_protocol(c)
         if not c.off_protocol:
             c.reference = ref
+        elif c.off_protocol == [seeds_reason(len(c.runs))]:
+            c.reference_fewer_seeds = ref
     return cells

@@ -136,6 +136,16 @@ def base_rows(x: Cell, group: list[Cell]) -> list[tuple[Cell, str]]:
     return out[: MAX_LINES - 1]
 
 
+CUT = 100_000
+"""The budget of the committed 100k study (results/pomdp): marked on longer curves, so
+that a reader sees where its ranking was read (issue 41)."""
+
+
+def cut_marks(cells: list[Cell]) -> tuple[tuple[float, str], ...]:
+    """The 100k cut on a panel whose runs go beyond it (none otherwise)."""
+    return ((CUT, "100k"),) if any(c.budget > CUT for c in cells) else ()
+
+
 def _grid(panels: list, columns: int = COLUMNS) -> list[list]:
     return [panels[i : i + columns] for i in range(0, len(panels), columns)]
 
@@ -149,6 +159,7 @@ def plot_headline(cells: list[Cell], colours: dict, path: Path) -> tuple[Path | 
             continue
         panel = Panel(panel_title(key), legend="below", band_alpha=BAND_ALPHA)
         panel.curves = [curve(c, colours, why) for c, why in rows]
+        panel.marks = cut_marks([c for c, _ in rows])
         panels.append(panel)
         chosen.append((panel_title(key), [c.algorithm for c, _ in rows]))
     if not panels:
@@ -183,6 +194,7 @@ def plot_ablations(cells: list[Cell], colours: dict, folder: Path) -> tuple[list
             bases |= {c.algorithm for c, _ in rows[1:]}
             panel = Panel(panel_title(key), legend="below", band_alpha=BAND_ALPHA)
             panel.curves = [curve(c, colours, why, 1.5 + (c is x)) for c, why in rows]
+            panel.marks = cut_marks([c for c, _ in rows])
             panels.append(panel)
         title = f"{name} (thick) beside its base rows. {BAND}.\n{STYLE_NOTE}"
         path = folder / file_name(name)
@@ -218,7 +230,7 @@ def plot_curves(cells: list[Cell], path: Path, colours: dict | None = None) -> P
                 budgets = " / ".join(f"{b:,}" for b in sorted({c.budget for c in here}))
                 title = f"{task_label(group_key(here[0]))} — {OBS_WORDS[obs]}, {budgets} steps"
                 curves = [curve(c, colours) for c in here]
-                row.append(Panel(title, curves, band_alpha=BAND_ALPHA))
+                row.append(Panel(title, curves, band_alpha=BAND_ALPHA, marks=cut_marks(here)))
         grid.append(row)
     return plot_panels(grid, path, title=f"{BAND}. {STYLE_NOTE}")
 
@@ -307,7 +319,9 @@ def plot_aggregate(found: list[Setting], colours: dict, out: Path) -> list[tuple
     return done
 
 
-def _captions(headline: list, aggregate: list, ablations: list, curves: Path | None) -> list[str]:
+def _captions(
+    headline: list, aggregate: list, ablations: list, curves: Path | None, cut: bool = False
+) -> list[str]:
     lines = [
         "# Figures",
         "",
@@ -317,6 +331,11 @@ def _captions(headline: list, aggregate: list, ablations: list, curves: Path | N
         f"for one seed). At most {MAX_LINES} curves a panel; one colour per algorithm in "
         f"every figure; {STYLE_NOTE}.",
     ]
+    if cut:
+        lines[-1] += (
+            f" A dotted line marks {CUT:,} steps, the budget of `results/pomdp`, on every "
+            "panel whose runs go beyond it: where the 100k ranking was read."
+        )
     if headline:
         lines += [
             "",
@@ -412,6 +431,6 @@ def write_figures(cells: list[Cell], out: Path) -> list[Path]:
     paths += [*ablations, *([curves] if curves else [])]
     if (out / RANDOM_FILE).is_file():
         paths.append(out / RANDOM_FILE)
-    text = _captions(chosen, aggregate, bases, curves)
+    text = _captions(chosen, aggregate, bases, curves, cut=bool(cut_marks(cells)))
     (out / "figures.md").write_text("\n".join(text) + "\n")
     return [out / "figures.md", *paths]

@@ -110,17 +110,33 @@ def given_text(value) -> str:
     return f"{value:,}" if isinstance(value, int) and not isinstance(value, bool) else str(value)
 
 
+def seeds_reason(n: int) -> str:
+    """The protocol difference of a cell of ``n`` seeds (``n`` != the original's 10)."""
+    return f"{n} seeds (the original: {REFERENCE_SEEDS})"
+
+
+def added_since(key: str) -> bool:
+    """Whether a :func:`flat` key (``"sac.alpha"``, ``"history"``) names a field added
+    after 0.5.0: a config.json older than it lacks it and trained with its declared
+    default (the behaviour from before it existed), so it is on protocol for that field."""
+    from guidedrl.config.fingerprints import FIELDS_0_5
+
+    section, _, name = key.rpartition(".")
+    return name not in FIELDS_0_5.get(section, frozenset())
+
+
 def off_protocol(cell: ComparedCell) -> list[str]:
     """How ``cell`` departs from the original's protocol (empty: it follows it)."""
     why = []
     if cell.version != REFERENCE_VERSION:
         why.append(f"task version {cell.version or 'none'} (the original's layout: v4)")
     if len(cell.runs) != REFERENCE_SEEDS:
-        why.append(f"{len(cell.runs)} seeds (the original: {REFERENCE_SEEDS})")
+        why.append(seeds_reason(len(cell.runs)))
     config = flat(cell.runs[0].config)
     for key, want in _protocol(cell.algo).items():
         if key not in config:
-            why.append(f"config.json has no {key}")
+            if not added_since(key):  # one added since holds its default: the protocol's
+                why.append(f"config.json has no {key}")
         elif config[key] != want:
             why.append(f"{key} {given_text(config[key])} (the original: {given_text(want)})")
     return why

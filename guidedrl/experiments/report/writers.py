@@ -282,16 +282,42 @@ def _reference_notes(cells: list[Cell]) -> list[str]:
     else:
         lines.append(
             "The original work's numbers are not shown: they are shown only beside cells "
-            f"that follow {protocol}, and no cell here does."
+            f"that follow {protocol}, and no cell here follows it in full."
         )
     near = [c for c in cells if c.off_protocol and c.budget == REFERENCE_BUDGET]
     if near:
         lines += ["", "Cells at 1,000,000 steps shown without the original's numbers:", ""]
         lines += [f"- {cell_name(c)}: {'; '.join(c.off_protocol)}" for c in near]
+    lines += _fewer_seeds_table([c for c in near if c.reference_fewer_seeds])
     if any(c.version == "v5" for c in cells):
         lines.append(
             "`-v5` tasks change dynamics and rewards: their returns are not comparable "
             "with the original's (`-v2`) or with `-v4`."
+        )
+    return lines
+
+
+def _fewer_seeds_table(cells: list[Cell]) -> list[str]:
+    """The original's Table 5.2 numbers beside cells that follow its protocol in all but
+    the number of seeds: the one difference is named in the column *seeds*."""
+    if not cells:
+        return []
+    lines = [
+        "",
+        "The cells above whose only difference is the number of seeds, beside the "
+        "original's numbers (maximum average return, mean ± std; ours over fewer seeds, "
+        "so its std and the comparison are less certain than the original's):",
+        "",
+        "| task | obs. | algorithm | seeds (ours / the original's) | max. average return "
+        "| the original's |",
+        "|---|---|---|---|---:|---:|",
+    ]
+    for c in cells:
+        mean, std = c.reference_fewer_seeds
+        theirs = f"{mean:.2f}" + (f" ± {std:.2f}" if std is not None else "")
+        lines.append(
+            f"| {c.task} | {c.observability} | {c.algorithm} | {len(c.runs)} / 10 "
+            f"| {_pm(c.max_avgs)} | {theirs} |"
         )
     return lines
 
