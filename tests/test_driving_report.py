@@ -145,7 +145,8 @@ def test_two_study_files_cannot_both_define_a_row(tmp_path):
 
 
 def test_a_run_beside_the_study_is_named_after_its_directory():
-    run = ROOT / "results" / "driving" / "v2" / "pilot" / "runs" / "tgrl" / "seed0"
+    pilot = ROOT / "results" / "driving" / "v2" / "pilot"
+    run = pilot / "guidedrl-PedestrianCrossing-PO-v2-partial" / "tgrl" / "seed0"
     row = beside_row(run)
     assert (row.name, row.observability, row.runs) == (f"tgrl-partial ({run})", "partial", [run])
     assert row.env_id == "guidedrl/PedestrianCrossing-PO-v2"
