@@ -81,7 +81,8 @@ def run_ours(env_id: str, seed: int, steps: int, out: Path) -> None:
     from guidedrl.envs.ids import env_dir
     from guidedrl.training import train
 
-    run = out.parent / f"{env_dir(env_id)}-full" / "sac" / f"seed{seed}"  # the results layout
+    observability = "partial" if env_id.startswith("guidedrl/POMDP-") else "full"
+    run = out.parent / f"{env_dir(env_id)}-{observability}" / "sac" / f"seed{seed}"  # layout
     cfg = TrainConfig(
         algo="sac",
         env=env_id,

@@ -349,8 +349,12 @@ def test_curves_beyond_100k_mark_the_100k_cut_and_no_curve_more(tmp_path, kept):
 
     from guidedrl.experiments.report.figures import cut_marks
 
-    assert cut_marks([SimpleNamespace(budget=1_000_000), SimpleNamespace(budget=100_000)])
-    assert cut_marks([SimpleNamespace(budget=100_000)]) == ()
+    def cell(budget, task="HalfCheetah", version="v4"):
+        return SimpleNamespace(budget=budget, task=task, version=version)
+
+    assert cut_marks([cell(1_000_000), cell(100_000)]) == ((100_000, "100k"),)
+    assert cut_marks([cell(100_000)]) == ()
+    assert cut_marks([cell(1_000_000, task="mymod:acme/Arm-v0", version="")]) == ()  # no 100k study
     steps = np.array([0.0, 5e5, 1e6])
     curve = plots.Curve("sac", steps, np.ones((2, 3)), "#1f77b4", gid="sac")
     panel = plots.Panel("to 1M", [curve], marks=((100_000, "100k"),))

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from guidedrl.envs.ids import STUDY_OBSERVABILITIES, env_dir, task_id
+from guidedrl.envs.ids import STUDY_OBSERVABILITIES, VERSIONS, env_dir, task_id
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results"
@@ -35,7 +35,7 @@ def test_every_run_lives_in_the_layout(run):
     env = config["env"]
     ids = {env_dir(env)}
     if observability != "custom":
-        ids |= {t for t in (cell,) if task_id(t, observability, "v4") == env}
+        ids |= {cell for version in VERSIONS if task_id(cell, observability, version) == env}
     assert cell in ids, f"{cell_dir} holds a run of {env}"
 
 

@@ -335,7 +335,7 @@ def test_overrides_and_defaults(tmp_path):
     assert by_alg["sac-h2"].steps == by_alg["td3"].steps == 900
     assert by_alg["sac-h2"].sac.alpha == 0.1  # a [defaults] section flag reaches sac...
     assert by_alg["td3"].sac.alpha == 0.2  # ...and not td3, which does not read it
-    with pytest.raises(ConfigError, match="has only 2 seeds"):
+    with pytest.raises(ConfigError, match="have at most 2 seeds"):
         load_study(tmp_path / "study.toml", seeds=3)
 
 
@@ -435,6 +435,14 @@ def test_an_algorithm_may_run_on_some_tasks_and_cells_with_its_own_seeds(tmp_pat
     bad = write_study(tmp_path, text.replace('"Hopper-full" = [7]', "Hopper = -1"), "bad.toml")
     with pytest.raises(ConfigError, match=r"bad.toml:8: algorithms.sac.seeds.Hopper: .*-1"):
         load_study(bad, out=tmp_path / "out")
+    nowhere = text.replace(
+        'tasks = ["Swimmer"]', 'tasks = ["Swimmer-full"]\nobservability = ["partial"]'
+    )
+    with pytest.raises(ConfigError, match=r"bad.toml:9: algorithms.td3: runs nowhere"):
+        load_study(write_study(tmp_path, nowhere, "bad.toml"), out=tmp_path / "out")
+    empty = text.replace('tasks = ["Swimmer"]', "tasks = []")
+    with pytest.raises(ConfigError, match=r"bad.toml:11: algorithms.td3.tasks: expected a non"):
+        load_study(write_study(tmp_path, empty, "bad.toml"), out=tmp_path / "out")
 
 
 @pytest.mark.parametrize(
@@ -539,6 +547,56 @@ def test_a_study_publishes_each_finished_run_without_its_checkpoints(tmp_path):
     ).read_bytes()
     status = json.loads((tmp_path / "results" / "status.json").read_text())
     assert status == {f"{CELL}/sac-h2/seed0": "done"}
+    # a published run of another config is never overwritten; one of this config that
+    # changed is replaced whole (no stale file of the old copy stays)
+    from guidedrl.experiments.study import publish_runs
+
+    study = load_study(write_study(tmp_path, head + text), algorithms=["sac-h2"])
+    (published / "stale.txt").write_text("from an older copy\n")
+    (run / "progress.csv").write_text((run / "progress.csv").read_text())  # newer mtime
+    assert publish_runs(study) == [published] and not (published / "stale.txt").exists()
+    other = json.loads((published / "config.json").read_text())
+    (published / "config.json").write_text(json.dumps({**other, "steps": 5}))
+    notes = []
+    assert publish_runs(study, notes=notes) == []
+    assert notes == [f"not published: {published} holds a run with another config"]
+    assert json.loads((published / "config.json").read_text())["steps"] == 5
     inside = head.replace(str(tmp_path / "results"), str(tmp_path / "runs" / "results"))
     with pytest.raises(ConfigError, match=r"in.toml:2: publish: .* must lie outside out"):
         load_study(write_study(tmp_path, inside + text, "in.toml"))
+
+
+def test_a_worker_with_newer_code_rebuilds_the_config_a_driver_sent(tmp_path):
+    """A study's driver sends each run's config as JSON data, not a pickle of its class:
+    a worker importing code with a field the driver did not know loads it at its
+    default, and data it cannot load is one failed status that names why."""
+    from guidedrl.experiments.one_run import from_portable, portable
+    from guidedrl.experiments.status import Kind
+
+    cfg = load_study(write_study(tmp_path, SMOKE), out=tmp_path / "o").runs[0].config
+    data = portable(cfg)
+    assert from_portable(data) == cfg
+    older = json.loads(json.dumps(data))
+    del older["sac"]["belief_weight"]  # what a driver of 0.5 sent
+    assert from_portable(older) == cfg
+    newer = {**data, "warp_drive": True}  # a field this worker does not know
+    status = from_portable(newer)
+    assert status.kind is Kind.FAILED and "warp_drive" in status.reason
+
+
+def test_the_driver_says_once_when_the_code_under_it_changed(monkeypatch):
+    import importlib
+
+    from guidedrl.experiments.runner import _CodeWatch
+
+    provenance = importlib.import_module("guidedrl.config.provenance")  # the module
+
+    said, notes = [], []
+    watch = _CodeWatch(said.append, notes)
+    watch.check()
+    assert said == [] and notes == []
+    monkeypatch.setattr(provenance, "source_stamp", lambda: "edited")
+    watch.check()
+    watch.check()
+    assert len(said) == 1 and said[0].startswith("note: the guidedrl code changed")
+    assert notes == [_CodeWatch.NOTE]

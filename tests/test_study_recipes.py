@@ -4,6 +4,7 @@ complete file's every run is there; so ``guidedrl study FILE`` skips every commi
 (and resumes what is missing) and the file, not a shell script, says how the directory
 came to be."""
 
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -29,7 +30,8 @@ RECIPES = {
 
 
 @pytest.mark.parametrize("results", sorted(RECIPES))
-def test_the_study_files_are_their_results_directory(results):
+def test_the_study_files_are_their_results_directory(results, monkeypatch):
+    monkeypatch.chdir(ROOT)  # a study file's out and publish are the repository's
     out = (ROOT / results).resolve()
     wanted, complete = {}, set()
     for study_file, is_complete in RECIPES[results].items():
@@ -43,6 +45,8 @@ def test_the_study_files_are_their_results_directory(results):
     assert sorted(map(str, held - set(wanted))) == [], "committed runs no file names"
     assert sorted(map(str, complete - held)) == [], "runs a complete file names, not committed"
     differ = {
-        str(d): c for d, r in wanted.items() if d in held and (c := config_differences(r.config))
+        str(d): c
+        for d, r in wanted.items()
+        if d in held and (c := config_differences(dataclasses.replace(r.config, out=str(out / d))))
     }
     assert differ == {}

@@ -72,3 +72,17 @@ def current_names(saved: dict[str, Any]) -> dict[str, Any]:
     if saved.get("policy_input") == "observation":
         return {**saved, "policy_input": "history"}
     return saved
+
+
+def source_stamp() -> str:
+    """A stamp of the guidedrl package's source files (paths, sizes, modification times):
+    it changes when the code under a long-running process is edited, which a study's
+    driver notes (its new runs import the new code)."""
+    import hashlib
+
+    root = Path(__file__).resolve().parents[1]
+    digest = hashlib.sha256()
+    for f in sorted(root.rglob("*.py")):
+        st = f.stat()
+        digest.update(f"{f.relative_to(root)}:{st.st_size}:{st.st_mtime_ns}\n".encode())
+    return digest.hexdigest()[:16]

@@ -41,7 +41,7 @@ from pathlib import Path
 
 from guidedrl.config import TrainConfig
 from guidedrl.errors import GuidedRLError
-from guidedrl.experiments.one_run import train_one
+from guidedrl.experiments.one_run import from_portable, portable, train_one
 from guidedrl.experiments.status import Kind, RunStatus, failed
 
 REFUSED = "refused: "
@@ -89,10 +89,10 @@ class Refusal:
         return f"{REFUSED}{self.line}"
 
 
-def run_on_node(
-    cfg: TrainConfig, root: str, token: str, lock_wait: float = 0.0
-) -> RunStatus | Refusal:
-    """The Ray task: check that this node sees the driver's ``root``, then train."""
+def run_on_node(data: dict, root: str, token: str, lock_wait: float = 0.0) -> RunStatus | Refusal:
+    """The Ray task: check that this node sees the driver's ``root``, then train the run
+    whose :func:`~guidedrl.experiments.one_run.portable` config is ``data`` (a node may
+    run newer code than the driver)."""
     import ray
 
     seen_root = map_path(root)
@@ -109,6 +109,9 @@ def run_on_node(
             f"node {node} on {socket.gethostname()} does not see {root}{via} as "
             f"the driver does (no {mark.name} there); not trained there",
         )
+    cfg = from_portable(data)
+    if isinstance(cfg, RunStatus):
+        return cfg
     return train_one(dataclasses.replace(cfg, out=map_path(cfg.out)), lock_wait)
 
 
@@ -192,7 +195,7 @@ class RayPool:
             options["label_selector"] = {NODE_LABEL: f"!in({','.join(sorted(self.blind))})"}
         remote = self._remote.options(**options) if options else self._remote
         wait = LOCK_WAIT_S if tries > 1 else 0.0
-        self._refs[remote.remote(cfg, self.root, self.token, wait)] = (cfg, tries)
+        self._refs[remote.remote(portable(cfg), self.root, self.token, wait)] = (cfg, tries)
 
     def wait(self, timeout: float) -> list[tuple[TrainConfig, RunStatus]]:
         if not self._refs:

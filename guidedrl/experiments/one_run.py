@@ -39,6 +39,22 @@ def config_differences(cfg: TrainConfig) -> list[str] | None:
     return [f"{k} {saved.get(k)!r} -> {want.get(k)!r}" for k in keys if saved.get(k) != want.get(k)]
 
 
+def portable(cfg: TrainConfig) -> dict:
+    """A run's config as its JSON dict, what a worker receives: a worker that imports
+    newer code than the driver (the tree changed under a long study) rebuilds it with
+    :func:`from_portable`, every field added since at its declared default, where a
+    pickle of the driver's class would not load."""
+    return json.loads(json.dumps(cfg.to_dict()))
+
+
+def from_portable(data: dict) -> TrainConfig | RunStatus:
+    """The config :func:`portable` sent, or a failed status naming why it does not load."""
+    try:
+        return TrainConfig.from_dict(data)
+    except (GuidedRLError, TypeError, ValueError) as e:
+        return failed(f"this worker's guidedrl cannot rebuild the run's config: {e}")
+
+
 def train_one(cfg: TrainConfig, lock_wait: float = 0.0) -> RunStatus:
     """Train one run in this process; its status. A run another process holds is
     skipped, after waiting up to ``lock_wait`` seconds for it to be let go (a retry on a
@@ -71,4 +87,4 @@ def train_one(cfg: TrainConfig, lock_wait: float = 0.0) -> RunStatus:
         return failed(reason[: MAX_STATUS - len("failed: ")])
 
 
-__all__ = ["MAX_STATUS", "config_differences", "train_one"]
+__all__ = ["MAX_STATUS", "config_differences", "from_portable", "portable", "train_one"]

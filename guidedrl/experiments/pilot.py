@@ -317,9 +317,11 @@ def mujoco_verdict(study, spec: PilotSpec):
 
     bars = best_row(spec.bar_table, study.budget, spec.bar)
     finals: dict[str, dict[str, list[float]]] = {}
+    wanted: dict[tuple[str, str], int] = {}  # each arm's own seeds on each task
     for r in study.runs:
         run = Path(r.config.run_dir)
         got = finals.setdefault(r.algorithm, {}).setdefault(r.task, [])
+        wanted[r.algorithm, r.task] = wanted.get((r.algorithm, r.task), 0) + 1
         if is_finished(run):
             got.append(_final_return(run))
     rows, passed = [], []
@@ -329,8 +331,9 @@ def mujoco_verdict(study, spec: PilotSpec):
             name, bar = bars.get(task, ("none", float("nan")))
             value = float(iqm(np.asarray(got, float))) if got else float("nan")
             ratio = value / bar
-            ok = ok and len(got) == len(study.seeds) and ratio >= spec.ratio
-            rows.append((arm, task, len(got), got, value, name, bar, ratio))
+            n = wanted[arm, task]
+            ok = ok and len(got) == n and ratio >= spec.ratio
+            rows.append((arm, task, len(got), got, value, name, bar, ratio, n))
         if ok:
             passed.append(arm)
     return rows, passed
@@ -339,7 +342,6 @@ def mujoco_verdict(study, spec: PilotSpec):
 def score_mujoco(study, spec: PilotSpec) -> Path:
     """``OUT/pilot.md``: :func:`mujoco_verdict` as a table."""
     rows, passed = mujoco_verdict(study, spec)
-    n = len(study.seeds)
     lines = [
         "# The pilot's MuJoCo stage",
         "",
@@ -352,7 +354,7 @@ def score_mujoco(study, spec: PilotSpec) -> Path:
         "| ratio |",
         "|---|---|---|---|---:|---|---:|",
     ]
-    for arm, task, k, got, value, name, bar, ratio in rows:
+    for arm, task, k, got, value, name, bar, ratio, n in rows:
         finals = " / ".join(f"{x:.0f}" for x in got) or "—"
         lines.append(
             f"| {arm} | {task} | {k}/{n} | {finals} | {value:.1f} | {name} ({bar:.1f}) "
@@ -364,7 +366,7 @@ def score_mujoco(study, spec: PilotSpec) -> Path:
         w = csv.writer(f)
         w.writerow(["arm", "task", "seeds_finished", "final_returns", "iqm", "bar_row", "bar",
                     "ratio", "passes"])  # fmt: skip
-        for arm, task, k, got, value, name, bar, ratio in rows:
+        for arm, task, k, got, value, name, bar, ratio, _ in rows:
             w.writerow([arm, task, k, " ".join(f"{x:.6g}" for x in got), value, name, bar,
                         ratio, arm in passed])  # fmt: skip
     path = study.out / "pilot.md"

@@ -44,7 +44,7 @@ from typing import Protocol
 from guidedrl.config import TrainConfig
 from guidedrl.errors import ConfigError, GuidedRLError, check_count
 from guidedrl.experiments.claims import Claims
-from guidedrl.experiments.one_run import config_differences, train_one
+from guidedrl.experiments.one_run import config_differences, from_portable, portable, train_one
 from guidedrl.experiments.status import FINISHED, Kind, RunStatus, failed, in_use
 from guidedrl.lock import holder, is_finished
 
@@ -89,12 +89,13 @@ def _die_with_parent(parent_pid: int) -> None:
     threading.Thread(target=watch, daemon=True).start()
 
 
-def _child(cfg: TrainConfig, conn, parent_pid: int) -> None:
+def _child(data: dict, conn, parent_pid: int) -> None:
     # Own process group: a Ctrl-C in the terminal reaches the study alone, which then
     # stops each run with one SIGTERM (train checkpoints at the next episode end).
     os.setpgrp()
     _die_with_parent(parent_pid)
-    conn.send(train_one(cfg))
+    cfg = from_portable(data)
+    conn.send(cfg if isinstance(cfg, RunStatus) else train_one(cfg))
     conn.close()
 
 
@@ -111,7 +112,8 @@ class _LocalPool:
 
     def start(self, cfg: TrainConfig) -> None:
         recv, send = self._ctx.Pipe(duplex=False)
-        proc = self._ctx.Process(target=_child, args=(cfg, send, os.getpid()), daemon=True)
+        args = (portable(cfg), send, os.getpid())
+        proc = self._ctx.Process(target=_child, args=args, daemon=True)
         proc.start()
         send.close()
         self._procs[proc.pid] = [proc, recv, cfg, None]
@@ -280,6 +282,7 @@ def run_all(
     pool = _open_pool(backend, workers, address, todo, retries, lambda line: monitor.emit(line))
     monitor = _Monitor(todo, log, progress, pool.slots)
     claims = Claims()
+    code = _CodeWatch(monitor.emit, notes)
     queue = deque(todo)
     pending: dict[str, TrainConfig] = {}
 
@@ -306,6 +309,7 @@ def run_all(
                 if held is not None or is_finished(cfg.run_dir):
                     ended(cfg, FINISHED if held is None else in_use(held))
                     continue
+                code.check()
                 pool.start(cfg)
                 pending[cfg.run_dir] = cfg
             for cfg, st in pool.wait(timeout=1.0):
@@ -319,6 +323,32 @@ def run_all(
         claims.release_all()
         monitor.close()
     return status
+
+
+class _CodeWatch:
+    """Says once when the guidedrl source under this driver changed since it started:
+    the runs it starts from then on import the new code (each run's config.json records
+    its version; the config reaches them as :func:`~.one_run.portable` data, so a field
+    added since loads at its default)."""
+
+    NOTE = (
+        "the guidedrl code changed since this study started; the runs started from now on "
+        "train with the new code (restart the study to run all with one)"
+    )
+
+    def __init__(self, emit, notes: list[str] | None):
+        from guidedrl.config.provenance import source_stamp
+
+        self._stamp, self._emit, self._notes, self._said = source_stamp(), emit, notes, False
+
+    def check(self) -> None:
+        from guidedrl.config.provenance import source_stamp
+
+        if not self._said and source_stamp() != self._stamp:
+            self._said = True
+            self._emit(f"note: {self.NOTE}")
+            if self._notes is not None:
+                self._notes.append(self.NOTE)
 
 
 def _check_distinct(configs: list[TrainConfig]) -> None:

@@ -136,12 +136,12 @@ def run_study(
     if command is not None:
         with open(study.out / "commands.txt", "a") as f:
             f.write(command + "\n")
-    publish_runs(study)
     notes: list[str] = []
+    publish_runs(study, notes=notes)
 
     def on_end(cfg, st: RunStatus) -> None:
         if st.kind is Kind.DONE:
-            publish_runs(study, [cfg.run_dir])
+            publish_runs(study, [cfg.run_dir], notes)
 
     status = run_all(
         [r.config for r in study.runs],
@@ -158,7 +158,7 @@ def run_study(
         study, {r.config.run_dir: status[r.config.run_dir] for r in study.runs}, notes
     )
     _record_status(study.out, summary)
-    publish_runs(study, [])
+    publish_runs(study, notes=summary.notes)  # with runs another process finished meanwhile
     return summary
 
 
@@ -166,30 +166,66 @@ def run_study(
 UNPUBLISHED = ("checkpoints", "agent.safetensors", ".*.lock", ".*.claim")
 
 
-def publish_runs(study: Study, run_dirs: list[str] | None = None) -> list[Path]:
+def publish_runs(
+    study: Study, run_dirs: list[str] | None = None, notes: list[str] | None = None
+) -> list[Path]:
     """Copy the study's finished runs (``run_dirs`` of them; None: every one) from OUT
-    to its ``publish`` directory, without checkpoints, whole-agent files or locks, with
-    OUT's study file, ``status.json`` and ``commands.txt``; the directories written.
+    to its ``publish`` directory, without checkpoints or whole-agent files, with OUT's
+    study file, ``status.json`` and ``commands.txt``; the run directories written.
+
+    A run is copied whole beside its place and then renamed into it, so a killed copy
+    never looks finished, and a retrained run leaves none of its old files. A published
+    run with another config (another budget, other flags) is never overwritten, and a
+    copy that fails (a full disk): each is a line in ``notes``, and the study goes on.
     Nothing without a ``publish`` directory."""
     import shutil
 
+    from guidedrl.experiments.one_run import config_differences
     from guidedrl.lock import is_finished
 
     if study.publish is None:
         return []
-    wanted = [r.config.run_dir for r in study.runs] if run_dirs is None else run_dirs
+    say = notes.append if notes is not None else print
+    runs = {r.config.run_dir: r.config for r in study.runs}
     written = []
-    for run in map(Path, wanted):
+    for run_dir in runs if run_dirs is None else run_dirs:
+        run, cfg = Path(run_dir), runs[run_dir]
         if not is_finished(run):
             continue
         dest = study.publish / run.resolve().relative_to(study.out)
-        shutil.copytree(run, dest, ignore=shutil.ignore_patterns(*UNPUBLISHED), dirs_exist_ok=True)
+        if _same_files(run, dest, ("policy.safetensors", "progress.csv", "config.json")):
+            continue  # published already, unchanged since
+        if config_differences(dataclasses.replace(cfg, out=str(dest))):
+            say(f"not published: {dest} holds a run with another config")
+            continue
+        part = dest.with_name(f".{dest.name}.publishing")
+        try:
+            shutil.rmtree(part, ignore_errors=True)
+            shutil.copytree(run, part, ignore=shutil.ignore_patterns(*UNPUBLISHED))
+            shutil.rmtree(dest, ignore_errors=True)
+            part.rename(dest)
+        except OSError as e:
+            say(f"not published: {run} -> {dest}: {e.strerror or e}")
+            continue
         written.append(dest)
-    study.publish.mkdir(parents=True, exist_ok=True)
-    for name in (study.path.name, "status.json", "commands.txt"):
-        if (study.out / name).is_file():
-            shutil.copy2(study.out / name, study.publish / name)
+    try:
+        study.publish.mkdir(parents=True, exist_ok=True)
+        for name in (study.path.name, "status.json", "commands.txt"):
+            if (study.out / name).is_file():
+                shutil.copy2(study.out / name, study.publish / name)
+    except OSError as e:
+        say(f"not published: the study's files to {study.publish}: {e.strerror or e}")
     return written
+
+
+def _same_files(a: Path, b: Path, names: tuple[str, ...]) -> bool:
+    """Whether ``b`` holds each of ``names`` as ``a`` does (size and modification time,
+    which a copy keeps)."""
+    try:
+        stats = [((a / n).stat(), (b / n).stat()) for n in names]
+    except OSError:
+        return False
+    return all((x.st_size, x.st_mtime_ns) == (y.st_size, y.st_mtime_ns) for x, y in stats)
 
 
 def _check_backend(backend: str, workers: int, address: str | None, retries) -> None:

@@ -38,7 +38,10 @@ comparable slice). One file can so be the whole recipe of a results directory wh
 rows have different tasks and seeds (``studies/pomdp.toml`` is ``results/pomdp``'s).
 ``publish = "results/x"`` (top level) copies each run there as it finishes, without its
 checkpoints, while ``out`` (``"~/..."`` allowed) keeps the runs being trained: a long
-study trains outside the work tree and commits from inside it.
+study trains outside the work tree and commits from inside it. A call with ``--out`` or
+``--budget`` (a smoke run) publishes nothing, and a published run of another config is
+never overwritten. Relative ``out`` and ``publish`` are relative to the working
+directory (the repository root for the presets).
 
 ``env`` names environments by id, beside or instead of ``tasks``: a list (each id's
 observability is then ``custom``) or a table that says it, ``[env]`` with
@@ -256,16 +259,20 @@ def _build_config(
 # --- the study file -------------------------------------------------------------------
 
 
-def _str_list(where: Where, data: dict, key: str, default: list[str] | None) -> list[str]:
+def _str_list(
+    where: Where, data: dict, key: str, default: list[str] | None, at: tuple[str, ...] = ()
+) -> list[str]:
+    """``data[key]`` as a non-empty list of distinct strings (a string: a list of one);
+    ``at`` is the key path of ``data`` in the file, for the error's line."""
     value = data.get(key, default)
     if value is None:
-        raise where.error((), f"missing {key}")
+        raise where.error(at, f"missing {key}")
     if isinstance(value, str):
         value = [value]
     if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
-        raise where.error((key,), f"expected a non-empty list of strings, got {value!r}")
+        raise where.error((*at, key), f"expected a non-empty list of strings, got {value!r}")
     if len(set(value)) != len(value):
-        raise where.error((key,), f"duplicate entries in {value!r}")
+        raise where.error((*at, key), f"duplicate entries in {value!r}")
     return value
 
 
@@ -358,15 +365,9 @@ def _seeds_value(where: Where, keys: tuple[str, ...], value: Any) -> list[int]:
     return value
 
 
-def _seed_list(where: Where, data: dict, seeds: int | None, path: Path) -> list[int]:
-    """The file's seeds (a count or a list), the first ``seeds`` of them if given."""
-    seed_list = _seeds_value(where, ("seeds",), data.get("seeds", 1))
-    if seeds is not None:
-        check_count("--seeds", seeds)
-        if seeds > len(seed_list):
-            raise ConfigError(f"--seeds {seeds}: {path} has only {len(seed_list)} seeds")
-        seed_list = seed_list[:seeds]
-    return seed_list
+def _seed_list(where: Where, data: dict) -> list[int]:
+    """The file's seeds (a count or a list): every row's, unless its table says its own."""
+    return _seeds_value(where, ("seeds",), data.get("seeds", 1))
 
 
 def _budget_and_out(where: Where, data: dict, budget, out, path: Path) -> tuple[int, Path]:
@@ -475,29 +476,32 @@ def _placement(where: Where, keys: tuple[str, ...], table: dict, names: list[str
     file may name)."""
     obs = tasks = seeds = None
     if "observability" in table:
-        obs = tuple(_str_list(where, table, "observability", None))
+        obs = tuple(_str_list(where, table, "observability", None, keys))
         for o in obs:
             _choose(where, (*keys, "observability"), o, STUDY_OBSERVABILITIES, "observability")
     if "tasks" in table:
-        tasks = tuple(_str_list(where, table, "tasks", None))
+        tasks = tuple(_str_list(where, table, "tasks", None, keys))
         for task in tasks:
             _choose(where, (*keys, "tasks"), task, tuple(names), "task or cell of this study")
     if "seeds" in table:
         value = table["seeds"]
-        entries = value if isinstance(value, dict) else {"default": value}
-        seeds = {}
-        for name, v in entries.items():
-            if name != "default":
-                _choose(where, (*keys, "seeds", name), name, tuple(names), "task or cell")
-            seeds[name] = tuple(_seeds_value(where, (*keys, "seeds", name), v))
+        if not isinstance(value, dict):
+            seeds = {"default": tuple(_seeds_value(where, (*keys, "seeds"), value))}
+        else:
+            seeds = {}
+            for name, v in value.items():
+                if name != "default":
+                    _choose(where, (*keys, "seeds", name), name, tuple(names), "task or cell")
+                seeds[name] = tuple(_seeds_value(where, (*keys, "seeds", name), v))
     return _Placement(obs, tasks, seeds)
 
 
-def _names(data: dict, envs: dict[str, str]) -> list[str]:
+def _names(where: Where, data: dict, envs: dict[str, str]) -> list[str]:
     """What an algorithm table's ``tasks`` and ``seeds`` may name: the file's tasks and
-    env ids, and their cells ``<task>-<observability>``."""
-    tasks = [t for t in data.get("tasks", []) if isinstance(t, str)]
-    cells = [f"{t}-{o}" for t in tasks for o in OBSERVABILITIES]
+    env ids, and their cells ``<task>-<observability>`` (the file's observabilities)."""
+    tasks = _str_list(where, data, "tasks", None) if "tasks" in data else []
+    observabilities = _str_list(where, data, "observability", ["partial"])
+    cells = [f"{t}-{o}" for t in tasks for o in observabilities]
     return [*tasks, *envs, *cells, *(f"{env_dir(e)}-{o}" for e, o in envs.items())]
 
 
@@ -524,6 +528,48 @@ def _algorithm(
     return algo, {**default_flags, **own}, placement
 
 
+def _row_runs(
+    where: Where, row: tuple, cells: list, seeds: list[int], skipped: list[str], fixed: dict,
+    out_dir: Path,
+) -> list[tuple[StudyRun, int]]:  # fmt: skip
+    """One algorithm table's runs on the kept cells, each with its seed's position in the
+    row's seeds; a privileged row's fully observable cells are left out with a note in
+    ``skipped``. ``fixed`` holds what every run shares."""
+    alg_name, algo, flags, placement = row
+    runs = []
+    for task, obs, env, cell_dir in cells:
+        if not placement.keeps(task, obs, cell_dir):
+            continue
+        if obs == "full" and algo in PRIVILEGED_ALGOS and not reports_state_when_full(env):
+            what = "fully observable tasks" if task != env else f"{env} (full)"
+            note = (
+                f"{alg_name} ({algo}) skipped on {what}: it trains on the privileged "
+                "state that only the partially observable ids report"
+            )
+            if note not in skipped:
+                skipped.append(note)
+            continue
+        for i, seed in enumerate(placement.seeds_of(task, cell_dir, seeds)):
+            run_dir = out_dir / cell_dir / alg_name / f"seed{seed}"
+            cell = {**fixed, "env": env, "seed": seed, "out": str(run_dir)}
+            cfg = _build_config(where, algo, flags, ("algorithms", alg_name), cell)
+            runs.append((StudyRun(task, obs, alg_name, seed, cfg), i))
+    return runs
+
+
+def _in_order(order: str, placed: list[tuple[StudyRun, int]], cells: list) -> list[StudyRun]:
+    """The runs in the study's ``order`` (module docs); stable: the file's order within."""
+    if order == "task":
+        names = list(dict.fromkeys(task for task, *_ in cells))
+        obs = list(dict.fromkeys(o for _, o, *_ in cells))
+        placed = sorted(
+            placed, key=lambda p: (names.index(p[0].task), obs.index(p[0].observability))
+        )
+    elif order == "seed":
+        placed = sorted(placed, key=lambda p: p[1])  # seed 0 of every row, then seed 1, ...
+    return [run for run, _ in placed]
+
+
 def load_study(
     path: str | Path,
     out: str | Path | None = None,
@@ -547,7 +593,10 @@ def load_study(
     if not isinstance(name, str) or not name:
         raise where.error(("name",), f"expected a non-empty string, got {name!r}")
     cells = _cells(where, data, path, tasks, observability)
-    seed_list = _seed_list(where, data, seeds, path)
+    seed_list = _seed_list(where, data)
+    if seeds is not None:
+        check_count("--seeds", seeds)
+    overridden = out is not None or budget is not None  # a smoke run: never published
     budget, out_dir = _budget_and_out(where, data, budget, out, path)
     fixed = _fixed(where, data, budget)
     defaults = data.get("defaults", {})
@@ -563,40 +612,30 @@ def load_study(
     if not isinstance(order, str):
         raise where.error(("order",), f"expected one of {', '.join(ORDERS)}, got {order!r}")
     _choose(where, ("order",), order, ORDERS, "order")
-    names = _names(data, _envs(where, data))
-    runs: list[StudyRun] = []
-    skipped: list[str] = []
-    keep = set(_slice(path, "--algorithms", algorithms, list(tables)))
+    names = _names(where, data, _envs(where, data))
+    rows = {}  # name: (algo, flags, placement), every table validated, sliced or not
     for alg_name, table in tables.items():
-        algo, flags, placed = _algorithm(where, alg_name, table, default_flags, names)
-        if alg_name not in keep:
-            continue  # validated above all the same: a slice of a bad file is refused too
-        for task, obs, env, cell_dir in cells:
-            if not placed.keeps(task, obs, cell_dir):
-                continue
-            if obs == "full" and algo in PRIVILEGED_ALGOS and not reports_state_when_full(env):
-                what = "fully observable tasks" if task != env else f"{env} (full)"
-                note = (
-                    f"{alg_name} ({algo}) skipped on {what}: it trains on the privileged "
-                    "state that only the partially observable ids report"
-                )
-                if note not in skipped:
-                    skipped.append(note)
-                continue
-            own = placed.seeds_of(task, cell_dir, seed_list)
-            for seed in own if own is seed_list else own[:seeds]:
-                run_dir = out_dir / cell_dir / alg_name / f"seed{seed}"
-                cell = {**fixed, "env": env, "seed": seed, "out": str(run_dir)}
-                cfg = _build_config(where, algo, flags, ("algorithms", alg_name), cell)
-                runs.append(StudyRun(task, obs, alg_name, seed, cfg))
-    if not runs:
+        rows[alg_name] = _algorithm(where, alg_name, table, default_flags, names)
+    keep = _slice(path, "--algorithms", algorithms, list(tables))
+    whole = tasks is None and observability is None and algorithms is None
+    skipped: list[str] = []
+    placed = []  # (run, its seed's position in its row's seeds)
+    for alg_name in keep:
+        algo, flags, placement = rows[alg_name]
+        row = (alg_name, algo, flags, placement)
+        mine = _row_runs(where, row, cells, seed_list, skipped, fixed, out_dir)
+        if whole and not mine and not any(n.startswith(f"{alg_name} (") for n in skipped):
+            raise where.error(("algorithms", alg_name), "runs nowhere: its tasks and "
+                              "observability name no cell of this file")  # fmt: skip
+        placed += mine
+    if seeds is not None:
+        most = max((i + 1 for _, i in placed), default=0)
+        if seeds > most:
+            raise ConfigError(f"--seeds {seeds}: the rows of {path} have at most {most} seeds")
+        placed = [(r, i) for r, i in placed if i < seeds]
+    if not placed:
         raise where.error((), "no runs: every algorithm was skipped")
-    if order == "task":
-        place = {(task, obs): i for i, (task, obs, *_) in enumerate(cells)}
-        runs.sort(key=lambda r: place[r.task, r.observability])  # stable: file order within
-    elif order == "seed":
-        runs.sort(key=lambda r: r.seed)
-    publish = _publish(where, data, out_dir)
-    return Study(
-        path, name, out_dir, budget, tuple(seed_list), tuple(runs), tuple(skipped), publish
-    )
+    runs = _in_order(order, placed, cells)
+    publish = None if overridden else _publish(where, data, out_dir)
+    every_seed = tuple(sorted({r.seed for r in runs}))
+    return Study(path, name, out_dir, budget, every_seed, tuple(runs), tuple(skipped), publish)

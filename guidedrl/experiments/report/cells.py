@@ -12,7 +12,12 @@ from pathlib import Path
 import numpy as np
 
 from guidedrl.config.algorithms import BASELINE_ALGOS, GUIDED_ALGO, SAME_TEMPERATURE_ALGOS
-from guidedrl.experiments.report.reference import REFERENCE, off_protocol, seeds_reason
+from guidedrl.experiments.report.reference import (
+    REFERENCE,
+    REFERENCE_SEEDS,
+    off_protocol,
+    seeds_reason,
+)
 from guidedrl.experiments.report.statistics import iqm_ci
 from guidedrl.experiments.runs import RunDir
 
@@ -257,6 +262,6 @@ def build_cells(runs: list[CellRun]) -> list[Cell]:
         c.off_protocol = off_protocol(c)
         if not c.off_protocol:
             c.reference = ref
-        elif c.off_protocol == [seeds_reason(len(c.runs))]:
+        elif c.off_protocol == [seeds_reason(len(c.runs))] and len(c.runs) < REFERENCE_SEEDS:
             c.reference_fewer_seeds = ref
     return cells

@@ -142,8 +142,12 @@ that a reader sees where its ranking was read (issue 41)."""
 
 
 def cut_marks(cells: list[Cell]) -> tuple[tuple[float, str], ...]:
-    """The 100k cut on a panel whose runs go beyond it (none otherwise)."""
-    return ((CUT, "100k"),) if any(c.budget > CUT for c in cells) else ()
+    """The 100k cut on a panel of guidedrl's own -v4 MuJoCo tasks (those of the 100k
+    study) whose runs go beyond it; none otherwise (a user's own task had no such study)."""
+    from guidedrl.envs.layouts import LAYOUTS
+
+    own = [c for c in cells if c.task in LAYOUTS and getattr(c, "version", "v4") == "v4"]
+    return ((CUT, "100k"),) if any(c.budget > CUT for c in own) else ()
 
 
 def _grid(panels: list, columns: int = COLUMNS) -> list[list]:

@@ -11,7 +11,7 @@ import numpy as np
 
 from guidedrl.experiments.report.cells import Cell, compare_cis
 from guidedrl.experiments.report.collection import Collection, cell_name, shown
-from guidedrl.experiments.report.reference import REFERENCE_BUDGET
+from guidedrl.experiments.report.reference import REFERENCE_BUDGET, REFERENCE_SEEDS
 from guidedrl.experiments.report.statistics import CONFIDENCE, N_RESAMPLES
 
 OBS_NAMES = {
@@ -316,7 +316,7 @@ def _fewer_seeds_table(cells: list[Cell]) -> list[str]:
         mean, std = c.reference_fewer_seeds
         theirs = f"{mean:.2f}" + (f" ± {std:.2f}" if std is not None else "")
         lines.append(
-            f"| {c.task} | {c.observability} | {c.algorithm} | {len(c.runs)} / 10 "
+            f"| {c.task} | {c.observability} | {c.algorithm} | {len(c.runs)} / {REFERENCE_SEEDS} "
             f"| {_pm(c.max_avgs)} | {theirs} |"
         )
     return lines
