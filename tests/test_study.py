@@ -516,7 +516,7 @@ def test_plan_prints_the_cost_and_trains_nothing(tmp_path):
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
     assert "250 runs at 1,000,000 steps" in r.stdout and "core-hours" in r.stdout
-    assert "a cluster of 4 nodes x 8 runs each" in r.stdout and "MB per run" in r.stdout
+    assert "a cluster of 4 nodes x 8 runs each" in r.stdout and "MiB per run" in r.stdout
     assert not out.exists()  # nothing trained, nothing written
     from guidedrl.experiments.plan import buffer_bytes
 

@@ -71,8 +71,8 @@ def plan_lines(study, workers: int, nodes: int, cores: int) -> list[str]:
         f"a cluster of {nodes} nodes x {cores} runs each: "
         f"{_hours(max(total / (nodes * cores), max(per_algo.values())))} "
         f"(no shorter than its longest run)",
-        f"memory: the largest replay buffer {peak / 2**20:,.0f} MB per run, "
-        f"{math.ceil(peak * min(workers, n) / 2**30)} GB for --workers {workers}, plus about "
+        f"memory: the largest replay buffer {peak / 2**20:,.0f} MiB per run, "
+        f"{math.ceil(peak * min(workers, n) / 2**30)} GiB for --workers {workers}, plus about "
         "0.8 GB of process (JAX, the simulator, the agent) per run",
     ]
     return lines
