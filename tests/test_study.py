@@ -576,6 +576,7 @@ def test_a_worker_with_newer_code_rebuilds_the_config_a_driver_sent(tmp_path):
     cfg = load_study(write_study(tmp_path, SMOKE), out=tmp_path / "o").runs[0].config
     data = portable(cfg)
     assert from_portable(data) == cfg
+    assert from_portable(cfg) is cfg  # what a driver older than portable() sends
     older = json.loads(json.dumps(data))
     del older["sac"]["belief_weight"]  # what a driver of 0.5 sent
     assert from_portable(older) == cfg

@@ -47,8 +47,11 @@ def portable(cfg: TrainConfig) -> dict:
     return json.loads(json.dumps(cfg.to_dict()))
 
 
-def from_portable(data: dict) -> TrainConfig | RunStatus:
-    """The config :func:`portable` sent, or a failed status naming why it does not load."""
+def from_portable(data: dict | TrainConfig) -> TrainConfig | RunStatus:
+    """The config :func:`portable` sent, or a failed status naming why it does not load;
+    a driver older than :func:`portable` sends the config itself, taken as it is."""
+    if isinstance(data, TrainConfig):
+        return data
     try:
         return TrainConfig.from_dict(data)
     except (GuidedRLError, TypeError, ValueError) as e:
