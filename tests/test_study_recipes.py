@@ -21,6 +21,7 @@ RECIPES = {
     "results/pomdp-1m": {"studies/pomdp-1m.toml": False},  # issue 41: training
     "results/driving/v2/pilot": {"studies/imitation-gap-pilot.toml": True},
     "results/privileged-targets/pilot": {"studies/privileged-targets-pilot.toml": False},
+    "results/privileged-targets/mujoco": {"studies/privileged-targets-mujoco.toml": False},
     "results/driving/v2/study": {
         "studies/driving-v2.toml": True,
         "studies/imitation-gap.toml": True,
