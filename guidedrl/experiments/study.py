@@ -162,8 +162,9 @@ def run_study(
     return summary
 
 
-# What a published run leaves behind: resumable state, whole-agent files, locks.
-UNPUBLISHED = ("checkpoints", "agent.safetensors", ".*.lock", ".*.claim")
+# What a published run leaves behind: its resumable state and whole-agent file (its lock
+# and claim lie beside the run directory, not in it: guidedrl.lock.beside).
+UNPUBLISHED = ("checkpoints", "agent.safetensors")
 
 
 def publish_runs(
