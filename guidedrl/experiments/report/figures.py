@@ -146,7 +146,7 @@ def cut_marks(cells: list[Cell]) -> tuple[tuple[float, str], ...]:
     study) whose runs go beyond it; none otherwise (a user's own task had no such study)."""
     from guidedrl.envs.layouts import LAYOUTS
 
-    own = [c for c in cells if c.task in LAYOUTS and getattr(c, "version", "v4") == "v4"]
+    own = [c for c in cells if c.task in LAYOUTS and c.version == "v4"]
     return ((CUT, "100k"),) if any(c.budget > CUT for c in own) else ()
 
 
