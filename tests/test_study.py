@@ -17,7 +17,7 @@ import psutil
 import pytest
 
 from guidedrl.errors import ConfigError, GuidedRLError
-from guidedrl.experiments.status import DONE, FINISHED, Kind
+from guidedrl.experiments.status import DONE, FINISHED, Kind, RunStatus
 from guidedrl.experiments.study import read_status, run_study
 from guidedrl.experiments.study_file import load_study
 from guidedrl.experiments.toml_keys import find_line
@@ -494,6 +494,27 @@ def test_a_study_marks_its_output_before_its_first_run_ends(tmp_path, monkeypatc
     with pytest.raises(KeyboardInterrupt):
         run_study(write_study(tmp_path, SMOKE), out=out, backend="local", progress=False)
     assert json.loads((out / "status.json").read_text()) == {}
+
+
+def test_status_json_says_what_became_of_each_run_as_it_ends(tmp_path, monkeypatch):
+    """A run's status is in status.json as soon as the run ends, not when the whole call
+    does: a 1M-step study's call lasts days, and one killed before its end keeps the
+    statuses of the runs that ended (issue 41's stale published status)."""
+    import guidedrl.experiments.runner as runner
+
+    def one_then_killed(configs, *args, on_end=None, **kwargs):
+        on_end(configs[0], DONE)
+        on_end(configs[1], RunStatus(Kind.FAILED, "RuntimeError: boom"))
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(runner, "run_all", one_then_killed)
+    out = tmp_path / "out"
+    with pytest.raises(KeyboardInterrupt):
+        run_study(write_study(tmp_path, SMOKE), out=out, backend="local", progress=False)
+    assert json.loads((out / "status.json").read_text()) == {
+        f"{CELL}/sac-h2/seed0": "done",
+        f"{CELL}/sac-h2/seed1": "failed: RuntimeError: boom",
+    }
 
 
 def test_the_hopper_check_is_a_study_whose_runs_are_the_committed_ones():

@@ -116,7 +116,8 @@ def run_study(
     ``command`` is given, the command line appended to ``commands.txt``. A study with a
     ``publish`` directory copies every finished run there as it finishes (and those
     finished before, at the start), without checkpoints or whole-agent files
-    (:func:`publish_runs`).
+    (:func:`publish_runs`). ``status.json`` records each run's status as the run ends
+    (and the whole call's at its end), so that a long study's file is never stale.
     """
     from guidedrl.experiments.runner import run_all
 
@@ -140,6 +141,9 @@ def run_study(
     publish_runs(study, notes=notes)
 
     def on_end(cfg, st: RunStatus) -> None:
+        # status.json says what became of each run as it ends, not only when the call
+        # does: a 1M-step study's call lasts days, and its published copy with it.
+        _record_status(study.out, StudySummary(study, {cfg.run_dir: st}, notes))
         if st.kind is Kind.DONE:
             publish_runs(study, [cfg.run_dir], notes)
 
@@ -152,7 +156,7 @@ def run_study(
         progress=progress,
         retries=retries,
         notes=notes,
-        on_end=on_end if study.publish is not None else None,
+        on_end=on_end,
     )
     summary = StudySummary(
         study, {r.config.run_dir: status[r.config.run_dir] for r in study.runs}, notes
