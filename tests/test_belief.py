@@ -26,7 +26,7 @@ from guidedrl.algos.belief import (
 from guidedrl.algos.guided_sac import GuidedSAC
 from guidedrl.algos.sac import SAC
 from guidedrl.config import ConfigError, GuidedSACConfig, SACConfig, TrainConfig
-from guidedrl.training.logger import TIMING_COLUMNS
+from guidedrl.training.logger import MACHINE_COLUMNS
 
 SMALL = Settings(hidden_sizes=(32, 32))
 
@@ -147,7 +147,7 @@ def test_guided_sac_carries_the_head_on_its_control_actor_beside_tgrl():
 
 def rows(path):
     with open(path, newline="") as f:
-        return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in csv.DictReader(f)]
+        return [{k: v for k, v in r.items() if k not in MACHINE_COLUMNS} for r in csv.DictReader(f)]
 
 
 @pytest.mark.parametrize(

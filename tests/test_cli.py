@@ -99,10 +99,12 @@ def test_train_eval_plot_smoke(tmp_path, algo, capsys):
         "eval_return_max",
         "train_return_mean",
         "steps_per_second",
+        "peak_rss_mib",
         "critic_loss",
         "actor_loss",
     ):
         assert col in rows[0]
+    assert 100 < float(rows[-1]["peak_rss_mib"]) < 4096  # a process with JAX and MuJoCo
     if algo == "sac":
         assert float(rows[-1]["alpha"]) == pytest.approx(0.2)
     assert (run / "policy.safetensors").is_file()

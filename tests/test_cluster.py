@@ -22,7 +22,7 @@ import psutil
 import pytest
 
 from guidedrl.experiments.study import run_study
-from guidedrl.training.logger import TIMING_COLUMNS
+from guidedrl.training.logger import MACHINE_COLUMNS
 
 pytestmark = [
     pytest.mark.slow,  # a simulated cluster: a few minutes in all
@@ -123,7 +123,7 @@ algo = "sac"
 def progress_rows(run_dir: Path) -> list[dict]:
     with open(run_dir / "progress.csv", newline="") as f:
         return [
-            {k: v for k, v in row.items() if k not in TIMING_COLUMNS} for row in csv.DictReader(f)
+            {k: v for k, v in row.items() if k not in MACHINE_COLUMNS} for row in csv.DictReader(f)
         ]
 
 

@@ -18,7 +18,7 @@ from guidedrl.algos.base import Algorithm, Settings
 from guidedrl.algos.distill import DistilledSAC
 from guidedrl.config import ConfigError, DistillConfig, SACConfig, TrainConfig
 from guidedrl.inputs import Source
-from guidedrl.training.logger import TIMING_COLUMNS
+from guidedrl.training.logger import MACHINE_COLUMNS
 from guidedrl.training.schedule import CONTROL, GUIDE
 
 ENV = "guidedrl/POMDP-Hopper-v4"
@@ -42,7 +42,7 @@ def student_config(small, name, teacher, **fields):
 
 def rows(path):
     with open(path, newline="") as f:
-        return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in csv.DictReader(f)]
+        return [{k: v for k, v in r.items() if k not in MACHINE_COLUMNS} for r in csv.DictReader(f)]
 
 
 def test_the_student_drives_more_as_the_teacher_hands_over(small, teacher):

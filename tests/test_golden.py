@@ -22,7 +22,7 @@ import pytest
 
 from guidedrl.cli import main
 from guidedrl.config import PROVENANCE_PACKAGES, cpu
-from guidedrl.training.logger import TIMING_COLUMNS
+from guidedrl.training.logger import MACHINE_COLUMNS
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
 from record_goldens import golden_argv, names, prerequisites, variants  # noqa: E402
@@ -30,7 +30,7 @@ from record_goldens import golden_argv, names, prerequisites, variants  # noqa: 
 
 def rows(path: Path) -> list[dict[str, str]]:
     with open(path, newline="") as f:
-        return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in csv.DictReader(f)]
+        return [{k: v for k, v in r.items() if k not in MACHINE_COLUMNS} for r in csv.DictReader(f)]
 
 
 CONSTRAINTS = Path(__file__).resolve().parent.parent / "constraints.txt"

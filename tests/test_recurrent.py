@@ -15,7 +15,7 @@ from guidedrl.history import HistorySpec
 from guidedrl.inputs import Source
 from guidedrl.policy import EncoderSpec, Policy, PolicyInput, RecurrentActor, RecurrentPolicy
 from guidedrl.training.buffer import ReplayBuffer
-from guidedrl.training.logger import TIMING_COLUMNS
+from guidedrl.training.logger import MACHINE_COLUMNS
 
 OBS, ACT, B, L = 3, 2, 4, 6
 
@@ -99,7 +99,7 @@ def test_windows_are_gathered_by_index_and_masked_at_episode_starts():
 
 def rows(run):
     with open(run / "progress.csv", newline="") as f:
-        return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in csv.DictReader(f)]
+        return [{k: v for k, v in r.items() if k not in MACHINE_COLUMNS} for r in csv.DictReader(f)]
 
 
 def recurrent_config(small, name, algo="recurrent-sac", **fields):

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from guidedrl.training.logger import TIMING_COLUMNS
+from guidedrl.training.logger import MACHINE_COLUMNS
 
 ARGS = [
     "train",
@@ -69,7 +69,7 @@ def wait_for(pred, proc, timeout=300):
 
 def rows(out: Path):
     with open(out / "progress.csv", newline="") as f:
-        return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in csv.DictReader(f)]
+        return [{k: v for k, v in r.items() if k not in MACHINE_COLUMNS} for r in csv.DictReader(f)]
 
 
 @pytest.fixture(scope="module")

@@ -21,7 +21,7 @@ from guidedrl.experiments.status import DONE, FINISHED, Kind, RunStatus
 from guidedrl.experiments.study import read_status, run_study
 from guidedrl.experiments.study_file import load_study
 from guidedrl.experiments.toml_keys import find_line
-from guidedrl.training.logger import TIMING_COLUMNS
+from guidedrl.training.logger import MACHINE_COLUMNS
 
 STUDIES = Path(__file__).resolve().parent.parent / "studies"
 CELL = "InvertedDoublePendulum-partial"
@@ -71,7 +71,7 @@ def block(out: Path) -> None:
 def progress_rows(run_dir: Path) -> list[dict]:
     with open(run_dir / "progress.csv", newline="") as f:
         return [
-            {k: v for k, v in row.items() if k not in TIMING_COLUMNS} for row in csv.DictReader(f)
+            {k: v for k, v in row.items() if k not in MACHINE_COLUMNS} for row in csv.DictReader(f)
         ]
 
 

@@ -9,7 +9,7 @@ from guidedrl.config import SACConfig, TrainConfig
 from guidedrl.inputs import Source
 from guidedrl.policy import Policy
 from guidedrl.training import train
-from guidedrl.training.logger import TIMING_COLUMNS
+from guidedrl.training.logger import MACHINE_COLUMNS
 
 
 def rows(run):
@@ -18,7 +18,7 @@ def rows(run):
 
 
 def without_timing(rs):
-    return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in rs]
+    return [{k: v for k, v in r.items() if k not in MACHINE_COLUMNS} for r in rs]
 
 
 @pytest.mark.parametrize("algo,history", [("sac", 2), ("td3", 0)])

@@ -6,6 +6,7 @@ import csv
 import math
 import os
 import shutil
+import sys
 from pathlib import Path
 
 from guidedrl.files import atomic_write
@@ -22,9 +23,22 @@ BASE_COLUMNS = (
     "train_episodes",
     "steps_per_second",
     "time_elapsed",
+    "peak_rss_mib",
 )
-# Columns that measure wall time: the only ones that differ between identical runs.
-TIMING_COLUMNS = ("steps_per_second", "time_elapsed")
+# Columns that measure the machine (wall time, memory): the only ones that differ between
+# identical runs.
+MACHINE_COLUMNS = ("steps_per_second", "time_elapsed", "peak_rss_mib")
+
+
+def peak_rss_mib() -> float:
+    """This process's peak resident memory so far, in MiB (``getrusage``'s maximum
+    resident set size: KiB on Linux, bytes on macOS); 0 where the platform has none."""
+    try:
+        import resource
+    except ImportError:  # Windows
+        return 0.0
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return peak / (2**20 if sys.platform == "darwin" else 2**10)
 
 
 class ProgressLogger:

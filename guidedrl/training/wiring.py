@@ -23,6 +23,7 @@ import guidedrl
 from guidedrl.config import PRIVILEGED_ALGOS, TrainConfig, provenance
 from guidedrl.errors import GuidedRLError
 from guidedrl.runtime import PRNG_IMPL
+from guidedrl.training.logger import peak_rss_mib
 from guidedrl.training.schedule import Schedule, SingleActor, WithReference
 
 if TYPE_CHECKING:  # JAX-importing modules: imported only once threads are configured
@@ -225,6 +226,7 @@ class Training:
         row["train_episodes"] = len(returns)
         row["steps_per_second"] = (s.step - since_step) / (time.perf_counter() - since)
         row["time_elapsed"] = self.elapsed()
+        row["peak_rss_mib"] = peak_rss_mib()
         for name in self.algo.metric_names:
             vals = np.array([m[name] for m in s.phase_metrics], np.float64)
             row[name] = float(np.nanmean(vals)) if np.isfinite(vals).any() else None
