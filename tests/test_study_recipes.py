@@ -15,7 +15,10 @@ from guidedrl.experiments.study_file import load_study
 ROOT = Path(__file__).resolve().parents[1]
 # results directory: {study file: complete (every run it names is committed)}
 RECIPES = {
-    "results/pomdp": {"studies/pomdp.toml": True},
+    "results/pomdp": {
+        "studies/pomdp.toml": True,
+        "studies/pomdp-normalisation.toml": False,  # issue 44: training
+    },
     "results/pomdp/pilots/imitation": {"studies/imitation-pilot.toml": True},
     "results/pomdp/pilots/temperature": {"studies/temperature.toml": True},
     "results/pomdp-1m": {"studies/pomdp-1m.toml": False},  # issue 41: training
