@@ -1,6 +1,7 @@
 """What the belief head costs per gradient step, against the same algorithm without it.
 
-At HalfCheetah's sizes (batch 100, [256, 256], H = 4, a 17-dimensional state), the
+At HalfCheetah's sizes (batch 100, [256, 256], H = 4, a 17-dimensional state; recurrent
+SAC: its default windows, 16 of 32 steps, and a 5-step update), the
 gradient steps/s of the jitted 50-step update of each algorithm with and without
 ``--belief-weight 1``, and the ratio of the two times per step, measured in the same run
 with the arms interleaved (round-robin, ``--repeats`` rounds, medians), so that a load
@@ -27,6 +28,7 @@ ROWS = {  # name: (algo, guided section fields)
     "asym-sac": ("asym-sac", None),
     "guided-sac": ("guided-sac", {}),
     "guided-sac --tgrl": ("guided-sac", {"tgrl": True}),
+    "recurrent-sac": ("recurrent-sac", None),  # its windows: 16 of 32 steps, no history
 }
 
 

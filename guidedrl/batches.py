@@ -41,7 +41,9 @@ class SequenceBatch(NamedTuple):
     ``a_{t-1}``/``r_{t-1}`` (zero at an episode's first step), ``action`` ``a_t``,
     ``reward`` ``r_t``, ``next_obs`` ``o_{t+1}`` and ``terminated`` (1.0 only for a true
     terminal state; truncation bootstraps). ``mask`` is 1.0 for the steps of the window's
-    own episode and 0.0 for earlier steps of another episode (zero padding).
+    own episode and 0.0 for earlier steps of another episode (zero padding). ``state``
+    (the privileged state ``s_t``, zero-padded) only for an algorithm that asks for it
+    (a belief head's target); None, no leaf, otherwise.
     """
 
     obs: Any
@@ -52,6 +54,7 @@ class SequenceBatch(NamedTuple):
     next_obs: Any
     terminated: Any
     mask: Any
+    state: Any = None
 
 
 class Replay(Protocol):
@@ -63,9 +66,15 @@ class Replay(Protocol):
         ...
 
     def sample_windows(
-        self, rng: np.random.Generator, batch_size: int, length: int, num_batches: int = 1
+        self,
+        rng: np.random.Generator,
+        batch_size: int,
+        length: int,
+        num_batches: int = 1,
+        with_state: bool = False,
     ) -> SequenceBatch:
-        """``num_batches`` stacked minibatches of windows of ``length`` steps."""
+        """``num_batches`` stacked minibatches of windows of ``length`` steps (with the
+        privileged state of each step where ``with_state``)."""
         ...
 
 

@@ -1,7 +1,8 @@
 """The belief head (``--belief-weight``, guidedrl.algos.belief): its NLL and statistics by
 value; learned on a task whose hidden bit the history cannot reveal, its variance there
 stays wide while a revealable dimension's narrows and its R² rises; the state reaches
-nothing the deployed policy uses except through the head's loss on the trunk; the policy
+nothing the deployed policy uses except through the head's loss on the trunk (for
+recurrent SAC: on the actor's encoder, and never from a window's padding); the policy
 file holds no head; a run resumes exactly mid-way; bad settings are one line."""
 
 import csv
@@ -24,8 +25,16 @@ from guidedrl.algos.belief import (
     update_stats,
 )
 from guidedrl.algos.guided_sac import GuidedSAC
+from guidedrl.algos.recurrent_sac import RecurrentSAC
 from guidedrl.algos.sac import SAC
-from guidedrl.config import ConfigError, GuidedSACConfig, SACConfig, TrainConfig
+from guidedrl.batches import SequenceBatch
+from guidedrl.config import (
+    ConfigError,
+    GuidedSACConfig,
+    RecurrentConfig,
+    SACConfig,
+    TrainConfig,
+)
 from guidedrl.training.logger import MACHINE_COLUMNS
 
 SMALL = Settings(hidden_sizes=(32, 32))
@@ -145,6 +154,77 @@ def test_guided_sac_carries_the_head_on_its_control_actor_beside_tgrl():
     assert algo.actor_names == ("control", "guide", "ref")  # the head does not act
 
 
+SMALL_RNN = RecurrentConfig(rnn_hidden=16, embed_dim=8, seq_len=6, seq_batch=8)
+
+
+def hidden_bit_windows(rng, b=8, length=6, padded=0):
+    """Windows of ``length`` steps: observations o ~ N(0, 1)^3; state = [o0 + o1 of the
+    step (revealed by it), a coin per step that no observation shows]; the first
+    ``padded`` steps of each window belong to an earlier episode (mask 0, zeroed)."""
+    obs = rng.standard_normal((b, length, 3)).astype(np.float32)
+    coin = rng.choice([-1.0, 1.0], (b, length)).astype(np.float32)
+    state = np.stack([obs[..., 0] + obs[..., 1], coin], axis=-1)
+    mask = np.ones((b, length), np.float32)
+    mask[:, :padded] = 0.0
+    act = np.tanh(rng.standard_normal((b, length, 2))).astype(np.float32)
+    z = lambda *s: np.zeros((b, length, *s), np.float32)  # noqa: E731
+    m = mask[..., None]
+    return SequenceBatch(obs * m, z(2), z(), act * m, z(), obs * m, z(), mask, state * m)
+
+
+def test_recurrent_sac_learns_the_state_from_its_encoder_and_stays_wide_on_the_coin():
+    algo = RecurrentSAC(SMALL, SACConfig(belief_weight=1.0), SMALL_RNN, act_dim=2)
+    assert algo.needs_state  # its windows carry the state
+    agent = algo.init(jax.random.key(0), 3, 2)
+    rng = np.random.default_rng(1)
+    first = None
+    for _ in range(12):  # 12 x 50 gradient steps
+        windows = [hidden_bit_windows(rng, padded=2) for _ in range(50)]
+        stacked = SequenceBatch(*map(np.stack, zip(*windows, strict=True)))
+        agent, metrics = algo.update(agent, stacked)
+        first = first or {k: float(v) for k, v in metrics.items()}
+    last = {k: float(v) for k, v in metrics.items()}
+    assert last["belief_r2_0"] > 0.8 > first["belief_r2_0"]  # the sum: learned
+    assert abs(last["belief_r2_1"]) < 0.1  # the coin: nothing to learn
+    assert last["belief_nll"] < first["belief_nll"]
+    # the statistics count the valid steps only: 12 x 50 windows of 4 valid steps
+    assert float(agent.belief_stats["count"]) == 12 * 50 * 8 * 4
+    probe = hidden_bit_windows(np.random.default_rng(2), b=64)
+    from guidedrl.algos.recurrent import encode, window_steps
+
+    z, _ = encode(algo.spec, agent.actor["encoder"], *window_steps(probe), probe.mask)
+    _, logvar = BeliefHead(2).apply(agent.belief, z.reshape(-1, z.shape[-1]))
+    var = np.exp(np.asarray(logvar)).mean(0)
+    assert var[1] > 0.7 and var[0] < 0.2  # wide on the coin, narrow on the sum
+
+
+def test_the_state_reaches_recurrent_sac_only_through_the_head_on_its_encoder():
+    """Two window batches that differ only in the state: after one gradient step the
+    actor's MLP head and the critic are the same; the actor's encoder differs, and only
+    with the head on. A state that differs only at a window's padding changes nothing."""
+    rng = np.random.default_rng(3)
+    b = hidden_bit_windows(rng, padded=2)
+    other = b._replace(state=b.state + 3.0 * rng.standard_normal(b.state.shape).astype(np.float32))
+    padding = b._replace(state=np.where(b.mask[..., None] > 0, b.state, 7.0).astype(np.float32))
+
+    def same(t, u) -> bool:
+        pairs = zip(jax.tree.leaves(t), jax.tree.leaves(u), strict=True)
+        return all(np.array_equal(np.asarray(x), np.asarray(y)) for x, y in pairs)
+
+    for weight in (0.0, 1.0):
+        algo = RecurrentSAC(SMALL, SACConfig(belief_weight=weight), SMALL_RNN, act_dim=2)
+        agent = algo.init(jax.random.key(0), 3, 2)
+        step = jax.jit(algo._gradient_step)
+        one, _ = step(agent, b)
+        two, _ = step(agent, other)
+        assert same(one.actor["head"], two.actor["head"]) and same(one.critic, two.critic)
+        assert same(one.actor["encoder"], two.actor["encoder"]) == (weight == 0.0)
+        if weight:
+            three, _ = step(agent, padding)  # the padding is no target
+            fields = ("actor", "critic", "belief", "belief_stats")
+            assert same([getattr(one, f) for f in fields], [getattr(three, f) for f in fields])
+
+
 def rows(path):
     with open(path, newline="") as f:
         return [{k: v for k, v in r.items() if k not in MACHINE_COLUMNS} for r in csv.DictReader(f)]
@@ -155,6 +235,7 @@ def rows(path):
     [
         ("sac", "guidedrl/POMDP-Hopper-v4", {"history": 4}),
         ("guided-sac", "guidedrl/PedestrianCrossing-PO-v2", {"guided": GuidedSACConfig(tgrl=True)}),
+        ("recurrent-sac", "guidedrl/POMDP-Hopper-v4", {"recurrent": SMALL_RNN}),
     ],
 )
 def test_a_run_with_the_head_resumes_exactly_mid_way(small, tmp_path, algo, env, extra):
@@ -184,7 +265,5 @@ def test_a_run_with_the_head_resumes_exactly_mid_way(small, tmp_path, algo, env,
 def test_bad_belief_settings_are_one_line():
     with pytest.raises(ConfigError, match=r"--belief-weight must be >= 0, got -1"):
         SACConfig(belief_weight=-1)
-    with pytest.raises(ConfigError, match="not built for --algo recurrent-sac"):
-        TrainConfig(algo="recurrent-sac", sac=SACConfig(belief_weight=1.0))
     with pytest.raises(ConfigError, match="needs --policy-input history"):
         TrainConfig(policy_input="state", sac=SACConfig(belief_weight=1.0))

@@ -166,13 +166,19 @@ def scan_gradient_steps(gradient_step, agent, batches: Batch):
     return agent, jax.tree.map(lambda m: jnp.nanmean(m, axis=0), metrics)
 
 
-def split_means(values: jax.Array, h: jax.Array, index: int, prefix: str) -> dict:
+def split_means(
+    values: jax.Array, h: jax.Array, index: int, prefix: str, weight: jax.Array | None = None
+) -> dict:
     """The mean of per-sample ``values`` where entry ``index`` of the inputs ``h`` is 0
     and where it is 1 (``{prefix}0``, ``{prefix}1``; NaN where a side is empty): metrics
-    split by a 0/1 observation such as the driving task's ``seen``."""
+    split by a 0/1 observation such as the driving task's ``seen``. ``weight`` (one 0/1
+    per sample): only the samples where it is 1."""
     on = (h[:, index] > 0.5).astype(values.dtype)
     out = {}
-    for bit, m in ((0, 1.0 - on), (1, on)):
+    sides = ((0, 1.0 - on), (1, on))
+    if weight is not None:
+        sides = tuple((bit, m * weight) for bit, m in sides)
+    for bit, m in sides:
         n = jnp.sum(m)
         mean = jnp.sum(m * values) / jnp.maximum(n, 1.0)
         out[f"{prefix}{bit}"] = jnp.where(n > 0, mean, jnp.nan)

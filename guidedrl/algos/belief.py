@@ -62,11 +62,18 @@ def gaussian_nll(mean: jax.Array, logvar: jax.Array, target: jax.Array) -> jax.A
     return 0.5 * (logvar + (target - mean) ** 2 * jnp.exp(-logvar)) + _HALF_LOG_2PI
 
 
-def r2_per_dim(mean: jax.Array, target: jax.Array) -> jax.Array:
+def r2_per_dim(mean: jax.Array, target: jax.Array, weight: jax.Array | None = None) -> jax.Array:
     """Coefficient of determination of ``mean`` for each column of ``target``; 0 for a
-    column with no variance in the batch."""
-    resid = jnp.sum((target - mean) ** 2, axis=0)
-    total = jnp.sum((target - jnp.mean(target, axis=0)) ** 2, axis=0)
+    column with no variance in the batch. ``weight`` (one 0/1 per row): only the rows
+    where it is 1 (a recurrent window's valid steps)."""
+    if weight is None:
+        resid = jnp.sum((target - mean) ** 2, axis=0)
+        total = jnp.sum((target - jnp.mean(target, axis=0)) ** 2, axis=0)
+    else:
+        w = weight[:, None]
+        centre = jnp.sum(w * target, axis=0) / jnp.maximum(jnp.sum(weight), 1.0)
+        resid = jnp.sum(w * (target - mean) ** 2, axis=0)
+        total = jnp.sum(w * (target - centre) ** 2, axis=0)
     return jnp.where(total > 0, 1.0 - resid / jnp.maximum(total, 1e-12), 0.0)
 
 
@@ -76,11 +83,20 @@ def fresh_stats(state_dim: int) -> dict[str, jax.Array]:
     return {"count": jnp.zeros((), jnp.float32), "mean": zeros, "m2": jnp.zeros_like(zeros)}
 
 
-def update_stats(stats: dict[str, jax.Array], x: jax.Array) -> dict[str, jax.Array]:
-    """The running statistics with the rows of ``x`` added (Chan et al. 1979)."""
-    n = jnp.asarray(x.shape[0], jnp.float32)
-    mean_b = jnp.mean(x, axis=0)
-    m2_b = jnp.sum((x - mean_b) ** 2, axis=0)
+def update_stats(
+    stats: dict[str, jax.Array], x: jax.Array, weight: jax.Array | None = None
+) -> dict[str, jax.Array]:
+    """The running statistics with the rows of ``x`` added (Chan et al. 1979); with
+    ``weight`` (one 0/1 per row), only the rows where it is 1."""
+    if weight is None:
+        n = jnp.asarray(x.shape[0], jnp.float32)
+        mean_b = jnp.mean(x, axis=0)
+        m2_b = jnp.sum((x - mean_b) ** 2, axis=0)
+    else:
+        n = jnp.sum(weight)
+        w = weight[:, None]
+        mean_b = jnp.sum(w * x, axis=0) / jnp.maximum(n, 1.0)
+        m2_b = jnp.sum(w * (x - mean_b) ** 2, axis=0)
     total = stats["count"] + n
     delta = mean_b - stats["mean"]
     mean = stats["mean"] + delta * n / total
@@ -132,20 +148,34 @@ class Belief:
             "belief_stats": fresh_stats(state_dim),
         }
 
-    def loss(self, params, features: jax.Array, target: jax.Array) -> tuple[jax.Array, dict]:
+    def loss(
+        self, params, features: jax.Array, target: jax.Array, weight: jax.Array | None = None
+    ) -> tuple[jax.Array, dict]:
         """The weighted mean NLL of the normalised state ``target`` (the term added to the
-        actor's loss), and what :meth:`metrics` reads."""
+        actor's loss), and what :meth:`metrics` reads. Rows are samples; ``weight`` (one
+        0/1 per row, a recurrent window's valid steps): the mean over the rows where it
+        is 1."""
         mean, logvar = BeliefHead(self.state_dim).apply(params, features)
         nll = gaussian_nll(mean, logvar, target)
-        return self.weight * jnp.mean(nll), {"nll": nll, "mean": mean, "target": target}
+        if weight is None:
+            term = jnp.mean(nll)
+        else:
+            term = jnp.sum(weight[:, None] * nll) / jnp.maximum(jnp.sum(weight), 1.0)
+            term = term / self.state_dim
+        out = {"nll": nll, "mean": mean, "target": target, "weight": weight}
+        return self.weight * term, out
 
     def metrics(self, out: dict, h: jax.Array) -> dict[str, jax.Array]:
-        """The head's diagnostics of one gradient step (NaN where a split is empty)."""
+        """The head's diagnostics of one gradient step (NaN where a split is empty), over
+        the rows :meth:`loss` averaged."""
         nll = jax.lax.stop_gradient(out["nll"])
-        r2 = r2_per_dim(jax.lax.stop_gradient(out["mean"]), out["target"])
-        row = {"belief_nll": jnp.mean(nll), "belief_r2": jnp.mean(r2)}
+        w = out["weight"]
+        r2 = r2_per_dim(jax.lax.stop_gradient(out["mean"]), out["target"], w)
+        per_row = jnp.mean(nll, axis=-1)
+        mean_nll = jnp.mean(nll) if w is None else jnp.sum(w * per_row) / jnp.maximum(w.sum(), 1)
+        row = {"belief_nll": mean_nll, "belief_r2": jnp.mean(r2)}
         row |= {f"belief_r2_{k}": r2[k] for k in range(self.state_dim)}
         if self.split is not None:
             name, index = self.split
-            row |= split_means(jnp.mean(nll, axis=-1), h, index, f"belief_nll_{name}")
+            row |= split_means(per_row, h, index, f"belief_nll_{name}", w)
         return row

@@ -201,10 +201,13 @@ class RecurrentAlgorithm(Algorithm):
     window: int
     window_batch: int
     act_noise: float = 0.0  # TD3's exploration noise; unused by a Gaussian policy
+    needs_state: bool = False  # windows with each step's privileged state (a belief head)
 
     def sample(self, buffer, rng: np.random.Generator, batch_size: int, count: int):
         """``count`` minibatches of :attr:`window_batch` windows (``batch_size`` unused)."""
-        return buffer.sample_windows(rng, self.window_batch, self.window, count)
+        return buffer.sample_windows(
+            rng, self.window_batch, self.window, count, with_state=self.needs_state
+        )
 
     def policy(self, params, input: PolicyInput, low, high, meta: dict) -> RecurrentPolicy:
         return RecurrentPolicy(

@@ -7,6 +7,12 @@ transition. The critic's target for step ``t`` reads the encoders' outputs at ``
 (:func:`guidedrl.algos.recurrent.encode`): the online actor encoder for ``a' ~ pi(.|z_{t+1})``
 and the target critic's encoder for ``Q'``. The SAC losses, temperature and polyak are
 those of :mod:`guidedrl.algos.soft`, each averaged over the valid steps only.
+
+With ``--belief-weight``, a belief head (:mod:`guidedrl.algos.belief`) on the actor
+encoder's output ``z_t`` predicts the normalised state ``s_t`` of every valid step of a
+window; its NLL, scaled by the weight, trains the actor's encoder beside the SAC loss
+(Nguyen et al. 2020 put theirs on a recurrent actor-critic's features too). The MLP head
+under it and the critic never see the state.
 """
 
 from __future__ import annotations
@@ -24,6 +30,7 @@ from guidedrl.algos.base import (
     soft_td_target,
     temperature_loss,
 )
+from guidedrl.algos.belief import Belief, normalise, update_stats
 from guidedrl.algos.recurrent import (
     RecurrentAlgorithm,
     SequenceBatch,
@@ -45,13 +52,14 @@ if TYPE_CHECKING:
 
 
 class RecurrentSAC(RecurrentAlgorithm):
-    """Parameters: ``actor = {"encoder", "head"}``, ``critic = {"encoder", "head"}``."""
+    """Parameters: ``actor = {"encoder", "head"}``, ``critic = {"encoder", "head"}``;
+    with ``--belief-weight``, the agent's ``belief*`` fields as SAC's."""
 
     name = "recurrent-sac"
     policy_kind = "gaussian"
     actor_names = ("control",)
     actor_inputs = (Source.HISTORY,)
-    metric_names = ("critic_loss", "actor_loss", "alpha", "entropy", "q_mean")
+    base_metrics = ("critic_loss", "actor_loss", "alpha", "entropy", "q_mean")
 
     def __init__(
         self,
@@ -66,7 +74,18 @@ class RecurrentSAC(RecurrentAlgorithm):
         self.window = rc.seq_len
         self.window_batch = rc.seq_batch
         self.core = SoftCore(settings, sac, act_dim, Source.HISTORY, tune_from)
+        self.belief = Belief(sac.belief_weight) if sac.belief_weight > 0 else None
+        self.needs_state = self.belief is not None
         self.update = jax.jit(self._update, donate_argnums=0)
+
+    @property
+    def metric_names(self) -> tuple[str, ...]:
+        return self.base_metrics + (self.belief.metric_names if self.belief else ())
+
+    def split_metrics_by(self, name: str, index: int) -> None:
+        """The belief head's NLL, also where the 0/1 observation entry ``index`` is 0 and 1."""
+        if self.belief is not None:
+            self.belief.split_by(name, index)
 
     @classmethod
     def from_config(cls, cfg: TrainConfig, act_dim: int) -> RecurrentSAC:
@@ -75,10 +94,15 @@ class RecurrentSAC(RecurrentAlgorithm):
     def init(self, key: jax.Array, history_dim: int, state_dim: int) -> SACAgent:
         """``history_dim`` is the observation's width (a recurrent policy has H = 0)."""
         core = self.core
+        k_belief = jax.random.fold_in(key, 3)  # derived: the published keys are unchanged
         actor, critic, key = init_networks(
             self.spec, key, history_dim, core.act_dim, core.init_actor, core.init_critic
         )
-        return core.fresh_agent(SACAgent, critic, core.initial_log_alpha(), key, actor=actor)
+        agent = core.fresh_agent(SACAgent, critic, core.initial_log_alpha(), key, actor=actor)
+        if self.belief is not None:
+            fields = self.belief.init(k_belief, self.spec.hidden, state_dim, core.actor_tx)
+            agent = agent.replace(**fields)
+        return agent
 
     def actor_params(self, agent: SACAgent) -> list[Any]:
         return [agent.actor]
@@ -114,16 +138,43 @@ class RecurrentSAC(RecurrentAlgorithm):
             mean, log_std = core.actor_net.apply(actor["head"], za)
             a, logp = squashed_gaussian_sample(k_actor, mean, log_std)
             q = clipped_double_q(core.critic_net.apply(critic["head"], zq_new, a))
-            return masked_mean(alpha * logp - q, m), logp
+            return masked_mean(alpha * logp - q, m), (logp, za)
 
-        (actor_loss, logp), g = jax.value_and_grad(actor_loss_fn, has_aux=True)(agent.actor)
-        actor, actor_opt = adam_step(core.actor_tx, agent.actor, agent.actor_opt, g)
+        if self.belief is None:
+            grad_fn = jax.value_and_grad(actor_loss_fn, has_aux=True)
+            (actor_loss, (logp, _)), g = grad_fn(agent.actor)
+            actor, actor_opt = adam_step(core.actor_tx, agent.actor, agent.actor_opt, g)
+            updates, extra = {"actor": actor, "actor_opt": actor_opt}, {}
+        else:
+            actor_loss, logp, updates, extra = self._belief_actor_step(agent, seq, actor_loss_fn)
         log_alpha, alpha_opt = core.tune(agent, self._temperature_loss, logp, m)
-        agent = core.advance(
-            agent, critic, critic_opt, log_alpha, alpha_opt, key, actor=actor, actor_opt=actor_opt
-        )
+        agent = core.advance(agent, critic, critic_opt, log_alpha, alpha_opt, key, **updates)
         values = (critic_loss, actor_loss, alpha, -masked_mean(logp, m), q_mean)
-        return agent, dict(zip(self.metric_names, values, strict=True))
+        return agent, dict(zip(self.base_metrics, values, strict=True)) | extra
+
+    def _belief_actor_step(self, agent: SACAgent, seq: SequenceBatch, actor_loss_fn):
+        """The actor's step with the belief head's NLL on the encoder's output at every
+        valid step (one encoder pass); returns the SAC loss, log pi, the agent's new
+        fields and the head's metrics."""
+        core, belief = self.core, self.belief
+        flat = seq.mask.reshape(-1)
+        state = seq.state.reshape(flat.shape[0], -1)
+        stats = update_stats(agent.belief_stats, state, flat)
+        target = normalise(stats, state)
+
+        def objective(actor, head):
+            sac, (logp, za) = actor_loss_fn(actor)
+            term, out = belief.loss(head, za.reshape(flat.shape[0], -1), target, flat)
+            return sac + term, (sac, logp, out)
+
+        grad_fn = jax.value_and_grad(objective, argnums=(0, 1), has_aux=True)
+        (_, (actor_loss, logp, out)), (g_actor, g_head) = grad_fn(agent.actor, agent.belief)
+        actor, actor_opt = adam_step(core.actor_tx, agent.actor, agent.actor_opt, g_actor)
+        head, head_opt = adam_step(core.actor_tx, agent.belief, agent.belief_opt, g_head)
+        updates = {"actor": actor, "actor_opt": actor_opt, "belief": head}
+        updates |= {"belief_opt": head_opt, "belief_stats": stats}
+        obs = seq.obs.reshape(flat.shape[0], -1)
+        return actor_loss, logp, updates, belief.metrics(out, obs)
 
     def _update(self, agent: SACAgent, batches: SequenceBatch):
         return scan_gradient_steps(self._gradient_step, agent, batches)

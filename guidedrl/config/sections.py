@@ -33,9 +33,10 @@ class SACConfig:
     """When a tuned temperature starts to move: with the first update (as published), or
     once --start-steps' uniform-random actions end (their entropy is not the policy's)."""
     belief_weight: float = 0.0
-    """Weight of a belief head on the actor's trunk that predicts the normalised
-    privileged state from the history (Gaussian NLL; guidedrl.algos.belief): the state as
-    a learning target, never an input; 0 (default): no head. sac, asym-sac, guided-sac."""
+    """Weight of a belief head on the actor's trunk (recurrent-sac: its encoder's output)
+    that predicts the normalised privileged state from the history (Gaussian NLL;
+    guidedrl.algos.belief): the state as a learning target, never an input; 0 (default):
+    no head. sac, asym-sac, guided-sac, recurrent-sac."""
 
     def __post_init__(self) -> None:
         positive("alpha", self.alpha)

@@ -220,8 +220,8 @@ class TrainConfig:
 
     def _check_learning_targets(self) -> None:
         """The state as a learning target: distilled-sac needs its teacher; --belief-weight
-        needs a history-reading actor with a trunk (not the recurrent algorithms yet, not
-        --policy-input state)."""
+        needs a history-reading actor with a trunk or an encoder (not --policy-input
+        state)."""
         if "distill" in SECTIONS[self.algo] and not self.distill.teacher:
             raise ConfigError(
                 f"--algo {self.algo} needs --teacher RUN_DIR (a finished run whose policy "
@@ -229,11 +229,6 @@ class TrainConfig:
             )
         if not (self.sac.belief_weight > 0 and "sac" in SECTIONS[self.algo]):
             return
-        if self.algo in RECURRENT_ALGOS:
-            raise ConfigError(
-                f"--belief-weight is not built for --algo {self.algo} yet (its head would "
-                "sit on the encoder's output); use sac, asym-sac or guided-sac"
-            )
         if self.policy_input == "state":
             raise ConfigError(
                 "--belief-weight predicts the state from the history: it needs "

@@ -124,11 +124,11 @@ class ReplayBuffer:
         idx = rng.integers(0, self.size, size=(num_batches, batch_size))
         return self.gather(idx)
 
-    def windows(self, idx: np.ndarray, length: int) -> SequenceBatch:
+    def windows(self, idx: np.ndarray, length: int, with_state: bool = False) -> SequenceBatch:
         """Windows of ``length`` steps ending at the stored steps ``idx`` (any shape):
         arrays ``(*idx.shape, length, ·)``, masked where a step belongs to an earlier
-        episode (or has been overwritten). Each step is still stored once; a window is
-        gathered by index, like a history."""
+        episode (or has been overwritten), with each step's state where ``with_state``.
+        Each step is still stored once; a window is gathered by index, like a history."""
         offsets = np.arange(length - 1, -1, -1)  # L-1, ..., 0: oldest first
         j = (idx[..., None] - offsets) % self.capacity
         mask = (self.episode_step[idx][..., None] >= offsets) & (
@@ -148,16 +148,24 @@ class ReplayBuffer:
             next_obs=self.next_obs[j] * m[..., None],
             terminated=self.terminated[j] * m,
             mask=m,
+            state=self.state[j] * m[..., None] if with_state else None,
         )
 
     def sample_windows(
-        self, rng: np.random.Generator, batch_size: int, length: int, num_batches: int = 1
+        self,
+        rng: np.random.Generator,
+        batch_size: int,
+        length: int,
+        num_batches: int = 1,
+        with_state: bool = False,
     ) -> SequenceBatch:
         """``num_batches`` minibatches of ``batch_size`` windows of ``length`` steps, each
-        ending at a uniformly drawn stored step: ``(num_batches, batch_size, length, ·)``."""
+        ending at a uniformly drawn stored step: ``(num_batches, batch_size, length, ·)``;
+        ``with_state``: with each step's privileged state (the same draw either way)."""
         if self.size == 0:
             raise ValueError("cannot sample from an empty replay buffer")
-        return self.windows(rng.integers(0, self.size, size=(num_batches, batch_size)), length)
+        idx = rng.integers(0, self.size, size=(num_batches, batch_size))
+        return self.windows(idx, length, with_state)
 
     # --- checkpoints -------------------------------------------------------------------
 
