@@ -414,10 +414,12 @@ def _fixed(where: Where, data: dict, budget: int) -> dict[str, Any]:
     return fixed
 
 
-def _cells(where: Where, data: dict, path: Path, only_tasks, only_observability) -> list[tuple]:
+def _cells(
+    where: Where, data: dict, envs: dict[str, str], path: Path, only_tasks, only_observability
+) -> list[tuple]:
     """``(task or env id, observability, env id, directory)`` of every cell, in the
-    file's order, less those a ``--tasks`` / ``--observability`` slice leaves out."""
-    envs = _envs(where, data)
+    file's order, less those a ``--tasks`` / ``--observability`` slice leaves out
+    (``envs``: the file's ``env`` entries, :func:`_envs`)."""
     if "tasks" not in data and not envs:
         raise where.error((), "missing tasks (or env: environment ids)")
     tasks = _str_list(where, data, "tasks", None) if "tasks" in data else []
@@ -592,7 +594,8 @@ def load_study(
     name = data.get("name", path.stem)
     if not isinstance(name, str) or not name:
         raise where.error(("name",), f"expected a non-empty string, got {name!r}")
-    cells = _cells(where, data, path, tasks, observability)
+    envs = _envs(where, data)
+    cells = _cells(where, data, envs, path, tasks, observability)
     seed_list = _seed_list(where, data)
     if seeds is not None:
         check_count("--seeds", seeds)
@@ -612,7 +615,7 @@ def load_study(
     if not isinstance(order, str):
         raise where.error(("order",), f"expected one of {', '.join(ORDERS)}, got {order!r}")
     _choose(where, ("order",), order, ORDERS, "order")
-    names = _names(where, data, _envs(where, data))
+    names = _names(where, data, envs)
     rows = {}  # name: (algo, flags, placement), every table validated, sliced or not
     for alg_name, table in tables.items():
         rows[alg_name] = _algorithm(where, alg_name, table, default_flags, names)
