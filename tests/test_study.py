@@ -546,6 +546,30 @@ def test_plan_prints_the_cost_and_trains_nothing(tmp_path):
     assert buffer_bytes(1_000_000, 17, 17, 6) == 1_000_000 * (4 * (34 + 34 + 6 + 2) + 4 + 8 + 1)
 
 
+def test_plan_counts_what_finished_and_estimates_the_rest_by_it(tmp_path):
+    """Where runs finished, the plan counts only the runs left, each by the median measured
+    time of its row and cell, and a row with none by the reference x this machine's
+    measured factor."""
+    from guidedrl.config.algorithms import ALGORITHMS
+    from guidedrl.experiments.plan import plan_lines
+
+    text = SMOKE.replace("seeds = 2\n", "seeds = 3\n")
+    study = load_study(write_study(tmp_path, text), out=tmp_path / "o")
+    reference = 600 / ALGORITHMS["sac"].reference_rate
+    for seed, seconds in ((0, 100.0), (1, 300.0)):  # sac-h2: two of three finished
+        run = tmp_path / "o" / CELL / "sac-h2" / f"seed{seed}"
+        run.mkdir(parents=True)
+        (run / "progress.csv").write_text(f"step,time_elapsed\n600,{seconds}\n")
+        (run / "policy.safetensors").write_bytes(b"")
+    lines = "\n".join(plan_lines(study, workers=1, nodes=1, cores=1))
+    factor = 200.0 / reference  # the median of 100 / ref and 300 / ref
+    assert f"finished: 2 of 6 runs, 7 min of training, {factor:.1f}x" in lines
+    assert "sac-h2 on InvertedDoublePendulum-partial: 3 min measured (2 runs)" in lines
+    left = 200.0 + 3 * factor * 600 / ALGORITHMS["td3"].reference_rate  # sac-h2 seed 2, td3
+    assert f"the 4 runs left: {left / 3600:,.0f} core-hours" in lines
+    assert f"this machine, --workers 1: {left / 60:,.0f} min" in lines
+
+
 def test_a_study_publishes_each_finished_run_without_its_checkpoints(tmp_path):
     """``publish``: the unfinished runs' checkpoints stay in OUT (outside a work tree,
     where any checkout resumes them); each finished run is copied to the published

@@ -7,14 +7,19 @@ machine of ``benchmarks/README.md``), and its replay buffer's memory from the ta
 dimensions (the buffer stores each transition once, whatever the history length:
 histories are gathered when a batch is drawn). The totals are core-hours, hours on this
 machine with ``--workers`` runs side by side, and hours on a cluster of ``--nodes`` nodes
-with ``--cores`` single-threaded runs each. Estimates, not measurements: a measured
-per-run time (``time_elapsed`` in progress.csv) is what to plan the rest by.
+with ``--cores`` single-threaded runs each. Estimates, not measurements — so where runs
+of the study have finished (in its ``out``, or its ``publish`` directory), the plan says
+so, counts only the runs left, and estimates each of them by the median measured
+training time (``time_elapsed`` of progress.csv's last row) of the finished runs of its
+row and cell, the machine's own rate under its own load; a row or cell with no finished
+run keeps the reference rate.
 """
 
 from __future__ import annotations
 
-import math
+import statistics
 from collections import Counter
+from pathlib import Path
 
 from guidedrl.config.algorithms import ALGORITHMS
 
@@ -45,34 +50,108 @@ def _hours(seconds: float) -> str:
     return f"{seconds / 3600:,.1f} h" if seconds >= 3600 else f"{seconds / 60:,.0f} min"
 
 
+def finished_seconds(run_dir: Path) -> float | None:
+    """A finished run's training time in seconds (``time_elapsed`` of its progress.csv's
+    last row); None for a run that has not finished or says no time."""
+    import csv
+
+    from guidedrl.lock import is_finished
+
+    if not is_finished(run_dir):
+        return None
+    try:
+        with open(run_dir / "progress.csv", newline="") as f:
+            rows = list(csv.DictReader(f))
+        return float(rows[-1]["time_elapsed"])
+    except (OSError, IndexError, KeyError, ValueError):
+        return None
+
+
+def _finished(study, run) -> float | None:
+    """``run``'s measured time, from the study's out or, failing that, its published copy."""
+    run_dir = Path(run.config.run_dir)
+    seconds = finished_seconds(run_dir)
+    if seconds is None and study.publish is not None:
+        try:
+            seconds = finished_seconds(study.publish / run_dir.resolve().relative_to(study.out))
+        except ValueError:
+            pass
+    return seconds
+
+
 def plan_lines(study, workers: int, nodes: int, cores: int) -> list[str]:
     """The plan of ``study`` (a loaded :class:`~guidedrl.experiments.study_file.Study`)."""
-    per_algo: dict[str, float] = {}
-    total, peak = 0.0, 0
+    reference: dict[str, float] = {}
+    measured: dict[tuple[str, str], list[float]] = {}  # (row, cell): finished runs' seconds
+    todo, ratios, peak = [], [], 0
     dims: dict[str, tuple[int, int, int]] = {}
     for r in study.runs:
         cfg = r.config
-        seconds = cfg.steps / ALGORITHMS[cfg.algo].reference_rate
-        per_algo.setdefault(f"{r.algorithm} ({cfg.algo})", seconds)
-        total += seconds
+        reference.setdefault(f"{r.algorithm} ({cfg.algo})", cfg.steps / _rate(cfg.algo))
+        seconds = _finished(study, r)
+        if seconds is None:
+            todo.append(r)
+        else:
+            measured.setdefault((r.algorithm, _cell(r)), []).append(seconds)
+            ratios.append(seconds / (cfg.steps / _rate(cfg.algo)))
         if cfg.env not in dims:
             dims[cfg.env] = _dims(cfg.env)
         capacity = min(cfg.buffer_size, cfg.steps)
         peak = max(peak, buffer_bytes(capacity, *dims[cfg.env]))
+    median = {k: statistics.median(v) for k, v in measured.items()}
+    # this machine against the reference: the median of measured / reference time
+    factor = statistics.median(ratios) if ratios else 1.0
+
+    def estimate(r) -> float:
+        fallback = factor * r.config.steps / _rate(r.config.algo)
+        return median.get((r.algorithm, _cell(r)), fallback)
+
+    total = sum(estimate(r) for r in todo)
     n = len(study.runs)
     counts = Counter(r.algorithm for r in study.runs)
     runs = ", ".join(f"{k} x{v}" for k, v in counts.items())
     lines = [
         f"{study.path}: {n} runs at {study.budget:,} steps, seeds {list(study.seeds)} ({runs})",
         "per run, at the reference rates of benchmarks/README.md (one core each):",
-        *(f"  {name}: {_hours(s)}" for name, s in per_algo.items()),
-        f"in all: {total / 3600:,.0f} core-hours",
+        *(f"  {name}: {_hours(s)}" for name, s in reference.items()),
+    ]
+    if measured:
+        done = sum(len(v) for v in measured.values())
+        lines += [
+            f"finished: {done} of {n} runs, {_hours(sum(map(sum, measured.values())))} of "
+            f"training, {factor:.1f}x the reference time (median); each run left is "
+            "estimated by the median measured time of its row and cell where one finished, "
+            f"else by the reference time x {factor:.1f} (this machine, its load as it was):",
+            *(
+                f"  {row} on {cell}: {_hours(median[row, cell])} measured "
+                f"({len(measured[row, cell])} run{'s' * (len(measured[row, cell]) > 1)})"
+                for row, cell in measured
+            ),
+        ]
+    if not todo:
+        return [*lines, "nothing left to run"]
+    longest = max(estimate(r) for r in todo)
+    left = f"the {len(todo)} runs left" if measured else "in all"
+    mem = peak * min(workers, len(todo))
+    lines += [
+        f"{left}: {total / 3600:,.0f} core-hours",
         f"this machine, --workers {workers}: {_hours(total / workers)}",
         f"a cluster of {nodes} nodes x {cores} runs each: "
-        f"{_hours(max(total / (nodes * cores), max(per_algo.values())))} "
-        f"(no shorter than its longest run)",
+        f"{_hours(max(total / (nodes * cores), longest))} (no shorter than its longest run)",
         f"memory: the largest replay buffer {peak / 2**20:,.0f} MiB per run, "
-        f"{math.ceil(peak * min(workers, n) / 2**30)} GiB for --workers {workers}, plus about "
-        "0.8 GB of process (JAX, the simulator, the agent) per run",
+        f"{_bytes(mem)} for --workers {workers}, plus about 0.8 GB of process (JAX, the "
+        "simulator, the agent) per run (progress.csv's peak_rss_mib measures a run's)",
     ]
     return lines
+
+
+def _rate(algo: str) -> float:
+    return ALGORITHMS[algo].reference_rate
+
+
+def _cell(run) -> str:
+    return f"{run.task}-{run.observability}"
+
+
+def _bytes(n: int) -> str:
+    return f"{n / 2**30:,.1f} GiB" if n >= 2**30 else f"{n / 2**20:,.0f} MiB"
