@@ -611,6 +611,77 @@ def test_a_study_publishes_each_finished_run_without_its_checkpoints(tmp_path):
         load_study(write_study(tmp_path, inside + text, "in.toml"))
 
 
+TEACHER_STUDY = """\
+tasks = ["Hopper"]
+observability = ["partial"]
+seeds = 1
+budget = 400
+
+[eval]
+every = 400
+episodes = 1
+
+[defaults]
+start-steps = 100
+update-after = 100
+hidden-sizes = [16]
+tensorboard = false
+
+[algorithms.student]
+algo = "distilled-sac"
+teacher = "{row:teacher}"
+dagger-steps = 200
+
+[algorithms.teacher]
+algo = "sac"
+policy-input = "state"
+"""
+
+
+def test_one_study_trains_a_students_teacher_first(tmp_path):
+    """``teacher = "{row:NAME}"``: each student's teacher is that row's run on its cell
+    and seed, trained first by the same call though the student comes first in the file
+    and a worker is free; a student whose teacher failed fails too, naming it."""
+    out = tmp_path / "o"
+    study = load_study(write_study(tmp_path, TEACHER_STUDY), out=out)
+    student, teacher = study.runs
+    assert student.config.distill.teacher == teacher.config.run_dir
+    summary = run_study(study.path, out=out, workers=2, progress=False)
+    assert summary.ok, summary.failed
+    ends = {
+        r.algorithm: json.loads((Path(r.config.run_dir) / "config.json").read_text())
+        for r in study.runs
+    }
+    assert ends["student"]["distill"]["teacher"] == teacher.config.run_dir
+    # the student started after its teacher had finished: its first row is later
+    first = {
+        r.algorithm: (Path(r.config.run_dir) / "config.json").stat().st_mtime for r in study.runs
+    }
+    assert first["teacher"] < first["student"]
+    assert (Path(teacher.config.run_dir) / "policy.safetensors").stat().st_mtime < first["student"]
+    # a teacher that fails takes its student with it, by name
+    other = tmp_path / "o2"
+    (other / "Hopper-partial").mkdir(parents=True)
+    (other / "Hopper-partial" / "teacher").write_text("not a directory\n")
+    summary = run_study(study.path, out=other, workers=2, progress=False)
+    reasons = {Path(d).parent.name: st.headline for d, st in summary.failed.items()}
+    assert set(reasons) == {"teacher", "student"}
+    assert reasons["student"].startswith(f"failed: its teacher {other / 'Hopper-partial'}")
+
+
+@pytest.mark.parametrize(
+    "old,new,reason",
+    [
+        ('"{row:teacher}"', '"{row:nobody}"', r"\{row:nobody\} names no other algorithm"),
+        ('policy-input = "state"\n', 'policy-input = "state"\nseeds = [5]\n',
+         r"\{row:teacher\} has no run on Hopper-partial seed 0"),
+    ],
+)  # fmt: skip
+def test_a_row_teacher_that_cannot_teach_is_one_line(tmp_path, old, new, reason):
+    with pytest.raises(ConfigError, match=reason):
+        load_study(write_study(tmp_path, TEACHER_STUDY.replace(old, new)), out=tmp_path / "o")
+
+
 def test_a_worker_with_newer_code_rebuilds_the_config_a_driver_sent(tmp_path):
     """A study's driver sends each run's config as JSON data, not a pickle of its class:
     a worker importing code with a field the driver did not know loads it at its

@@ -41,7 +41,7 @@ from multiprocessing.connection import wait
 from pathlib import Path
 from typing import Protocol
 
-from guidedrl.config import TrainConfig
+from guidedrl.config import SECTIONS, TrainConfig
 from guidedrl.errors import ConfigError, GuidedRLError, check_count
 from guidedrl.experiments.claims import Claims
 from guidedrl.experiments.one_run import config_differences, from_portable, portable, train_one
@@ -283,7 +283,6 @@ def run_all(
     monitor = _Monitor(todo, log, progress, pool.slots)
     claims = Claims()
     code = _CodeWatch(monitor.emit, notes)
-    queue = deque(todo)
     pending: dict[str, TrainConfig] = {}
 
     def ended(cfg: TrainConfig, st: RunStatus) -> None:
@@ -294,10 +293,13 @@ def run_all(
         if on_end is not None:
             on_end(cfg, st)
 
+    queue = _Queue(todo, configs, status, ended)
     try:
         while queue or pending:
             while queue and pool.free():
-                cfg = queue.popleft()
+                cfg = queue.next(training=bool(pending))
+                if cfg is None:
+                    break
                 # Another study process over the same runs may have claimed, finished
                 # or be training this one since the list was made: skip it.
                 try:
@@ -349,6 +351,48 @@ class _CodeWatch:
             self._emit(f"note: {self.NOTE}")
             if self._notes is not None:
                 self._notes.append(self.NOTE)
+
+
+class _Queue:
+    """The runs still to start, in order. :meth:`next` takes the first whose prerequisite
+    (a student's teacher among this call's runs, :func:`prerequisite`) has finished; a
+    run whose prerequisite ended otherwise ends failed, naming it (``ended``)."""
+
+    def __init__(self, todo: list[TrainConfig], configs: list[TrainConfig], status, ended):
+        self.runs = deque(todo)
+        self.ours = {_key(c.run_dir): c.run_dir for c in configs}
+        self.status, self.ended = status, ended
+
+    def __bool__(self) -> bool:
+        return bool(self.runs)
+
+    def next(self, training: bool) -> TrainConfig | None:
+        """The next run to start; None while every one waits (for a run ``training``;
+        with none training the wait never ends, a cycle, and they all fail)."""
+        for cfg in list(self.runs):
+            pre = prerequisite(cfg)
+            need = self.ours.get(_key(pre)) if pre else None
+            st = self.status.get(need) if need is not None else None
+            if need is None or (st is not None and st.kind in (Kind.DONE, Kind.FINISHED)):
+                self.runs.remove(cfg)
+                return cfg
+            if st is not None:  # failed, or trained by another process
+                self.runs.remove(cfg)
+                self.ended(cfg, failed(f"its teacher {need} did not finish here: {st.headline}"))
+        while self.runs and not training:
+            self.ended(self.runs.popleft(), failed("its teacher waits for it in turn"))
+        return None
+
+
+def prerequisite(cfg: TrainConfig) -> str | None:
+    """The run ``cfg`` needs finished before it starts: a distilled student's teacher."""
+    if "distill" not in SECTIONS[cfg.algo]:
+        return None
+    return cfg.distill.teacher or None
+
+
+def _key(run_dir: str | Path | None) -> str:
+    return str(Path(run_dir).resolve()) if run_dir else ""
 
 
 def _check_distinct(configs: list[TrainConfig]) -> None:

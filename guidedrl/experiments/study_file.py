@@ -70,6 +70,12 @@ or restarted, failures reported per run (:mod:`guidedrl.experiments.runner`). A 
 whose saved config differs from the study's (another budget, changed flags) is an error,
 not a silent skip.
 
+A distilled student's ``teacher`` may be another row of the same file, written
+``teacher = "{row:NAME}"``: each student run's teacher is then row NAME's run on the same
+cell and seed, and the runner trains it first (a student waits for its teacher; one
+whose teacher fails fails too, naming it), so one command trains both — locally or on
+Ray. The teacher row must run on every cell and seed its students do.
+
 How many runs at a time: ``benchmarks/README.md`` (section "Studies: runs side by side").
 """
 
@@ -530,14 +536,32 @@ def _algorithm(
     return algo, {**default_flags, **own}, placement
 
 
+_ROW_REF = re.compile(r"\{row:([^{}]+)\}")
+
+
+def _teacher_row(where: Where, alg_name: str, flags: dict, rows: dict) -> str | None:
+    """The row a ``teacher = "{row:NAME}"`` flag names (validated), or None."""
+    path, teacher = flags.get("teacher", (None, None))
+    m = _ROW_REF.fullmatch(teacher) if isinstance(teacher, str) else None
+    if m is None:
+        return None
+    name = m.group(1)
+    if name not in rows or name == alg_name:
+        others = ", ".join(n for n in rows if n != alg_name) or "none"
+        raise where.error(path, f"{teacher} names no other algorithm of this file ({others})")
+    return name
+
+
 def _row_runs(
     where: Where, row: tuple, cells: list, seeds: list[int], skipped: list[str], fixed: dict,
-    out_dir: Path,
+    out_dir: Path, rows: dict,
 ) -> list[tuple[StudyRun, int]]:  # fmt: skip
     """One algorithm table's runs on the kept cells, each with its seed's position in the
     row's seeds; a privileged row's fully observable cells are left out with a note in
-    ``skipped``. ``fixed`` holds what every run shares."""
+    ``skipped``. ``fixed`` holds what every run shares; ``rows`` every table of the file
+    (a ``{row:NAME}`` teacher's)."""
     alg_name, algo, flags, placement = row
+    teacher = _teacher_row(where, alg_name, flags, rows)
     runs = []
     for task, obs, env, cell_dir in cells:
         if not placement.keeps(task, obs, cell_dir):
@@ -554,7 +578,21 @@ def _row_runs(
         for i, seed in enumerate(placement.seeds_of(task, cell_dir, seeds)):
             run_dir = out_dir / cell_dir / alg_name / f"seed{seed}"
             cell = {**fixed, "env": env, "seed": seed, "out": str(run_dir)}
-            cfg = _build_config(where, algo, flags, ("algorithms", alg_name), cell)
+            own = flags
+            if teacher is not None:
+                theirs = rows[teacher][2]
+                if not (
+                    theirs.keeps(task, obs, cell_dir)
+                    and seed in theirs.seeds_of(task, cell_dir, seeds)
+                ):
+                    raise where.error(
+                        flags["teacher"][0],
+                        f"{{row:{teacher}}} has no run on {cell_dir} seed {seed} to teach "
+                        f"{alg_name}'s",
+                    )
+                path = str(out_dir / cell_dir / teacher / f"seed{seed}")
+                own = {**flags, "teacher": (flags["teacher"][0], path)}
+            cfg = _build_config(where, algo, own, ("algorithms", alg_name), cell)
             runs.append((StudyRun(task, obs, alg_name, seed, cfg), i))
     return runs
 
@@ -626,7 +664,7 @@ def load_study(
     for alg_name in keep:
         algo, flags, placement = rows[alg_name]
         row = (alg_name, algo, flags, placement)
-        mine = _row_runs(where, row, cells, seed_list, skipped, fixed, out_dir)
+        mine = _row_runs(where, row, cells, seed_list, skipped, fixed, out_dir, rows)
         if whole and not mine and not any(n.startswith(f"{alg_name} (") for n in skipped):
             raise where.error(("algorithms", alg_name), "runs nowhere: its tasks and "
                               "observability name no cell of this file")  # fmt: skip
