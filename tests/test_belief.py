@@ -72,6 +72,41 @@ def test_r2_of_a_perfect_and_of_a_mean_prediction():
     np.testing.assert_allclose(r2_per_dim(mean, y), [0.0, 0.0], atol=1e-6)
 
 
+def test_weighted_statistics_loss_and_metrics_are_those_of_the_kept_rows():
+    """A recurrent window's padding (weight 0) is left out of everything the head
+    computes: the statistics, the NLL, R² and the seen split equal those of the valid
+    rows alone; weight 1 everywhere is the unweighted computation."""
+    from guidedrl.algos.base import split_means
+    from guidedrl.algos.belief import Belief
+
+    rng = np.random.default_rng(4)
+    x = jnp.asarray(rng.normal(2.0, 3.0, (40, 3)).astype(np.float32))
+    w = jnp.asarray((rng.random(40) > 0.3).astype(np.float32))
+    kept = x[np.asarray(w) > 0]
+    a, b = update_stats(fresh_stats(3), x, w), update_stats(fresh_stats(3), kept)
+    for k in ("count", "mean", "m2"):
+        np.testing.assert_allclose(a[k], b[k], rtol=1e-5)
+    mean = x + jnp.asarray(rng.standard_normal((40, 3)).astype(np.float32))
+    np.testing.assert_allclose(r2_per_dim(mean, x, w), r2_per_dim(mean[np.asarray(w) > 0], kept),
+                               rtol=1e-5)  # fmt: skip
+    values, h = jnp.asarray(rng.standard_normal(40).astype(np.float32)), (x > 2.0) * 1.0
+    weighted = split_means(values, h, 1, "nll_seen", w)
+    alone = split_means(values[np.asarray(w) > 0], h[np.asarray(w) > 0], 1, "nll_seen")
+    for k in alone:
+        np.testing.assert_allclose(weighted[k], alone[k], rtol=1e-5)
+    belief = Belief(0.5)
+    head = belief.init_head(jax.random.key(0), 3, 3)
+    term, out = belief.loss(head, x, x, w)  # the target: the features themselves
+    alone_term, alone_out = belief.loss(head, kept, kept)
+    np.testing.assert_allclose(term, alone_term, rtol=1e-5)
+    np.testing.assert_allclose(belief.loss(head, x, x, jnp.ones(40))[0], belief.loss(head, x, x)[0],
+                               rtol=1e-6)  # fmt: skip
+    belief.split_by("seen", 1)
+    m, m_alone = belief.metrics(out, h), belief.metrics(alone_out, h[np.asarray(w) > 0])
+    for k in m_alone:
+        np.testing.assert_allclose(m[k], m_alone[k], rtol=1e-5, err_msg=k)
+
+
 def hidden_bit_batch(rng, n=64):
     """History h ~ N(0, 1)^4; state = [h0 + h1 (revealed by h), a coin the history never
     sees]."""
@@ -187,7 +222,7 @@ def test_recurrent_sac_learns_the_state_from_its_encoder_and_stays_wide_on_the_c
     assert last["belief_r2_0"] > 0.8 > first["belief_r2_0"]  # the sum: learned
     assert abs(last["belief_r2_1"]) < 0.1  # the coin: nothing to learn
     assert last["belief_nll"] < first["belief_nll"]
-    # the statistics count the valid steps only: 12 x 50 windows of 4 valid steps
+    # the statistics count the valid steps only: 12 x 50 steps x 8 windows x 4 valid steps
     assert float(agent.belief_stats["count"]) == 12 * 50 * 8 * 4
     probe = hidden_bit_windows(np.random.default_rng(2), b=64)
     from guidedrl.algos.recurrent import encode, window_steps
@@ -220,9 +255,11 @@ def test_the_state_reaches_recurrent_sac_only_through_the_head_on_its_encoder():
         assert same(one.actor["head"], two.actor["head"]) and same(one.critic, two.critic)
         assert same(one.actor["encoder"], two.actor["encoder"]) == (weight == 0.0)
         if weight:
-            three, _ = step(agent, padding)  # the padding is no target
+            three, m3 = step(agent, padding)  # the padding is no target, nor a metric
             fields = ("actor", "critic", "belief", "belief_stats")
             assert same([getattr(one, f) for f in fields], [getattr(three, f) for f in fields])
+            m1 = step(agent, b)[1]
+            assert {k for k in m1 if not np.array_equal(m1[k], m3[k], equal_nan=True)} == set()
 
 
 def rows(path):

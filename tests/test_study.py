@@ -6,6 +6,7 @@ import csv
 import json
 import os
 import shlex
+import shutil
 import signal
 import subprocess
 import sys
@@ -508,13 +509,13 @@ def test_status_json_says_what_became_of_each_run_as_it_ends(tmp_path, monkeypat
         raise KeyboardInterrupt
 
     monkeypatch.setattr(runner, "run_all", one_then_killed)
-    out = tmp_path / "out"
+    out, published = tmp_path / "out", tmp_path / "published"
+    head = f'out = "{out}"\npublish = "{published}"\n'
     with pytest.raises(KeyboardInterrupt):
-        run_study(write_study(tmp_path, SMOKE), out=out, backend="local", progress=False)
-    assert json.loads((out / "status.json").read_text()) == {
-        f"{CELL}/sac-h2/seed0": "done",
-        f"{CELL}/sac-h2/seed1": "failed: RuntimeError: boom",
-    }
+        run_study(write_study(tmp_path, head + SMOKE), backend="local", progress=False)
+    want = {f"{CELL}/sac-h2/seed0": "done", f"{CELL}/sac-h2/seed1": "failed: RuntimeError: boom"}
+    assert json.loads((out / "status.json").read_text()) == want
+    assert json.loads((published / "status.json").read_text()) == want  # its copy too
 
 
 def test_the_hopper_check_is_a_study_whose_runs_are_the_committed_ones():
@@ -547,27 +548,29 @@ def test_plan_prints_the_cost_and_trains_nothing(tmp_path):
 
 
 def test_plan_counts_what_finished_and_estimates_the_rest_by_it(tmp_path):
-    """Where runs finished, the plan counts only the runs left, each by the median measured
-    time of its row and cell, and a row with none by the reference x this machine's
-    measured factor."""
+    """Where runs finished, the plan counts only the runs left: each by the median (not
+    the mean) measured time of its row and cell, and a row with none by its reference
+    estimate x this machine's measured factor; a finished run that says no time is done."""
     from guidedrl.config.algorithms import ALGORITHMS
     from guidedrl.experiments.plan import plan_lines
 
-    text = SMOKE.replace("seeds = 2\n", "seeds = 3\n")
+    text = SMOKE.replace("seeds = 2\n", "seeds = 5\n")
     study = load_study(write_study(tmp_path, text), out=tmp_path / "o")
-    reference = 600 / ALGORITHMS["sac"].reference_rate
-    for seed, seconds in ((0, 100.0), (1, 300.0)):  # sac-h2: two of three finished
+    ref_sac, ref_td3 = (600 / ALGORITHMS[a].reference_rate for a in ("sac", "td3"))
+    for seed, seconds in ((0, 100.0), (1, 100.0), (2, 700.0), (3, None)):  # sac-h2
         run = tmp_path / "o" / CELL / "sac-h2" / f"seed{seed}"
         run.mkdir(parents=True)
-        (run / "progress.csv").write_text(f"step,time_elapsed\n600,{seconds}\n")
+        time = "" if seconds is None else seconds
+        (run / "progress.csv").write_text(f"step,time_elapsed\n600,{time}\n")
         (run / "policy.safetensors").write_bytes(b"")
     lines = "\n".join(plan_lines(study, workers=1, nodes=1, cores=1))
-    factor = 200.0 / reference  # the median of 100 / ref and 300 / ref
-    assert f"finished: 2 of 6 runs, 7 min of training, {factor:.1f}x" in lines
-    assert "sac-h2 on InvertedDoublePendulum-partial: 3 min measured (2 runs)" in lines
-    left = 200.0 + 3 * factor * 600 / ALGORITHMS["td3"].reference_rate  # sac-h2 seed 2, td3
-    assert f"the 4 runs left: {left / 3600:,.0f} core-hours" in lines
+    factor = 100.0 / ref_sac  # the median of 100, 100, 700 over sac's reference
+    assert f"finished: 4 of 10 runs, 15 min of training, {factor:.1f}x" in lines
+    assert "sac-h2 on InvertedDoublePendulum-partial: 2 min measured (3 runs)" in lines
+    left = 100.0 + 5 * factor * ref_td3  # sac-h2 seed 4 by its median; td3 by the factor
+    assert "the 6 runs left" in lines
     assert f"this machine, --workers 1: {left / 60:,.0f} min" in lines
+    assert f"{(300.0 + 5 * factor * ref_td3) / 60:,.0f} min" not in lines  # not the mean
 
 
 def test_a_study_publishes_each_finished_run_without_its_checkpoints(tmp_path):
@@ -606,6 +609,13 @@ def test_a_study_publishes_each_finished_run_without_its_checkpoints(tmp_path):
     assert publish_runs(study, notes=notes) == []
     assert notes == [f"not published: {published} holds a run with another config"]
     assert json.loads((published / "config.json").read_text())["steps"] == 5
+    # a run finished where it is published only (its OUT gone: a fresh machine) is done
+    published_config = published / "config.json"
+    published_config.write_text(json.dumps(other))
+    shutil.rmtree(tmp_path / "runs")
+    again = run_study(write_study(tmp_path, head + text), workers=1, progress=False,
+                      algorithms=["sac-h2"])  # fmt: skip
+    assert again.finished_before == [str(run)] and not run.exists()  # not trained again
     inside = head.replace(str(tmp_path / "results"), str(tmp_path / "runs" / "results"))
     with pytest.raises(ConfigError, match=r"in.toml:2: publish: .* must lie outside out"):
         load_study(write_study(tmp_path, inside + text, "in.toml"))

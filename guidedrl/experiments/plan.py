@@ -17,11 +17,14 @@ run keeps the reference rate.
 
 from __future__ import annotations
 
+import csv
 import statistics
 from collections import Counter
 from pathlib import Path
 
 from guidedrl.config.algorithms import ALGORITHMS
+from guidedrl.experiments.study import finished_in_publish, published
+from guidedrl.lock import is_finished
 
 
 def buffer_bytes(capacity: int, obs_dim: int, state_dim: int, act_dim: int) -> int:
@@ -50,15 +53,9 @@ def _hours(seconds: float) -> str:
     return f"{seconds / 3600:,.1f} h" if seconds >= 3600 else f"{seconds / 60:,.0f} min"
 
 
-def finished_seconds(run_dir: Path) -> float | None:
-    """A finished run's training time in seconds (``time_elapsed`` of its progress.csv's
-    last row); None for a run that has not finished or says no time."""
-    import csv
-
-    from guidedrl.lock import is_finished
-
-    if not is_finished(run_dir):
-        return None
+def training_seconds(run_dir: Path) -> float | None:
+    """A run's training time in seconds (``time_elapsed`` of its progress.csv's last
+    row); None where it says none."""
     try:
         with open(run_dir / "progress.csv", newline="") as f:
             rows = list(csv.DictReader(f))
@@ -67,16 +64,15 @@ def finished_seconds(run_dir: Path) -> float | None:
         return None
 
 
-def _finished(study, run) -> float | None:
-    """``run``'s measured time, from the study's out or, failing that, its published copy."""
+def _finished(study, run) -> tuple[bool, float | None]:
+    """Whether ``run`` finished — in the study's out, or published only (which the study
+    skips as well) — and its measured time (None where it says none)."""
     run_dir = Path(run.config.run_dir)
-    seconds = finished_seconds(run_dir)
-    if seconds is None and study.publish is not None:
-        try:
-            seconds = finished_seconds(study.publish / run_dir.resolve().relative_to(study.out))
-        except ValueError:
-            pass
-    return seconds
+    if is_finished(run_dir):
+        return True, training_seconds(run_dir)
+    if finished_in_publish(study, run.config):
+        return True, training_seconds(published(study, run_dir))
+    return False, None
 
 
 def plan_lines(study, workers: int, nodes: int, cores: int) -> list[str]:
@@ -88,11 +84,11 @@ def plan_lines(study, workers: int, nodes: int, cores: int) -> list[str]:
     for r in study.runs:
         cfg = r.config
         reference.setdefault(f"{r.algorithm} ({cfg.algo})", cfg.steps / _rate(cfg.algo))
-        seconds = _finished(study, r)
-        if seconds is None:
+        finished, seconds = _finished(study, r)
+        if not finished:
             todo.append(r)
-        else:
-            measured.setdefault((r.algorithm, _cell(r)), []).append(seconds)
+        elif seconds is not None:  # a finished run that says no time is done, unmeasured
+            measured.setdefault((r.algorithm, r.cell), []).append(seconds)
             ratios.append(seconds / (cfg.steps / _rate(cfg.algo)))
         if cfg.env not in dims:
             dims[cfg.env] = _dims(cfg.env)
@@ -104,7 +100,7 @@ def plan_lines(study, workers: int, nodes: int, cores: int) -> list[str]:
 
     def estimate(r) -> float:
         fallback = factor * r.config.steps / _rate(r.config.algo)
-        return median.get((r.algorithm, _cell(r)), fallback)
+        return median.get((r.algorithm, r.cell), fallback)
 
     total = sum(estimate(r) for r in todo)
     n = len(study.runs)
@@ -115,13 +111,13 @@ def plan_lines(study, workers: int, nodes: int, cores: int) -> list[str]:
         "per run, at the reference rates of benchmarks/README.md (one core each):",
         *(f"  {name}: {_hours(s)}" for name, s in reference.items()),
     ]
-    if measured:
-        done = sum(len(v) for v in measured.values())
+    if len(todo) < n:
         lines += [
-            f"finished: {done} of {n} runs, {_hours(sum(map(sum, measured.values())))} of "
-            f"training, {factor:.1f}x the reference time (median); each run left is "
-            "estimated by the median measured time of its row and cell where one finished, "
-            f"else by the reference time x {factor:.1f} (this machine, its load as it was):",
+            f"finished: {n - len(todo)} of {n} runs, "
+            f"{_hours(sum(map(sum, measured.values())))} of training, {factor:.1f}x their "
+            "reference estimates (median); each run left is estimated by the median "
+            "measured time of its row and cell where one finished, else by its reference "
+            f"estimate x {factor:.1f} (this machine, its load as it was):",
             *(
                 f"  {row} on {cell}: {_hours(median[row, cell])} measured "
                 f"({len(measured[row, cell])} run{'s' * (len(measured[row, cell]) > 1)})"
@@ -131,7 +127,7 @@ def plan_lines(study, workers: int, nodes: int, cores: int) -> list[str]:
     if not todo:
         return [*lines, "nothing left to run"]
     longest = max(estimate(r) for r in todo)
-    left = f"the {len(todo)} runs left" if measured else "in all"
+    left = f"the {len(todo)} runs left" if len(todo) < n else "in all"
     mem = peak * min(workers, len(todo))
     lines += [
         f"{left}: {total / 3600:,.0f} core-hours",
@@ -147,10 +143,6 @@ def plan_lines(study, workers: int, nodes: int, cores: int) -> list[str]:
 
 def _rate(algo: str) -> float:
     return ALGORITHMS[algo].reference_rate
-
-
-def _cell(run) -> str:
-    return f"{run.task}-{run.observability}"
 
 
 def _bytes(n: int) -> str:

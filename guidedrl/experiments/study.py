@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from guidedrl.errors import ConfigError
-from guidedrl.experiments.status import Kind, RunStatus
+from guidedrl.experiments.status import FINISHED, Kind, RunStatus
 from guidedrl.experiments.study_file import Study, load_study
 from guidedrl.files import atomic_write
 
@@ -84,6 +84,28 @@ def check_finished_runs(study: Study) -> None:
             )
 
 
+def published(study: Study, run_dir: str | Path) -> Path | None:
+    """Where the study publishes ``run_dir`` (None without ``publish``)."""
+    if study.publish is None:
+        return None
+    try:
+        return study.publish / Path(run_dir).resolve().relative_to(study.out.resolve())
+    except ValueError:
+        return None
+
+
+def finished_in_publish(study: Study, config) -> bool:
+    """A run not finished in OUT whose published copy is finished, with the same config:
+    done, though its OUT is gone (a fresh machine, another home directory)."""
+    from guidedrl.experiments.one_run import config_differences
+    from guidedrl.lock import is_finished
+
+    dest = published(study, config.run_dir)
+    if dest is None or is_finished(config.run_dir) or not is_finished(dest):
+        return False
+    return not config_differences(dataclasses.replace(config, out=str(dest)))
+
+
 def run_study(
     path: str | Path,
     out: str | Path | None = None,
@@ -128,27 +150,24 @@ def run_study(
     check_finished_runs(study)
     for note in study.skipped:
         log(f"note: {note}")
-    study.out.mkdir(parents=True, exist_ok=True)
-    (study.out / study.path.name).write_text(study.path.read_text())
-    # status.json marks OUT as a study's output from the start: a study inside another
-    # directory (a pilot under results/pomdp/pilots/) stays out of that directory's
-    # report even while, or after, its first call is killed.
-    _record_status(study.out, StudySummary(study, {}))
-    if command is not None:
-        with open(study.out / "commands.txt", "a") as f:
-            f.write(command + "\n")
+    _open_out(study, command)
     notes: list[str] = []
     publish_runs(study, notes=notes)
+    elsewhere = {r.config.run_dir for r in study.runs if finished_in_publish(study, r.config)}
+    if elsewhere:
+        log(f"note: {len(elsewhere)} runs finished in {study.publish} only: skipped")
 
     def on_end(cfg, st: RunStatus) -> None:
         # status.json says what became of each run as it ends, not only when the call
         # does: a 1M-step study's call lasts days, and its published copy with it.
-        _record_status(study.out, StudySummary(study, {cfg.run_dir: st}, notes))
-        if st.kind is Kind.DONE:
-            publish_runs(study, [cfg.run_dir], notes)
+        try:
+            _record_status(study.out, StudySummary(study, {cfg.run_dir: st}, notes))
+        except (OSError, ConfigError) as e:  # the runs go on; the call's end records it
+            notes.append(f"status.json not updated after {cfg.run_dir}: {e}")
+        publish_runs(study, [cfg.run_dir] if st.kind is Kind.DONE else [], notes)
 
     status = run_all(
-        [r.config for r in study.runs],
+        [r.config for r in study.runs if r.config.run_dir not in elsewhere],
         workers,
         log,
         backend=backend,
@@ -158,12 +177,26 @@ def run_study(
         notes=notes,
         on_end=on_end,
     )
+    status |= dict.fromkeys(elsewhere, FINISHED)
     summary = StudySummary(
         study, {r.config.run_dir: status[r.config.run_dir] for r in study.runs}, notes
     )
     _record_status(study.out, summary)
     publish_runs(study, notes=summary.notes)  # with runs another process finished meanwhile
     return summary
+
+
+def _open_out(study: Study, command: str | None) -> None:
+    """OUT with a copy of the study file, its status.json and the command line."""
+    study.out.mkdir(parents=True, exist_ok=True)
+    (study.out / study.path.name).write_text(study.path.read_text())
+    # status.json marks OUT as a study's output from the start: a study inside another
+    # directory (a pilot under results/pomdp/pilots/) stays out of that directory's
+    # report even while, or after, its first call is killed.
+    _record_status(study.out, StudySummary(study, {}))
+    if command is not None:
+        with open(study.out / "commands.txt", "a") as f:
+            f.write(command + "\n")
 
 
 # What a published run leaves behind: its resumable state and whole-agent file (its lock
@@ -197,7 +230,7 @@ def publish_runs(
         run, cfg = Path(run_dir), runs[run_dir]
         if not is_finished(run):
             continue
-        dest = study.publish / run.resolve().relative_to(study.out)
+        dest = published(study, run)
         if _same_files(run, dest, ("policy.safetensors", "progress.csv", "config.json")):
             continue  # published already, unchanged since
         if config_differences(dataclasses.replace(cfg, out=str(dest))):

@@ -166,6 +166,11 @@ class StudyRun:
     seed: int
     config: TrainConfig
 
+    @property
+    def cell(self) -> str:
+        """The cell's directory name, ``<task or env id>-<observability>`` (the layout's)."""
+        return Path(self.config.run_dir).parent.parent.name
+
 
 @dataclass(frozen=True)
 class Study:
