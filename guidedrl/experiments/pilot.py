@@ -356,9 +356,9 @@ def score_mujoco(study, spec: PilotSpec) -> Path:
     ]
     for arm, task, k, got, value, name, bar, ratio, n in rows:
         finals = " / ".join(f"{x:.0f}" for x in got) or "—"
+        iqm, rel = (f"{value:.1f}", f"{ratio:.2f}") if got else ("—", "—")  # none finished
         lines.append(
-            f"| {arm} | {task} | {k}/{n} | {finals} | {value:.1f} | {name} ({bar:.1f}) "
-            f"| {ratio:.2f} |"
+            f"| {arm} | {task} | {k}/{n} | {finals} | {iqm} | {name} ({bar:.1f}) | {rel} |"
         )
     lines += ["", f"- Pass: {', '.join(passed) or 'none'}"]
     study.out.mkdir(parents=True, exist_ok=True)
