@@ -179,3 +179,22 @@ class Belief:
             name, index = self.split
             row |= split_means(per_row, h, index, f"belief_nll_{name}", w)
         return row
+
+
+class CarriesBelief:
+    """What an algorithm whose actor may carry the head (``belief``: a :class:`Belief`,
+    or None without ``--belief-weight``) says of it: its metrics after the algorithm's
+    ``base_metrics``, and the NLL split by a 0/1 observation. Mixed in before
+    :class:`~guidedrl.algos.base.Algorithm` (SAC, recurrent SAC)."""
+
+    belief: Belief | None
+    base_metrics: tuple[str, ...]
+
+    @property
+    def metric_names(self) -> tuple[str, ...]:
+        return self.base_metrics + (self.belief.metric_names if self.belief else ())
+
+    def split_metrics_by(self, name: str, index: int) -> None:
+        """The belief head's NLL, also where the 0/1 input entry ``index`` is 0 and 1."""
+        if self.belief is not None:
+            self.belief.split_by(name, index)

@@ -30,7 +30,7 @@ from guidedrl.algos.base import (
     soft_td_target,
     temperature_loss,
 )
-from guidedrl.algos.belief import Belief, normalise, update_stats
+from guidedrl.algos.belief import Belief, CarriesBelief, normalise, update_stats
 from guidedrl.algos.recurrent import (
     RecurrentAlgorithm,
     SequenceBatch,
@@ -51,7 +51,7 @@ if TYPE_CHECKING:
     from guidedrl.config import TrainConfig
 
 
-class RecurrentSAC(RecurrentAlgorithm):
+class RecurrentSAC(CarriesBelief, RecurrentAlgorithm):
     """Parameters: ``actor = {"encoder", "head"}``, ``critic = {"encoder", "head"}``;
     with ``--belief-weight``, the agent's ``belief*`` fields as SAC's."""
 
@@ -77,15 +77,6 @@ class RecurrentSAC(RecurrentAlgorithm):
         self.belief = Belief(sac.belief_weight) if sac.belief_weight > 0 else None
         self.needs_state = self.belief is not None
         self.update = jax.jit(self._update, donate_argnums=0)
-
-    @property
-    def metric_names(self) -> tuple[str, ...]:
-        return self.base_metrics + (self.belief.metric_names if self.belief else ())
-
-    def split_metrics_by(self, name: str, index: int) -> None:
-        """The belief head's NLL, also where the 0/1 observation entry ``index`` is 0 and 1."""
-        if self.belief is not None:
-            self.belief.split_by(name, index)
 
     @classmethod
     def from_config(cls, cfg: TrainConfig, act_dim: int) -> RecurrentSAC:

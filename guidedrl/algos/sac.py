@@ -23,7 +23,7 @@ from guidedrl.algos.base import (
     scan_gradient_steps,
     temperature_loss,
 )
-from guidedrl.algos.belief import Belief, normalise, update_stats
+from guidedrl.algos.belief import Belief, CarriesBelief, normalise, update_stats
 from guidedrl.algos.soft import SoftCore, tune_from
 from guidedrl.config import SACConfig
 from guidedrl.inputs import Source
@@ -49,7 +49,7 @@ class SACAgent(struct.PyTreeNode):
     belief_stats: Any = None
 
 
-class SAC(Algorithm):
+class SAC(CarriesBelief, Algorithm):
     """SAC with its actor on ``actor_input`` and its critic on ``critic_input``; with
     ``--belief-weight``, a belief head on the actor's trunk (:mod:`guidedrl.algos.belief`)."""
 
@@ -74,15 +74,6 @@ class SAC(Algorithm):
         self.actor_inputs = (actor_input,)
         self.belief = Belief(sac.belief_weight) if sac.belief_weight > 0 else None
         self.update = jax.jit(self._update, donate_argnums=0)
-
-    @property
-    def metric_names(self) -> tuple[str, ...]:
-        return self.base_metrics + (self.belief.metric_names if self.belief else ())
-
-    def split_metrics_by(self, name: str, index: int) -> None:
-        """The belief head's NLL, also where the 0/1 history entry ``index`` is 0 and 1."""
-        if self.belief is not None:
-            self.belief.split_by(name, index)
 
     @classmethod
     def from_config(cls, cfg: TrainConfig, act_dim: int) -> SAC:
