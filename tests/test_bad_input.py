@@ -77,6 +77,11 @@ CLI = [
     (["train", "--batchsize=5"], "did you mean --batch-size"),
     (["report", ".", "--ot", "x"], "report: error: unrecognized flag --ot; did you mean --out?"),
     (["eval", "a", "b"], "eval: error: unrecognized arguments: b"),
+    (["video", "/nonexistent/run", "--out", "v.gif"], "/nonexistent/run"),
+    (["video", ".", "--out", "v.mp4"], "v.mp4"),
+    (["video", ".", "--out", "v.gif", "--size", "big"], "'big'"),
+    (["video", ".", "--out", "v.gif", "--steps", "0"], "--steps"),
+    (["video", ".", "--out", "v.gif", "--every", "-1"], "--every"),
 ]
 
 

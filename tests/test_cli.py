@@ -2,6 +2,7 @@
 
 import csv
 import json
+import re
 import subprocess
 from importlib.metadata import version
 
@@ -118,6 +119,16 @@ def test_train_eval_plot_smoke(tmp_path, algo, capsys):
     assert "ran other episodes" in r.stdout
     r = run_main(capsys, "plot", str(run), "--out", str(tmp_path / "c.png"))
     assert r.returncode == 0 and (tmp_path / "c.png").stat().st_size > 1000
+    if algo == "sac":  # what the policy does: one episode as a GIF, real time
+        gif = tmp_path / "v.gif"
+        r = run_main(capsys, "video", str(run), "--out", str(gif), "--steps", "6", "--size",
+                     "64x48", "--seed", "1")  # fmt: skip
+        assert r.returncode == 0, r.stderr
+        from PIL import Image
+
+        with Image.open(gif) as im:
+            assert im.size == (64, 48) and im.n_frames >= 2  # the reset's frame and more
+        assert re.search(r"frames written to .* over [1-6] steps", r.stdout)  # at most 6
 
 
 def test_existing_run_needs_overwrite(tmp_path, capsys):
@@ -165,7 +176,7 @@ def test_help_texts_are_plain_whole_sentences():
     from guidedrl.cli import build_parser
 
     helps = _helps()
-    assert set(helps) == {"guidedrl", "train", "eval", "plot", "study", "report"} | {
+    assert set(helps) == {"guidedrl", "train", "eval", "video", "plot", "study", "report"} | {
         "eval-driving",
         "drive-video",
         "export",

@@ -120,6 +120,26 @@ def add_parsers(sub) -> None:
     p.set_defaults(func=cmd_eval)
 
     p = sub.add_parser(
+        "video",
+        help="record one episode of a run's saved policy as a GIF",
+        description="Reload RUN_DIR/policy.safetensors, drive one deterministic episode of "
+        "the run's environment (reset --seed) and save what it rendered as a GIF: what "
+        "the policy does, not only its return. MuJoCo renders offscreen (MUJOCO_GL, "
+        "default egl).",
+    )
+    p.add_argument("run_dir", metavar="RUN_DIR")
+    p.add_argument("--out", required=True, help="output .gif file")
+    p.add_argument(
+        "--seed", type=int, default=12345, help="reset seed (default: 12345, eval's first)"
+    )
+    p.add_argument("--steps", type=int, default=300, help="at most this many steps (default: 300)")
+    p.add_argument("--every", type=int, default=2, help="keep every N-th frame (default: 2)")
+    p.add_argument(
+        "--size", default="320x240", help="frame WIDTHxHEIGHT of a MuJoCo task (default: 320x240)"
+    )
+    p.set_defaults(func=cmd_video)
+
+    p = sub.add_parser(
         "plot",
         help="plot learning curves of run directories",
         description="Evaluation return vs. environment steps; runs that share "
@@ -189,6 +209,45 @@ def cmd_eval(ns: argparse.Namespace, argv: list[str]) -> int:
             f"progress.csv's last evaluation ({last}) ran other episodes (reset seeds drawn "
             "from the run's seed and step), so its mean differs from this one by their spread"
         )
+    return 0
+
+
+def cmd_video(ns: argparse.Namespace, argv: list[str]) -> int:
+    import os
+    import re
+    from pathlib import Path
+
+    check_count("--seed", ns.seed, minimum=0)
+    check_count("--steps", ns.steps)
+    check_count("--every", ns.every)
+    if not ns.out.endswith(".gif"):
+        raise GuidedRLError(f"--out must name a .gif file, got {ns.out!r}")
+    size = re.fullmatch(r"([1-9]\d{1,3})x([1-9]\d{1,3})", ns.size)
+    if size is None:
+        raise GuidedRLError(f"--size must be WIDTHxHEIGHT such as 320x240, got {ns.size!r}")
+    run = Path(ns.run_dir)
+    if not run.is_dir():
+        raise GuidedRLError(f"run directory not found: {run}")
+    os.environ.setdefault("MUJOCO_GL", "egl")  # before MuJoCo's renderer is first made
+    from guidedrl.deploy import load_policy
+    from guidedrl.video import episode_frames, write_gif
+
+    policy = load_policy(run)
+    width, height = map(int, size.groups())
+    try:  # a MuJoCo task: its frame size, and its camera that follows the body where the
+        # model has one ("track": HalfCheetah, Hopper, Walker2d, Swimmer; else the fixed one)
+        env = policy.make_env(
+            render_mode="rgb_array", width=width, height=height, camera_name="track"
+        )
+    except TypeError:  # the driving task draws its own frames
+        env = policy.make_env(render_mode="rgb_array")
+    frames, info = episode_frames(env, policy, ns.seed, max_steps=ns.steps, every=ns.every)
+    fps = env.metadata.get("render_fps", 10) / ns.every  # real time
+    n = write_gif(frames, ns.out, fps=fps)
+    print(
+        f"{n} frames written to {ns.out} ({policy.env_id}, reset seed {ns.seed}): return "
+        f"{info['return']:.2f} over {info['steps']} steps"
+    )
     return 0
 
 

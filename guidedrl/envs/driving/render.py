@@ -21,8 +21,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from PIL import Image
 
+from guidedrl import video
 from guidedrl.envs.driving.geometry import (
     CAR_LENGTH,
     CAR_WIDTH,
@@ -226,30 +226,8 @@ def episode_frames(
     options: dict[str, Any] | None = None,
     max_steps: int | None = None,
 ) -> tuple[list[np.ndarray], dict[str, Any]]:
-    """One episode of ``env`` (made with ``render_mode="rgb_array"``), reset with ``seed``
-    and ``options`` and driven by ``policy`` (default: constant speed) until it ends or
-    ``max_steps``: its frames, and the info of its last step (or of the reset)."""
-    if getattr(env, "render_mode", None) != "rgb_array":
-        raise ValueError(
-            f"record_gif needs an environment made with render_mode='rgb_array', "
-            f"got render_mode={getattr(env, 'render_mode', None)!r}"
-        )
-    if policy is None:
-        policy = constant_speed
-    obs, info = env.reset(seed=seed, options=options)
-    if hasattr(policy, "reset"):  # a policy with a history starts the episode empty
-        policy.reset()
-    observe_reward = getattr(policy, "observe_reward", None)  # recurrent: r_{t-1} is an input
-    frames = [env.render()]
-    steps, done = 0, False
-    while not done and (max_steps is None or steps < max_steps):
-        obs, reward, terminated, truncated, info = env.step(policy(obs))
-        if observe_reward is not None:
-            observe_reward(float(reward))
-        frames.append(env.render())
-        steps += 1
-        done = terminated or truncated
-    return frames, info
+    """:func:`guidedrl.video.episode_frames`, driven at constant speed by default."""
+    return video.episode_frames(env, policy or constant_speed, seed, options, max_steps)
 
 
 def record_gif(
@@ -277,23 +255,4 @@ def record_gif(
             fps = env_or_frames.metadata.get("render_fps", 10)
     else:
         frames = list(env_or_frames)
-    fps = 10.0 if fps is None else float(fps)
-    if not (math.isfinite(fps) and fps > 0):
-        raise ValueError(f"fps must be positive, got {fps!r}")
-    if not frames:
-        raise ValueError("record_gif got no frames")
-    shape = np.shape(frames[0])
-    for i, f in enumerate(frames):
-        a = np.asarray(f)
-        if a.dtype != np.uint8 or a.ndim != 3 or a.shape[2] != 3 or a.shape != shape:
-            raise ValueError(
-                f"frame {i} must be an (H, W, 3) uint8 array like frame 0 {shape}, "
-                f"got {a.dtype} {a.shape}"
-            )
-    images = [Image.fromarray(np.asarray(f)) for f in frames]
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    # GIF delays are in hundredths of a second; Pillow takes milliseconds.
-    duration = max(20, int(round(100.0 / fps)) * 10)
-    images[0].save(path, save_all=True, append_images=images[1:], duration=duration, loop=0)
-    return len(images)
+    return video.write_gif(frames, path, fps)
