@@ -198,6 +198,21 @@ def finished_run(tmp_path_factory):
     return train(small_config(out, env="Pendulum-v1", hidden_sizes=(8,)))
 
 
+def test_a_task_that_cannot_render_is_one_line(finished_run, tmp_path):
+    """``video`` of a run whose task cannot render here (Pendulum without pygame; a MuJoCo
+    task without its OpenGL backend) says so in one line, exit 2, and writes nothing."""
+    try:
+        import pygame  # noqa: F401
+
+        pytest.skip("pygame is installed: Pendulum renders here")
+    except ImportError:
+        pass
+    gif = tmp_path / "v.gif"
+    code, err = run_cli(["video", str(finished_run), "--out", str(gif), "--steps", "3"])
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert "cannot render Pendulum-v1 (DependencyNotInstalled" in err and not gif.exists()
+
+
 def corrupt_policy(run, how):
     p = run / "policy.safetensors"
     data = p.read_bytes()

@@ -65,6 +65,18 @@ def run_main(capsys, *args):
     return subprocess.CompletedProcess(args, code, captured.out, captured.err)
 
 
+def renders() -> bool:
+    """Whether MuJoCo can render offscreen here (MUJOCO_GL, egl by the conftest)."""
+    from guidedrl.envs import make
+
+    try:
+        env = make("guidedrl/POMDP-InvertedDoublePendulum-v4", render_mode="rgb_array")
+        env.reset(seed=0)
+        return env.render().shape[-1] == 3
+    except Exception:  # no OpenGL library for the backend
+        return False
+
+
 @pytest.mark.parametrize("algo", ["sac", "td3"])
 def test_train_eval_plot_smoke(tmp_path, algo, capsys):
     run = tmp_path / "run"
@@ -119,7 +131,7 @@ def test_train_eval_plot_smoke(tmp_path, algo, capsys):
     assert "ran other episodes" in r.stdout
     r = run_main(capsys, "plot", str(run), "--out", str(tmp_path / "c.png"))
     assert r.returncode == 0 and (tmp_path / "c.png").stat().st_size > 1000
-    if algo == "sac":  # what the policy does: one episode as a GIF, real time
+    if algo == "sac" and renders():  # what the policy does: one episode as a GIF
         gif = tmp_path / "v.gif"
         r = run_main(capsys, "video", str(run), "--out", str(gif), "--steps", "6", "--size",
                      "64x48", "--seed", "1")  # fmt: skip

@@ -215,6 +215,7 @@ def cmd_eval(ns: argparse.Namespace, argv: list[str]) -> int:
 def cmd_video(ns: argparse.Namespace, argv: list[str]) -> int:
     import os
     import re
+    import sys
     from pathlib import Path
 
     check_count("--seed", ns.seed, minimum=0)
@@ -239,8 +240,19 @@ def cmd_video(ns: argparse.Namespace, argv: list[str]) -> int:
         env = policy.make_env(
             render_mode="rgb_array", width=width, height=height, camera_name="track"
         )
-    except TypeError:  # the driving task draws its own frames
+    except GuidedRLError:  # a task that takes no frame size: the driving task, Pendulum
         env = policy.make_env(render_mode="rgb_array")
+    try:  # a first frame: no OpenGL for the backend is one line, not a traceback
+        env.reset(seed=ns.seed)
+        env.render()
+    except Exception as e:
+        first = str(e).splitlines()[0] if str(e) else ""
+        sys.unraisablehook = lambda _: None  # the half-made context's destructors fail too
+        raise GuidedRLError(
+            f"cannot render {policy.env_id} ({type(e).__name__}: {first}); a MuJoCo task "
+            f"renders offscreen through MUJOCO_GL (now {os.environ['MUJOCO_GL']}): set it "
+            "to a backend whose libraries are installed (egl, osmesa)"
+        ) from None
     frames, info = episode_frames(env, policy, ns.seed, max_steps=ns.steps, every=ns.every)
     fps = env.metadata.get("render_fps", 10) / ns.every  # real time
     n = write_gif(frames, ns.out, fps=fps)
