@@ -36,7 +36,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from guidedrl.algos.base import split_means
+from guidedrl.algos.base import adam_step, split_means
 
 LOGVAR_MIN, LOGVAR_MAX = -10.0, 5.0
 """Clip of the predicted log-variance (of the normalised state: 0 is "as wide as the data")."""
@@ -198,3 +198,17 @@ class CarriesBelief:
         """The belief head's NLL, also where the 0/1 input entry ``index`` is 0 and 1."""
         if self.belief is not None:
             self.belief.split_by(name, index)
+
+    def belief_step(self, agent, objective, stats) -> tuple[jax.Array, jax.Array, dict, dict]:
+        """One Adam step of the actor and the head (at the actor's rate) on
+        ``objective(actor, head) -> (total, (sac_loss, logp, out))``: the SAC loss, log pi,
+        the agent's new fields (``stats``, the updated normalisation, among them) and the
+        head's ``out`` for :meth:`Belief.metrics`."""
+        tx = self.core.actor_tx
+        grad_fn = jax.value_and_grad(objective, argnums=(0, 1), has_aux=True)
+        (_, (actor_loss, logp, out)), (g_actor, g_head) = grad_fn(agent.actor, agent.belief)
+        actor, actor_opt = adam_step(tx, agent.actor, agent.actor_opt, g_actor)
+        head, head_opt = adam_step(tx, agent.belief, agent.belief_opt, g_head)
+        updates = {"actor": actor, "actor_opt": actor_opt, "belief": head}
+        updates |= {"belief_opt": head_opt, "belief_stats": stats}
+        return actor_loss, logp, updates, out

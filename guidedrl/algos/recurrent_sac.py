@@ -147,7 +147,7 @@ class RecurrentSAC(CarriesBelief, RecurrentAlgorithm):
         """The actor's step with the belief head's NLL on the encoder's output at every
         valid step (one encoder pass); returns the SAC loss, log pi, the agent's new
         fields and the head's metrics."""
-        core, belief = self.core, self.belief
+        belief = self.belief
         flat = seq.mask.reshape(-1)
         state = seq.state.reshape(flat.shape[0], -1)
         stats = update_stats(agent.belief_stats, state, flat)
@@ -158,12 +158,7 @@ class RecurrentSAC(CarriesBelief, RecurrentAlgorithm):
             term, out = belief.loss(head, za.reshape(flat.shape[0], -1), target, flat)
             return sac + term, (sac, logp, out)
 
-        grad_fn = jax.value_and_grad(objective, argnums=(0, 1), has_aux=True)
-        (_, (actor_loss, logp, out)), (g_actor, g_head) = grad_fn(agent.actor, agent.belief)
-        actor, actor_opt = adam_step(core.actor_tx, agent.actor, agent.actor_opt, g_actor)
-        head, head_opt = adam_step(core.actor_tx, agent.belief, agent.belief_opt, g_head)
-        updates = {"actor": actor, "actor_opt": actor_opt, "belief": head}
-        updates |= {"belief_opt": head_opt, "belief_stats": stats}
+        actor_loss, logp, updates, out = self.belief_step(agent, objective, stats)
         obs = seq.obs.reshape(flat.shape[0], -1)
         return actor_loss, logp, updates, belief.metrics(out, obs)
 

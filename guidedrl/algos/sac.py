@@ -143,12 +143,7 @@ class SAC(CarriesBelief, Algorithm):
             term, out = belief.loss(head, features, target)
             return sac + term, (sac, logp, out)
 
-        grad_fn = jax.value_and_grad(objective, argnums=(0, 1), has_aux=True)
-        (_, (actor_loss, logp, out)), (g_actor, g_head) = grad_fn(agent.actor, agent.belief)
-        actor, actor_opt = adam_step(core.actor_tx, agent.actor, agent.actor_opt, g_actor)
-        head, head_opt = adam_step(core.actor_tx, agent.belief, agent.belief_opt, g_head)
-        updates = {"actor": actor, "actor_opt": actor_opt, "belief": head}
-        updates |= {"belief_opt": head_opt, "belief_stats": stats}
+        actor_loss, logp, updates, out = self.belief_step(agent, objective, stats)
         return actor_loss, logp, updates, belief.metrics(out, x)
 
     def _update(self, agent: SACAgent, batches: Batch):
