@@ -13,6 +13,14 @@ from typing import Any
 import numpy as np
 from PIL import Image
 
+from guidedrl.errors import GuidedRLError
+
+
+def check_gif_path(path: str) -> None:
+    """A command's ``--out`` must name a GIF: refused in one line before any work."""
+    if not path.endswith(".gif"):
+        raise GuidedRLError(f"--out must name a .gif file, got {path!r}")
+
 
 def episode_frames(
     env: Any,

@@ -205,12 +205,12 @@ def cmd_drive_video(ns: argparse.Namespace, argv: list[str]) -> int:
     from guidedrl.envs.driving import fixed_scenarios, record_gif
     from guidedrl.envs.driving.evaluation import episode_seed
     from guidedrl.envs.driving.render import episode_frames
+    from guidedrl.video import check_gif_path
 
     check_count("--seed", ns.seed, minimum=0)
     if not 0 <= ns.scenario < 1000:
         raise GuidedRLError(f"--scenario must be in [0, 1000), got {ns.scenario}")
-    if not ns.out.endswith(".gif"):
-        raise GuidedRLError(f"--out must name a .gif file, got {ns.out!r}")
+    check_gif_path(ns.out)
     _, policy, env_id = _policy_and_id(ns)
     env = make(env_id, render_mode="rgb_array", disable_env_checker=True)
     options = fixed_scenarios(1000, ns.seed)[ns.scenario]

@@ -218,11 +218,12 @@ def cmd_video(ns: argparse.Namespace, argv: list[str]) -> int:
     import sys
     from pathlib import Path
 
+    from guidedrl.video import check_gif_path, episode_frames, write_gif
+
     check_count("--seed", ns.seed, minimum=0)
     check_count("--steps", ns.steps)
     check_count("--every", ns.every)
-    if not ns.out.endswith(".gif"):
-        raise GuidedRLError(f"--out must name a .gif file, got {ns.out!r}")
+    check_gif_path(ns.out)
     size = re.fullmatch(r"([1-9]\d{1,3})x([1-9]\d{1,3})", ns.size)
     if size is None:
         raise GuidedRLError(f"--size must be WIDTHxHEIGHT such as 320x240, got {ns.size!r}")
@@ -231,7 +232,6 @@ def cmd_video(ns: argparse.Namespace, argv: list[str]) -> int:
         raise GuidedRLError(f"run directory not found: {run}")
     os.environ.setdefault("MUJOCO_GL", "egl")  # before MuJoCo's renderer is first made
     from guidedrl.deploy import load_policy
-    from guidedrl.video import episode_frames, write_gif
 
     policy = load_policy(run)
     width, height = map(int, size.groups())

@@ -12,17 +12,18 @@ of the study have finished (in its ``out``, or its ``publish`` directory), the p
 so, counts only the runs left, and estimates each of them by the median measured
 training time (``time_elapsed`` of progress.csv's last row) of the finished runs of its
 row and cell, the machine's own rate under its own load; a row or cell with no finished
-run keeps the reference rate.
+run by its reference estimate times the machine's factor (the median of measured /
+reference estimate over the finished runs).
 """
 
 from __future__ import annotations
 
-import csv
 import statistics
 from collections import Counter
 from pathlib import Path
 
 from guidedrl.config.algorithms import ALGORITHMS
+from guidedrl.experiments.runs import last_progress_row
 from guidedrl.experiments.study import finished_in_publish, published
 from guidedrl.lock import is_finished
 
@@ -57,9 +58,7 @@ def training_seconds(run_dir: Path) -> float | None:
     """A run's training time in seconds (``time_elapsed`` of its progress.csv's last
     row); None where it says none."""
     try:
-        with open(run_dir / "progress.csv", newline="") as f:
-            rows = list(csv.DictReader(f))
-        return float(rows[-1]["time_elapsed"])
+        return float(last_progress_row(run_dir)["time_elapsed"])
     except (OSError, IndexError, KeyError, ValueError):
         return None
 

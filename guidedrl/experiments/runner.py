@@ -392,6 +392,7 @@ def prerequisite(cfg: TrainConfig) -> str | None:
 
 
 def _key(run_dir: str | Path | None) -> str:
+    """A run directory as one string however it is written (resolved; "" for none)."""
     return str(Path(run_dir).resolve()) if run_dir else ""
 
 
@@ -399,7 +400,7 @@ def _check_distinct(configs: list[TrainConfig]) -> None:
     """One run directory, one run: a list naming one twice is refused before any starts."""
     seen: set[str] = set()
     for c in configs:
-        key = str(Path(c.run_dir).resolve())
+        key = _key(c.run_dir)
         if key in seen:
             raise ConfigError(f"run directory {c.run_dir} is named by two runs of one call")
         seen.add(key)

@@ -76,6 +76,13 @@ def read_run(path: str | Path) -> RunDir:
     return RunDir(path, cfg, progress)
 
 
+def last_progress_row(path: str | Path) -> dict[str, str]:
+    """The last row of a run's progress.csv, as text; ``OSError`` without the file,
+    ``IndexError`` for a file with no row."""
+    with open(Path(path) / "progress.csv", newline="") as f:
+        return list(csv.DictReader(f))[-1]
+
+
 def find_runs(dirs: list[str | Path]) -> list[Path]:
     """Every directory under ``dirs`` (or one of them) with config.json and progress.csv."""
     found: set[Path] = set()

@@ -39,6 +39,7 @@ import numpy as np
 from guidedrl.config import ALWAYS_TUNED
 from guidedrl.errors import GuidedRLError
 from guidedrl.experiments.report.statistics import mean_ci, wilson
+from guidedrl.experiments.runs import last_progress_row
 from guidedrl.lock import is_finished
 
 METRICS = (
@@ -361,8 +362,7 @@ def speed_lines(rows: list[Row], version: str, scenarios: list) -> list[str]:
 
 def run_time(run: Path) -> tuple[float, int, int]:
     """(training seconds, episodes, steps) from the run's last progress row."""
-    with open(run / "progress.csv", newline="") as f:
-        last = list(csv.DictReader(f))[-1]
+    last = last_progress_row(run)
     return float(last["time_elapsed"]), int(last["episodes"]), int(last["step"])
 
 
