@@ -304,3 +304,9 @@ def test_bad_belief_settings_are_one_line():
         SACConfig(belief_weight=-1)
     with pytest.raises(ConfigError, match="needs --policy-input history"):
         TrainConfig(policy_input="state", sac=SACConfig(belief_weight=1.0))
+    # an algorithm without a sac section (TD3) would ignore it: refused by the API as
+    # by the CLI and study files, naming the algorithms that read it
+    for algo in ("td3", "recurrent-td3"):
+        with pytest.raises(ConfigError, match=rf"--belief-weight applies to .*not --algo {algo}"):
+            TrainConfig(algo=algo, sac=SACConfig(belief_weight=1.0))
+    assert TrainConfig(algo="td3").sac.belief_weight == 0  # a default section is no flag

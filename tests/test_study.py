@@ -581,7 +581,7 @@ def test_a_study_publishes_each_finished_run_without_its_checkpoints(tmp_path):
     text = text.replace("[defaults]\n", "[defaults]\nkeep-checkpoints = true\n")
     head = f'out = "{tmp_path / "runs"}"\npublish = "{tmp_path / "results"}"\n'
     summary = run_study(write_study(tmp_path, head + text), workers=1, progress=False,
-                        algorithms=["sac-h2"])  # fmt: skip
+                        algorithms=["sac-h2"], command="first")  # fmt: skip
     assert summary.ok
     run = tmp_path / "runs" / CELL / "sac-h2" / "seed0"
     published = tmp_path / "results" / CELL / "sac-h2" / "seed0"
@@ -613,9 +613,17 @@ def test_a_study_publishes_each_finished_run_without_its_checkpoints(tmp_path):
     published_config = published / "config.json"
     published_config.write_text(json.dumps(other))
     shutil.rmtree(tmp_path / "runs")
+    earlier = {**status, f"{CELL}/td3/seed0": "done"}  # a run of another slice's call
+    (tmp_path / "results" / "status.json").write_text(json.dumps(earlier))
     again = run_study(write_study(tmp_path, head + text), workers=1, progress=False,
-                      algorithms=["sac-h2"])  # fmt: skip
+                      algorithms=["sac-h2"], command="second")  # fmt: skip
     assert again.finished_before == [str(run)] and not run.exists()  # not trained again
+    # ... and the fresh OUT took up the published history, which publishing it kept
+    assert json.loads((tmp_path / "results" / "status.json").read_text()) == {
+        f"{CELL}/sac-h2/seed0": "skipped (finished)",  # this call's word for it
+        f"{CELL}/td3/seed0": "done",
+    }
+    assert (tmp_path / "results" / "commands.txt").read_text() == "first\nsecond\n"
     inside = head.replace(str(tmp_path / "results"), str(tmp_path / "runs" / "results"))
     with pytest.raises(ConfigError, match=r"in.toml:2: publish: .* must lie outside out"):
         load_study(write_study(tmp_path, inside + text, "in.toml"))

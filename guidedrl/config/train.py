@@ -227,8 +227,11 @@ class TrainConfig:
                 f"--algo {self.algo} needs --teacher RUN_DIR (a finished run whose policy "
                 "reads the state, --policy-input state, on the same environment)"
             )
-        if not (self.sac.belief_weight > 0 and "sac" in SECTIONS[self.algo]):
+        if self.sac.belief_weight == 0:
             return
+        # the API refuses what the CLI and study files refuse: a head nothing would train
+        if (where := misplaced_section(self.algo, "sac")) is not None:
+            raise ConfigError(f"--belief-weight {where}")
         if self.policy_input == "state":
             raise ConfigError(
                 "--belief-weight predicts the state from the history: it needs "

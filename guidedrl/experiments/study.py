@@ -190,6 +190,7 @@ def _open_out(study: Study, command: str | None) -> None:
     """OUT with a copy of the study file, its status.json and the command line."""
     study.out.mkdir(parents=True, exist_ok=True)
     (study.out / study.path.name).write_text(study.path.read_text())
+    _inherit_published(study)
     # status.json marks OUT as a study's output from the start: a study inside another
     # directory (a pilot under results/pomdp/pilots/) stays out of that directory's
     # report even while, or after, its first call is killed.
@@ -197,6 +198,25 @@ def _open_out(study: Study, command: str | None) -> None:
     if command is not None:
         with open(study.out / "commands.txt", "a") as f:
             f.write(command + "\n")
+
+
+def _inherit_published(study: Study) -> None:
+    """A fresh OUT (a new machine) takes up what ``publish`` recorded of earlier calls:
+    its ``commands.txt`` (when OUT has none) and the entries of its ``status.json`` that
+    OUT's lacks, so that publishing OUT's files, which replaces them, loses no history."""
+    if study.publish is None:
+        return
+    commands = study.publish / "commands.txt"
+    if commands.is_file() and not (study.out / "commands.txt").exists():
+        (study.out / "commands.txt").write_text(commands.read_text())
+    earlier = _read_status(study.publish, study.publish / "status.json")
+    status_file = study.out / "status.json"
+    with _holding(status_file):
+        current = _read_status(study.out, status_file)
+        if set(earlier) - set(current):
+            with atomic_write(status_file) as tmp:
+                merged = earlier | current
+                tmp.write_text(json.dumps(merged, indent=2, sort_keys=True) + "\n")
 
 
 # What a published run leaves behind: its resumable state and whole-agent file (its lock
