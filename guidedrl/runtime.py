@@ -16,7 +16,11 @@ PRNG_IMPL = "rbg"
 def configure_threads(threads: int) -> None:
     """Limit XLA's CPU threads; with 1 thread identical runs are bit-identical.
 
-    Has effect only before ``jax`` is first imported; afterwards it does nothing.
+    With 1 thread the process also takes a CPU of its own (:func:`claim_cpu`): XLA's CPU
+    client sizes its thread pool by the CPUs the process may use, whatever the flags say,
+    and a pool of two threads per run, on a machine that trains a run per core, makes
+    them wait for each other (``benchmarks/cpu_claim.py``). Has effect only before
+    ``jax`` is first imported; afterwards it does nothing.
     """
     if "jax" in sys.modules:
         return
@@ -25,9 +29,56 @@ def configure_threads(threads: int) -> None:
         return  # the user chose
     if threads == 1:
         extra = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
+        claim_cpu()
     else:  # every XLA flag needs its leading dashes, or XLA reads the string as a file
         extra = f"--xla_cpu_multi_thread_eigen=true intra_op_parallelism_threads={threads}"
     os.environ["XLA_FLAGS"] = f"{flags} {extra}".strip()
+
+
+# The open lock file of the CPU this process holds (held until the process ends).
+_cpu_lock = None
+# GUIDEDRL_CLAIM_CPU=0 leaves the process free to run on every CPU it may use.
+CLAIM_CPU_ENV = "GUIDEDRL_CLAIM_CPU"
+
+
+def claim_cpu(lock_dir: str | None = None) -> int | None:
+    """Pin this process to one of the CPUs it may use that no other guidedrl process
+    holds (a lock file per CPU in ``lock_dir``, the temporary directory by default,
+    released when the process ends); the CPU, or None when the process may use one CPU
+    only, every CPU is held (the machine is oversubscribed: nothing is pinned), or
+    ``GUIDEDRL_CLAIM_CPU=0`` is set. Where to run changes no result, only speed."""
+    global _cpu_lock
+    import fcntl
+    import tempfile
+
+    if _cpu_lock is not None or os.environ.get(CLAIM_CPU_ENV, "1") == "0":
+        return None
+    try:
+        allowed = sorted(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not Linux
+        return None
+    if len(allowed) < 2:
+        return None
+    where = lock_dir or tempfile.gettempdir()
+    for cpu in allowed:
+        try:
+            f = open(os.path.join(where, f"guidedrl-cpu{cpu}.lock"), "a")  # noqa: SIM115
+        except OSError:
+            return None
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.close()
+            continue
+        try:  # every thread the process has so far (those it starts later inherit it)
+            for task in os.listdir("/proc/self/task"):
+                os.sched_setaffinity(int(task), {cpu})
+        except OSError:
+            f.close()
+            return None
+        _cpu_lock = f
+        return cpu
+    return None
 
 
 # --- warnings held off the one-line error path -----------------------------------------

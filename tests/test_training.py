@@ -1,6 +1,7 @@
 """The training loop: reproducibility, learning, and the saved policy."""
 
 import csv
+import os
 
 import numpy as np
 import pytest
@@ -164,3 +165,50 @@ def test_policies_written_by_earlier_versions_still_load_and_act(run):
     head = "mean" if policy.kind == "gaussian" else "out"
     expect = np.tanh(h @ policy.params[f"{head}.kernel"] + policy.params[f"{head}.bias"])
     np.testing.assert_allclose(policy.act(x), expect, rtol=1e-6)
+
+
+CLAIM = """
+import json, os, sys
+from guidedrl.runtime import claim_cpu
+cpu = claim_cpu(sys.argv[1])
+print(json.dumps([cpu, sorted(os.sched_getaffinity(0))]), flush=True)
+sys.stdin.readline()  # held until the test lets go
+"""
+
+
+@pytest.mark.skipif(
+    not hasattr(os, "sched_getaffinity") or len(os.sched_getaffinity(0)) < 2,
+    reason="needs a machine with two CPUs or more",
+)
+def test_each_run_takes_a_cpu_of_its_own_while_one_is_free(tmp_path):
+    """claim_cpu: runs started at once hold distinct CPUs (each pinned to its own); once
+    every CPU is held, a further run is pinned nowhere; GUIDEDRL_CLAIM_CPU=0 opts out;
+    a CPU whose run ended is free again."""
+    import json
+    import subprocess
+    import sys
+
+    n = len(os.sched_getaffinity(0))
+
+    def start(env=None):
+        return subprocess.Popen(
+            [sys.executable, "-c", CLAIM, str(tmp_path)], stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE, text=True, env={**os.environ, **(env or {})},
+        )  # fmt: skip
+
+    def claimed(proc):  # what the process holds; then it ends
+        got = json.loads(proc.stdout.readline())
+        proc.communicate("")
+        return got
+
+    procs = [start() for _ in range(n + 1)]
+    got = [json.loads(p.stdout.readline()) for p in procs]  # all of them hold theirs
+    for p in procs:
+        p.communicate("")
+    held = [cpu for cpu, _ in got if cpu is not None]
+    assert sorted(held) == sorted(os.sched_getaffinity(0))  # each CPU once
+    assert all(where == [cpu] for cpu, where in got if cpu is not None)
+    (unpinned,) = [where for cpu, where in got if cpu is None]
+    assert len(unpinned) == n
+    assert claimed(start({"GUIDEDRL_CLAIM_CPU": "0"})) == [None, sorted(os.sched_getaffinity(0))]
+    assert claimed(start())[0] is not None  # every earlier run has ended: their CPUs are free
