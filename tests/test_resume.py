@@ -300,3 +300,66 @@ def test_policy_input_is_saved_as_its_flag_and_the_old_spelling_still_reads():
     record = json.loads(json.dumps({**new.results_dict(), "policy_input": "observation"}))
     assert new.differences_from(record) == []
     assert new.same_results_as("41d9cb87b48dfdac")  # 0.4.0's hash, "observation" in it
+
+
+def test_a_second_sigterm_still_ends_with_a_checkpoint(tmp_path, reference):
+    """SIGTERM twice (the session's end and the run's study driver both send one) is one
+    request: the run still stops at its episode end with a checkpoint (exit 143) and
+    resumes to the uninterrupted run; only a second SIGINT aborts."""
+    out = tmp_path / "run"
+    proc = start(out)
+    wait_for(lambda: len(checkpoints(out)) >= 1, proc)
+    proc.send_signal(signal.SIGTERM)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err
+    assert "checkpoint written" in err.decode().strip().splitlines()[-1]
+    r = cli("train", "--resume", str(out), "--no-progress")
+    assert r.returncode == 0, r.stderr
+    assert rows(out) == reference
+
+
+STUDY = """\
+env = {{ "Pendulum-v1" = "full" }}
+seeds = [4]
+budget = 2000
+out = "{out}"
+
+[eval]
+every = 500
+episodes = 2
+
+[defaults]
+buffer-size = 700
+checkpoint-every = 400
+start-steps = 300
+update-after = 300
+hidden-sizes = [32, 32]
+tensorboard = false
+
+[algorithms.sac]
+algo = "sac"
+"""
+
+
+def test_sigterm_to_a_study_stops_its_runs_with_a_checkpoint(tmp_path, reference):
+    """SIGTERM to a study's driver (``kill``, the end of a session) stops it as Ctrl-C
+    does: each run at its next episode end with a checkpoint, not killed with its parent
+    at once; the study's next call resumes the run to the uninterrupted run's rows."""
+    out = tmp_path / "study"
+    path = tmp_path / "s.toml"
+    path.write_text(STUDY.format(out=out))
+    run = out / "Pendulum-v1-full" / "sac" / "seed4"
+    argv = [sys.executable, "-m", "guidedrl", "study", str(path), "--workers", "1"]
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    wait_for(lambda: len(checkpoints(run)) >= 1, proc)
+    first = checkpoints(run)[-1].name
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 130, err  # the study's "interrupted"
+    assert b"SIGTERM received: stopping at the next episode end" in err
+    steps = [int(p.name.split("-")[1]) for p in checkpoints(run)]
+    assert max(steps) % 200 == 0 and checkpoints(run)[-1].name != first  # an episode end
+    again = subprocess.run(argv, capture_output=True, text=True)
+    assert again.returncode == 0, again.stderr
+    assert rows(run) == reference

@@ -31,12 +31,15 @@ the measurement), so ``workers`` should be the number of cores.
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import os
+import signal
 import sys
 import threading
 import time
 from collections import deque
+from collections.abc import Iterator
 from multiprocessing.connection import wait
 from pathlib import Path
 from typing import Protocol
@@ -99,6 +102,30 @@ def _child(data: dict, conn, parent_pid: int) -> None:
     conn.close()
 
 
+# How long a stopped study waits for its runs to write their checkpoints.
+STOP_GRACE_S = 600.0
+
+
+@contextlib.contextmanager
+def _sigterm_as_ctrl_c() -> Iterator[None]:
+    """SIGTERM (``kill``, the end of a session) stops a study as Ctrl-C does: each run
+    at its next episode end with a checkpoint. By default it would end the driver at
+    once, and its runs with it (they die with their parent) before they checkpoint."""
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    try:
+        previous = signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread: the caller handles signals
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 class _LocalPool:
     """Fresh spawned interpreter per run (XLA flags apply per process), ``workers`` at once."""
 
@@ -147,13 +174,23 @@ class _LocalPool:
 
     def close(self) -> None:
         # SIGTERM first: a run stops at its next episode end with a checkpoint to resume.
+        # It is waited for up to STOP_GRACE_S (a slow machine's episode and a 1M-step
+        # buffer's checkpoint take minutes); a second Ctrl-C or SIGTERM kills at once.
         if self._procs:
-            print(f"stopping {len(self._procs)} running runs", file=sys.stderr)
+            print(
+                f"stopping {len(self._procs)} running runs at their next episode end, "
+                "with a checkpoint (Ctrl-C again: kill them now)",
+                file=sys.stderr,
+            )
         for proc, _, _, _ in self._procs.values():
             proc.terminate()
-        deadline = time.monotonic() + 60.0
+        deadline = time.monotonic() + STOP_GRACE_S
+        try:
+            for proc, _, _, _ in self._procs.values():
+                proc.join(max(0.0, deadline - time.monotonic()))
+        except KeyboardInterrupt:
+            print("killing the runs: they resume from their last checkpoint", file=sys.stderr)
         for proc, conn, _, _ in self._procs.values():
-            proc.join(max(0.0, deadline - time.monotonic()))
             if proc.is_alive():
                 proc.kill()
                 proc.join()
@@ -294,36 +331,37 @@ def run_all(
             on_end(cfg, st)
 
     queue = _Queue(todo, configs, status, ended)
-    try:
-        while queue or pending:
-            while queue and pool.free():
-                cfg = queue.next(training=bool(pending))
-                if cfg is None:
-                    break
-                # Another study process over the same runs may have claimed, finished
-                # or be training this one since the list was made: skip it.
-                try:
-                    other = claims.take(cfg.run_dir)
-                except OSError as e:  # a file stands where its directory goes
-                    ended(cfg, failed(f"{type(e).__name__}: {e}"))
-                    continue
-                held = holder(cfg.run_dir) if other is None else other
-                if held is not None or is_finished(cfg.run_dir):
-                    ended(cfg, FINISHED if held is None else in_use(held))
-                    continue
-                code.check()
-                pool.start(cfg)
-                pending[cfg.run_dir] = cfg
-            for cfg, st in pool.wait(timeout=1.0):
-                ended(cfg, st)
-            claims.refresh()
-            monitor.refresh(list(pending.values()))
-    finally:
-        if notes is not None:
-            notes.extend(pool.notes())
-        pool.close()
-        claims.release_all()
-        monitor.close()
+    with _sigterm_as_ctrl_c():
+        try:
+            while queue or pending:
+                while queue and pool.free():
+                    cfg = queue.next(training=bool(pending))
+                    if cfg is None:
+                        break
+                    # Another study process over the same runs may have claimed, finished
+                    # or be training this one since the list was made: skip it.
+                    try:
+                        other = claims.take(cfg.run_dir)
+                    except OSError as e:  # a file stands where its directory goes
+                        ended(cfg, failed(f"{type(e).__name__}: {e}"))
+                        continue
+                    held = holder(cfg.run_dir) if other is None else other
+                    if held is not None or is_finished(cfg.run_dir):
+                        ended(cfg, FINISHED if held is None else in_use(held))
+                        continue
+                    code.check()
+                    pool.start(cfg)
+                    pending[cfg.run_dir] = cfg
+                for cfg, st in pool.wait(timeout=1.0):
+                    ended(cfg, st)
+                claims.refresh()
+                monitor.refresh(list(pending.values()))
+        finally:
+            if notes is not None:
+                notes.extend(pool.notes())
+            pool.close()
+            claims.release_all()
+            monitor.close()
     return status
 
 

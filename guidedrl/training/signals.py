@@ -1,5 +1,8 @@
 """Stopping a run cleanly: SIGINT/SIGTERM ask the loop to stop at the next episode end,
-where it writes a checkpoint and raises :class:`RunInterrupted`; a second signal aborts."""
+where it writes a checkpoint and raises :class:`RunInterrupted`; a second SIGINT (Ctrl-C
+again) aborts. A second SIGTERM does not: a run's process can get one from whoever ends
+the session and one from its study's driver, which stops its runs with SIGTERM (SIGKILL
+is the way to abort without a checkpoint)."""
 
 from __future__ import annotations
 
@@ -36,7 +39,9 @@ def stop_requests() -> Iterator[list[int]]:
 
     def handler(signum, frame):
         if stop:
-            raise KeyboardInterrupt
+            if signum == signal.SIGINT:
+                raise KeyboardInterrupt
+            return  # already stopping at the next episode end
         stop.append(signum)
         warn(f"{signal.Signals(signum).name} received: stopping at the next episode end")
 
