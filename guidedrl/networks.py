@@ -27,14 +27,18 @@ def hidden_layers(x: jax.Array, hidden_sizes: Sequence[int]) -> jax.Array:
 
 
 class MLP(nn.Module):
-    """ReLU MLP with a linear output layer."""
+    """ReLU MLP with a linear output layer; with ``features``, ``(output, last hidden
+    layer)`` (the same parameters either way)."""
 
     hidden_sizes: Sequence[int]
     out_dim: int
+    features: bool = False
 
     @nn.compact
-    def __call__(self, x: jax.Array) -> jax.Array:
-        return nn.Dense(self.out_dim, name="out")(hidden_layers(x, self.hidden_sizes))
+    def __call__(self, x: jax.Array):
+        h = hidden_layers(x, self.hidden_sizes)
+        out = nn.Dense(self.out_dim, name="out")(h)
+        return (out, h) if self.features else out
 
 
 class GaussianActor(nn.Module):
@@ -69,9 +73,12 @@ class TwinCritic(nn.Module):
     """Two Q-networks as one module: parameters carry a leading axis of size 2.
 
     Returns ``(2, batch)`` Q-values; callers take ``min(axis=0)`` for the clipped double-Q.
+    With ``features`` (the same parameters), also each Q-network's trunk output, ``(2,
+    batch, width)``: what a belief head on the critic reads (:mod:`guidedrl.algos.belief`).
     """
 
     hidden_sizes: Sequence[int]
+    features: bool = False
 
     @nn.compact
     def __call__(self, x: jax.Array, action: jax.Array) -> jax.Array:
@@ -83,8 +90,12 @@ class TwinCritic(nn.Module):
             out_axes=0,
             axis_size=2,
         )
-        q = batched(self.hidden_sizes, 1, name="q")(jnp.concatenate([x, action], axis=-1))
-        return q[..., 0]
+        net = batched(self.hidden_sizes, 1, features=self.features, name="q")
+        out = net(jnp.concatenate([x, action], axis=-1))
+        if self.features:
+            q, h = out
+            return q[..., 0], h
+        return out[..., 0]
 
 
 def first_q(critic: TwinCritic, params, x: jax.Array, action: jax.Array) -> jax.Array:

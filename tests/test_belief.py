@@ -35,6 +35,7 @@ from guidedrl.config import (
     SACConfig,
     TrainConfig,
 )
+from guidedrl.networks import TwinCritic
 from guidedrl.training.logger import MACHINE_COLUMNS
 
 SMALL = Settings(hidden_sizes=(32, 32))
@@ -122,8 +123,19 @@ def stack(batches):
     return Batch(*(np.stack(parts) for parts in zip(*batches, strict=True)))
 
 
-def test_the_head_learns_what_the_history_reveals_and_stays_wide_where_it_cannot():
-    algo = SAC(SMALL, SACConfig(belief_weight=1.0), act_dim=2)
+def head_logvar(algo, agent, probe):
+    """The first head's log-variance on ``probe``, from the trunk it sits on."""
+    if algo.belief_on_critic:
+        critic = TwinCritic(SMALL.hidden_sizes, features=True)
+        _, features = critic.apply(agent.critic, probe.history, probe.action)
+        return BeliefHead(2).apply(jax.tree.map(lambda p: p[0], agent.belief), features[0])[1]
+    _, _, features = algo.core.actor_net.apply(agent.actor, probe.history, features=True)
+    return BeliefHead(2).apply(agent.belief, features)[1]
+
+
+@pytest.mark.parametrize("trunk", ["actor", "critic"])
+def test_the_head_learns_what_the_history_reveals_and_stays_wide_where_it_cannot(trunk):
+    algo = SAC(SMALL, SACConfig(belief_weight=1.0, belief_trunk=trunk), act_dim=2)
     agent = algo.init(jax.random.key(0), 4, 2)
     rng = np.random.default_rng(1)
     first = None
@@ -134,9 +146,7 @@ def test_the_head_learns_what_the_history_reveals_and_stays_wide_where_it_cannot
     assert last["belief_r2_0"] > 0.9 > first["belief_r2_0"]  # the sum: learned
     assert abs(last["belief_r2_1"]) < 0.1  # the coin: nothing to learn
     probe = hidden_bit_batch(np.random.default_rng(2), 256)
-    _, _, features = algo.core.actor_net.apply(agent.actor, probe.history, features=True)
-    _, logvar = BeliefHead(2).apply(agent.belief, features)
-    var = np.exp(np.asarray(logvar)).mean(0)
+    var = np.exp(np.asarray(head_logvar(algo, agent, probe))).mean(0)
     assert var[1] > 0.7  # the coin's normalised variance is 1: the head says it cannot tell
     assert var[0] < 0.1  # the sum is told by the history
     assert last["belief_nll"] < first["belief_nll"]
@@ -167,6 +177,38 @@ def test_the_state_reaches_the_deployed_actor_only_through_the_head_on_its_trunk
             )  # fmt: skip
         )
         assert same_trunk == (weight == 0.0)
+
+
+def test_on_the_critic_the_state_reaches_only_its_trunks_and_the_actor_only_through_them():
+    """--belief-trunk critic: two batches that differ only in the state give, after one
+    gradient step, the same Q output layers and different trunks; the actor's step is the
+    published one on the critic it has just stepped (the state reaches it only there)."""
+    rng = np.random.default_rng(3)
+    b = random_batch(rng, 32, 10, 5, 2)
+    other = b._replace(state=b.state + 3.0 * rng.standard_normal(b.state.shape).astype(np.float32))
+    algo = SAC(SMALL, SACConfig(belief_weight=1.0, belief_trunk="critic"), act_dim=2)
+    agent = algo.init(jax.random.key(0), 10, 5)
+    assert jax.tree.leaves(agent.belief)[0].shape[0] == 2  # one head per twin critic
+    one, _ = algo._gradient_step(agent, b)
+    two, _ = algo._gradient_step(agent, other)
+    q1, q2 = one.critic["params"]["q"], two.critic["params"]["q"]
+    for x, y in zip(jax.tree.leaves(q1["out"]), jax.tree.leaves(q2["out"]), strict=True):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    assert not np.array_equal(q1["hidden_1"]["kernel"], q2["hidden_1"]["kernel"])
+    # the actor's step is the published one on the critic just stepped: the state
+    # reaches it through that critic alone
+    from guidedrl.algos.base import adam_step
+
+    core, k_actor = algo.core, jax.random.split(agent.key, 3)[2]
+    x = algo.actor_input.select(b)
+    alpha = jnp.exp(agent.log_alpha)
+    grad_fn = jax.value_and_grad(core.actor_objective, has_aux=True)
+    _, grads = grad_fn(agent.actor, one.critic, alpha, x, x, k_actor)
+    actor, _ = adam_step(core.actor_tx, agent.actor, agent.actor_opt, grads)
+    for x, y in zip(jax.tree.leaves(actor), jax.tree.leaves(one.actor), strict=True):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    # and the deployed actor's published parameters never carry a head
+    assert "belief" not in one.actor["params"]
 
 
 def test_guided_sac_carries_the_head_on_its_control_actor_beside_tgrl():
@@ -273,14 +315,15 @@ def rows(path):
         ("sac", "guidedrl/POMDP-Hopper-v4", {"history": 4}),
         ("guided-sac", "guidedrl/PedestrianCrossing-PO-v2", {"guided": GuidedSACConfig(tgrl=True)}),
         ("recurrent-sac", "guidedrl/POMDP-Hopper-v4", {"recurrent": SMALL_RNN}),
+        ("sac", "guidedrl/PedestrianCrossing-PO-v2", {"history": 4, "trunk": "critic"}),
     ],
 )
 def test_a_run_with_the_head_resumes_exactly_mid_way(small, tmp_path, algo, env, extra):
     from guidedrl.training import resume, train
 
+    sac = SACConfig(belief_weight=1.0, tune_alpha=True, belief_trunk=extra.pop("trunk", "actor"))
     cfg = small("whole", algo=algo, env=env, steps=800, eval_every=400, checkpoint_every=300,
-                keep_checkpoints=True, sac=SACConfig(belief_weight=1.0, tune_alpha=True),
-                **extra)  # fmt: skip
+                keep_checkpoints=True, sac=sac, **extra)  # fmt: skip
     whole = train(cfg)
     assert "belief_nll" in rows(whole / "progress.csv")[-1]
     cut = tmp_path / "cut"
@@ -310,3 +353,10 @@ def test_bad_belief_settings_are_one_line():
         with pytest.raises(ConfigError, match=rf"--belief-weight applies to .*not --algo {algo}"):
             TrainConfig(algo=algo, sac=SACConfig(belief_weight=1.0))
     assert TrainConfig(algo="td3").sac.belief_weight == 0  # a default section is no flag
+    with pytest.raises(ConfigError, match="--belief-trunk critic places a belief head: it needs"):
+        SACConfig(belief_trunk="critic")
+    with pytest.raises(ConfigError, match=r"--belief-trunk must be one of .*got 'trunk'"):
+        SACConfig(belief_weight=1.0, belief_trunk="trunk")
+    for algo in ("asym-sac", "guided-sac", "recurrent-sac"):  # the state, or an encoder
+        with pytest.raises(ConfigError, match=rf"history alone \(--algo sac\), not --algo {algo}"):
+            TrainConfig(algo=algo, sac=SACConfig(belief_weight=1.0, belief_trunk="critic"))

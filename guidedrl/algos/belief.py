@@ -148,6 +148,26 @@ class Belief:
             "belief_stats": fresh_stats(state_dim),
         }
 
+    def init_twin(self, key: jax.Array, feature_dim: int, state_dim: int, tx) -> dict[str, Any]:
+        """The fields of a head on each of the twin critics' trunks (``--belief-trunk
+        critic``): two heads' parameters with a leading axis of 2, as the critic's."""
+        self.state_dim = state_dim
+        zeros = jnp.zeros((1, feature_dim))
+        init = jax.vmap(lambda k: BeliefHead(state_dim).init(k, zeros))
+        params = init(jax.random.split(key, 2))
+        return {
+            "belief": params,
+            "belief_opt": tx.init(params),
+            "belief_stats": fresh_stats(state_dim),
+        }
+
+    def twin_loss(self, params, features: jax.Array, target: jax.Array):
+        """Each twin critic's head on its own trunk (``features``: ``(2, batch, width)``):
+        the sum of the two weighted NLLs (as the critics' losses are summed), and the
+        first head's ``out`` for :meth:`metrics`."""
+        terms, out = jax.vmap(self.loss, in_axes=(0, 0, None))(params, features, target)
+        return jnp.sum(terms), jax.tree.map(lambda x: x[0], out)
+
     def loss(
         self, params, features: jax.Array, target: jax.Array, weight: jax.Array | None = None
     ) -> tuple[jax.Array, dict]:

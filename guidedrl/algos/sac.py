@@ -19,6 +19,7 @@ from guidedrl.algos.base import (
     Batch,
     Settings,
     adam_step,
+    critic_mse,
     sac_actor_loss,
     scan_gradient_steps,
     temperature_loss,
@@ -27,6 +28,7 @@ from guidedrl.algos.belief import Belief, CarriesBelief, normalise, update_stats
 from guidedrl.algos.soft import SoftCore, tune_from
 from guidedrl.config import SACConfig
 from guidedrl.inputs import Source
+from guidedrl.networks import TwinCritic
 
 if TYPE_CHECKING:
     from guidedrl.config import TrainConfig
@@ -51,7 +53,8 @@ class SACAgent(struct.PyTreeNode):
 
 class SAC(CarriesBelief, Algorithm):
     """SAC with its actor on ``actor_input`` and its critic on ``critic_input``; with
-    ``--belief-weight``, a belief head on the actor's trunk (:mod:`guidedrl.algos.belief`)."""
+    ``--belief-weight``, a belief head on the actor's trunk (:mod:`guidedrl.algos.belief`),
+    or with ``--belief-trunk critic`` one on each twin critic's trunk."""
 
     name = "sac"
     policy_kind = "gaussian"
@@ -73,6 +76,9 @@ class SAC(CarriesBelief, Algorithm):
         self.core = SoftCore(settings, sac, act_dim, critic_input or actor_input, tune_from)
         self.actor_inputs = (actor_input,)
         self.belief = Belief(sac.belief_weight) if sac.belief_weight > 0 else None
+        self.belief_on_critic = self.belief is not None and sac.belief_trunk == "critic"
+        if self.belief_on_critic and self.core.critic_input != actor_input:
+            raise ValueError("a belief head on the critic needs a critic on the history alone")
         self.update = jax.jit(self._update, donate_argnums=0)
 
     @classmethod
@@ -86,7 +92,12 @@ class SAC(CarriesBelief, Algorithm):
         actor = core.init_actor(k_actor, self.actor_input.width(history_dim, state_dim))
         critic = core.init_critic(k_critic, core.critic_input.width(history_dim, state_dim))
         agent = core.fresh_agent(SACAgent, critic, core.initial_log_alpha(), key, actor=actor)
-        if self.belief is not None:  # its own key, derived: the published keys are unchanged
+        if self.belief_on_critic:  # one head per twin critic, at the critic's rate
+            k_belief = jax.random.fold_in(k_critic, 3)
+            width = core.critic_net.hidden_sizes[-1]
+            fields = self.belief.init_twin(k_belief, width, state_dim, core.critic_tx)
+            agent = agent.replace(**fields)
+        elif self.belief is not None:  # its own key, derived: the published keys are unchanged
             k_belief = jax.random.fold_in(k_actor, 3)
             width = core.actor_net.hidden_sizes[-1]
             agent = agent.replace(**self.belief.init(k_belief, width, state_dim, core.actor_tx))
@@ -110,15 +121,22 @@ class SAC(CarriesBelief, Algorithm):
         key, k_target, k_actor = jax.random.split(agent.key, 3)
         y = self.critic_target(agent, batch, k_target)
         alpha = jnp.exp(agent.log_alpha)
-        critic, critic_opt, critic_loss, q_mean = core.critic_step(
-            agent.critic, agent.critic_opt, batch, y
-        )
         x, cx = self.actor_input.select(batch), core.critic_input.select(batch)
-        if self.belief is None:
+        extra = {}
+        if self.belief_on_critic:
+            critic, critic_opt, critic_loss, q_mean, head, extra = self._belief_critic_step(
+                agent, batch, cx, y
+            )
+            agent = agent.replace(**head)
+        else:
+            critic, critic_opt, critic_loss, q_mean = core.critic_step(
+                agent.critic, agent.critic_opt, batch, y
+            )
+        if self.belief is None or self.belief_on_critic:
             grad_fn = jax.value_and_grad(core.actor_objective, has_aux=True)
             (actor_loss, logp), grads = grad_fn(agent.actor, critic, alpha, x, cx, k_actor)
             actor, actor_opt = adam_step(core.actor_tx, agent.actor, agent.actor_opt, grads)
-            updates, extra = {"actor": actor, "actor_opt": actor_opt}, {}
+            updates = {"actor": actor, "actor_opt": actor_opt}
         else:
             actor_loss, logp, updates, extra = self._belief_actor_step(
                 agent, batch, critic, alpha, x, cx, k_actor
@@ -129,6 +147,29 @@ class SAC(CarriesBelief, Algorithm):
         agent = core.advance(agent, critic, critic_opt, log_alpha, alpha_opt, key, **updates)
         values = (critic_loss, actor_loss, alpha, -jnp.mean(logp), q_mean)
         return agent, dict(zip(self.base_metrics, values, strict=True)) | extra
+
+    def _belief_critic_step(self, agent: SACAgent, batch: Batch, cx, y):
+        """The critics' step with each one's belief head on its trunk (``--belief-trunk
+        critic``): the published TD loss plus the heads' NLL, one Adam step of the
+        critics and one of the heads at the critic's rate. Returns the critic, its
+        optimiser state, the TD loss alone, mean Q, the head's new fields and metrics."""
+        core, belief = self.core, self.belief
+        stats = update_stats(agent.belief_stats, batch.state)
+        target = normalise(stats, batch.state)
+        net = TwinCritic(core.critic_net.hidden_sizes, features=True)
+
+        def loss_fn(critic, heads):
+            q, features = net.apply(critic, cx, batch.action)
+            td = critic_mse(q, y)
+            term, out = belief.twin_loss(heads, features, target)
+            return td + term, (td, q, out)
+
+        grad_fn = jax.value_and_grad(loss_fn, argnums=(0, 1), has_aux=True)
+        (_, (td, q, out)), (g_critic, g_heads) = grad_fn(agent.critic, agent.belief)
+        critic, critic_opt = adam_step(core.critic_tx, agent.critic, agent.critic_opt, g_critic)
+        heads, head_opt = adam_step(core.critic_tx, agent.belief, agent.belief_opt, g_heads)
+        fields = {"belief": heads, "belief_opt": head_opt, "belief_stats": stats}
+        return critic, critic_opt, td, jnp.mean(q), fields, belief.metrics(out, cx)
 
     def _belief_actor_step(self, agent: SACAgent, batch: Batch, critic, alpha, x, cx, key):
         """The actor's step with the belief head's NLL on its trunk (one forward pass);

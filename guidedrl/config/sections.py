@@ -37,12 +37,23 @@ class SACConfig:
     that predicts the normalised privileged state from the history (Gaussian NLL;
     guidedrl.algos.belief): the state as a learning target, never an input; 0 (default):
     no head. sac, asym-sac, guided-sac, recurrent-sac."""
+    belief_trunk: Literal["actor", "critic"] = "actor"
+    """Where the belief head sits: on the actor's trunk (default), or ``critic``: one head
+    on each twin critic's trunk (its last hidden layer), trained with the critic's loss at
+    its learning rate. Only where the critic reads the history alone (``--algo sac``);
+    the deployed actor then learns from the state only through the critic it follows."""
 
     def __post_init__(self) -> None:
         positive("alpha", self.alpha)
         positive("alpha_lr", self.alpha_lr)
         non_negative("belief_weight", self.belief_weight)
         choice("tune_alpha_from", self.tune_alpha_from, ("update-after", "start-steps"))
+        choice("belief_trunk", self.belief_trunk, ("actor", "critic"))
+        if self.belief_trunk != "actor" and self.belief_weight == 0:
+            raise ConfigError(
+                f"--belief-trunk {self.belief_trunk} places a belief head: it needs "
+                "--belief-weight > 0"
+            )
         if self.target_entropy is not None and not math.isfinite(self.target_entropy):
             raise ConfigError(f"--target-entropy must be finite, got {self.target_entropy!r}")
         positive("target_entropy_scale", self.target_entropy_scale)

@@ -237,6 +237,11 @@ class TrainConfig:
                 "--belief-weight predicts the state from the history: it needs "
                 "--policy-input history, not state"
             )
+        if self.sac.belief_trunk == "critic" and self.algo != "sac":
+            raise ConfigError(
+                "--belief-trunk critic needs a critic that reads the history alone "
+                f"(--algo sac), not --algo {self.algo}"
+            )
 
     @property
     def run_dir(self) -> str:
