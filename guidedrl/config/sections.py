@@ -38,10 +38,10 @@ class SACConfig:
     guidedrl.algos.belief): the state as a learning target, never an input; 0 (default):
     no head. sac, asym-sac, guided-sac, recurrent-sac."""
     belief_trunk: Literal["actor", "critic"] = "actor"
-    """Where the belief head sits: on the actor's trunk (default), or ``critic``: one head
-    on each twin critic's trunk (its last hidden layer), trained with the critic's loss at
-    its learning rate. Only where the critic reads the history alone (``--algo sac``);
-    the deployed actor then learns from the state only through the critic it follows."""
+    """Where the belief head sits: on the actor's trunk (default), or on each twin critic's
+    trunk (critic: its last hidden layer), trained with the critic's loss at its learning
+    rate. Only where the critic reads the history alone (--algo sac); the deployed actor
+    then learns from the state only through the critic it follows."""
 
     def __post_init__(self) -> None:
         positive("alpha", self.alpha)

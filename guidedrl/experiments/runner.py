@@ -282,6 +282,15 @@ def check_workers(workers: object) -> None:
     check_count("--workers", workers)
 
 
+def _check_arguments(configs, backend: str, workers: int, retries: int | None) -> None:
+    if backend not in BACKENDS:
+        raise GuidedRLError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
+    check_workers(workers)
+    if retries is not None:
+        check_count("--retries", retries, minimum=0)
+    _check_distinct(configs)
+
+
 def run_all(
     configs: list[TrainConfig],
     workers: int = 2,
@@ -303,12 +312,7 @@ def run_all(
     lost (default :data:`~.cluster.DEFAULT_RETRIES`). ``notes`` gets a line for each
     thing the summary should say that no run's status does (a node that did not see the
     run directories). ``on_end(config, status)`` is called as each started run ends."""
-    if backend not in BACKENDS:
-        raise GuidedRLError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
-    check_workers(workers)
-    if retries is not None:
-        check_count("--retries", retries, minimum=0)
-    _check_distinct(configs)
+    _check_arguments(configs, backend, workers, retries)
     status = {c.run_dir: FINISHED for c in configs if is_finished(c.run_dir)}
     todo = [c for c in configs if not is_finished(c.run_dir)]
     where = f"{workers} local workers" if backend == "local" else "Ray"
