@@ -141,11 +141,15 @@ class Belief:
 
     def init(self, key: jax.Array, feature_dim: int, state_dim: int, tx) -> dict[str, Any]:
         """The head's fields of a fresh agent: parameters, Adam state, statistics."""
-        params = self.init_head(key, feature_dim, state_dim)
+        return self._fields(self.init_head(key, feature_dim, state_dim), tx)
+
+    def _fields(self, params, tx) -> dict[str, Any]:
+        """The agent's fields for head parameters ``params``: them, their Adam state, fresh
+        statistics."""
         return {
             "belief": params,
             "belief_opt": tx.init(params),
-            "belief_stats": fresh_stats(state_dim),
+            "belief_stats": fresh_stats(self.state_dim),
         }
 
     def init_twin(self, key: jax.Array, feature_dim: int, state_dim: int, tx) -> dict[str, Any]:
@@ -154,12 +158,7 @@ class Belief:
         self.state_dim = state_dim
         zeros = jnp.zeros((1, feature_dim))
         init = jax.vmap(lambda k: BeliefHead(state_dim).init(k, zeros))
-        params = init(jax.random.split(key, 2))
-        return {
-            "belief": params,
-            "belief_opt": tx.init(params),
-            "belief_stats": fresh_stats(state_dim),
-        }
+        return self._fields(init(jax.random.split(key, 2)), tx)
 
     def twin_loss(self, params, features: jax.Array, target: jax.Array):
         """Each twin critic's head on its own trunk (``features``: ``(2, batch, width)``):
