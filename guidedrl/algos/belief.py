@@ -218,16 +218,21 @@ class CarriesBelief:
         if self.belief is not None:
             self.belief.split_by(name, index)
 
-    def belief_step(self, agent, objective, stats) -> tuple[jax.Array, jax.Array, dict, dict]:
-        """One Adam step of the actor and the head (at the actor's rate) on
-        ``objective(actor, head) -> (total, (sac_loss, logp, out))``: the SAC loss, log pi,
-        the agent's new fields (``stats``, the updated normalisation, among them) and the
-        head's ``out`` for :meth:`Belief.metrics`."""
-        tx = self.core.actor_tx
+    def belief_step(
+        self, agent, objective, stats, on: str = "actor", tx=None
+    ) -> tuple[jax.Array, jax.Array, dict, dict]:
+        """One Adam step of the network ``on`` (the actor; the critic with ``--belief-trunk
+        critic``) and the head, both at ``tx`` (default the actor's rate), on
+        ``objective(params, head) -> (total, (loss, aux, out))``: the network's own loss
+        (SAC's actor loss, the TD loss), what rides with it (log pi, Q) and the head's
+        ``out`` for :meth:`Belief.metrics`. Returns the loss, aux, the agent's new fields
+        (``stats``, the updated normalisation, among them) and ``out``."""
+        tx = self.core.actor_tx if tx is None else tx
+        params, opt = getattr(agent, on), getattr(agent, f"{on}_opt")
         grad_fn = jax.value_and_grad(objective, argnums=(0, 1), has_aux=True)
-        (_, (actor_loss, logp, out)), (g_actor, g_head) = grad_fn(agent.actor, agent.belief)
-        actor, actor_opt = adam_step(tx, agent.actor, agent.actor_opt, g_actor)
+        (_, (loss, aux, out)), (g_params, g_head) = grad_fn(params, agent.belief)
+        params, opt = adam_step(tx, params, opt, g_params)
         head, head_opt = adam_step(tx, agent.belief, agent.belief_opt, g_head)
-        updates = {"actor": actor, "actor_opt": actor_opt, "belief": head}
+        updates = {on: params, f"{on}_opt": opt, "belief": head}
         updates |= {"belief_opt": head_opt, "belief_stats": stats}
-        return actor_loss, logp, updates, out
+        return loss, aux, updates, out

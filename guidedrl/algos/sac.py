@@ -164,11 +164,8 @@ class SAC(CarriesBelief, Algorithm):
             term, out = belief.twin_loss(heads, features, target)
             return td + term, (td, q, out)
 
-        grad_fn = jax.value_and_grad(loss_fn, argnums=(0, 1), has_aux=True)
-        (_, (td, q, out)), (g_critic, g_heads) = grad_fn(agent.critic, agent.belief)
-        critic, critic_opt = adam_step(core.critic_tx, agent.critic, agent.critic_opt, g_critic)
-        heads, head_opt = adam_step(core.critic_tx, agent.belief, agent.belief_opt, g_heads)
-        fields = {"belief": heads, "belief_opt": head_opt, "belief_stats": stats}
+        td, q, fields, out = self.belief_step(agent, loss_fn, stats, "critic", core.critic_tx)
+        critic, critic_opt = fields.pop("critic"), fields.pop("critic_opt")
         return critic, critic_opt, td, jnp.mean(q), fields, belief.metrics(out, cx)
 
     def _belief_actor_step(self, agent: SACAgent, batch: Batch, critic, alpha, x, cx, key):
