@@ -178,6 +178,33 @@ def test_pickle_disguised_as_checkpoint_is_not_executed(tmp_path):
     assert not marker.exists()
 
 
+def test_a_checkpoint_missing_a_file_is_named_and_skipped_and_buffer_is_no_checkpoint(
+    tmp_path,
+):
+    """A work tree recovered without its ignored files keeps manifests whose agent file is
+    gone: the resume says which file is missing, falls back to the older checkpoint, and
+    does not take ``checkpoints/buffer/`` (the chunks) for a checkpoint."""
+    import json
+
+    from guidedrl.training.checkpoint import (
+        RUN_CHECKPOINT_FORMAT,
+        RUN_CHECKPOINT_VERSION,
+        latest_run_checkpoint,
+    )
+
+    root = tmp_path / "checkpoints"
+    (root / "buffer").mkdir(parents=True)
+    head = {"format": RUN_CHECKPOINT_FORMAT, "format_version": RUN_CHECKPOINT_VERSION}
+    for step, files in ((1, {}), (2, {"agent.safetensors": {"bytes": 8, "sha256": "0"}})):
+        (root / f"step-{step:010d}").mkdir()
+        manifest = head | {"step": step, "files": files, "buffer_chunks": []}
+        (root / f"step-{step:010d}" / "manifest.json").write_text(json.dumps(manifest))
+    said = []
+    ckpt, manifest = latest_run_checkpoint(tmp_path, said.append)
+    assert (ckpt.name, manifest["step"]) == ("step-0000000001", 1)
+    assert len(said) == 1 and "agent.safetensors is missing" in said[0], said
+
+
 def test_checkpoint_keeps_the_prng_a_run_started_with(tmp_path):
     """A checkpoint's keys come back in their own PRNG implementation (recorded, or told
     apart by shape in files that predate the record), not the template's."""

@@ -260,7 +260,9 @@ def check_run_checkpoint(ckpt: Path) -> dict[str, Any]:
     named = [(ckpt / n, i) for n, i in manifest.get("files", {}).items()]
     named += [(ckpt.parent / "buffer" / c["file"], c) for c in manifest.get("buffer_chunks", [])]
     for p, info in named:
-        if not p.is_file() or p.stat().st_size != info["bytes"] or _sha256(p) != info["sha256"]:
+        if not p.is_file():
+            raise PolicyFileError(f"{p} is missing (named by {ckpt.name}/manifest.json)")
+        if p.stat().st_size != info["bytes"] or _sha256(p) != info["sha256"]:
             raise PolicyFileError(f"{p} is truncated or modified (size/SHA-256 mismatch)")
     return manifest
 
@@ -270,7 +272,7 @@ def latest_run_checkpoint(run_dir: Path, log=None) -> tuple[Path, dict[str, Any]
     root = run_dir / "checkpoints"
     if not root.is_dir():
         return None
-    for ckpt in sorted(root.iterdir(), reverse=True):
+    for ckpt in sorted(root.glob("step-*"), reverse=True):  # not buffer/: no checkpoint
         if not ckpt.is_dir():
             continue
         try:
