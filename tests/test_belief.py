@@ -30,6 +30,7 @@ from guidedrl.algos.sac import SAC
 from guidedrl.batches import SequenceBatch
 from guidedrl.config import (
     ConfigError,
+    DistillConfig,
     GuidedSACConfig,
     RecurrentConfig,
     SACConfig,
@@ -353,6 +354,13 @@ def test_bad_belief_settings_are_one_line():
         with pytest.raises(ConfigError, match=rf"--belief-weight applies to .*not --algo {algo}"):
             TrainConfig(algo=algo, sac=SACConfig(belief_weight=1.0))
     assert TrainConfig(algo="td3").sac.belief_weight == 0  # a default section is no flag
+    # distilled-sac reads the sac section for its fine-tune but has no head to train
+    with pytest.raises(ConfigError, match="distilled-sac's student carries no belief head"):
+        TrainConfig(
+            algo="distilled-sac",
+            distill=DistillConfig(teacher="t"),
+            sac=SACConfig(belief_weight=1.0),
+        )
     with pytest.raises(ConfigError, match="--belief-trunk critic places a belief head: it needs"):
         SACConfig(belief_trunk="critic")
     with pytest.raises(ConfigError, match=r"--belief-trunk must be one of .*got 'trunk'"):

@@ -81,8 +81,9 @@ def add_parsers(subparsers) -> None:
         "--score",
         action="store_true",
         help="train nothing: score the finished runs of a study file with a [pilot] table "
-        "and its baselines on the pilot's validation scenarios, and write OUT/pilot.md and "
-        "OUT/pilot.csv with the verdict of the pilot's rule",
+        "and its baselines (a driving pilot: on its validation scenarios; kind mujoco: "
+        "final-return IQM against its bar table), and write OUT/pilot.md and OUT/pilot.csv "
+        "with the verdict of the pilot's rule",
     )
     p.add_argument(
         "--plan",

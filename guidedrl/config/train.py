@@ -232,6 +232,12 @@ class TrainConfig:
         # the API refuses what the CLI and study files refuse: a head nothing would train
         if (where := misplaced_section(self.algo, "sac")) is not None:
             raise ConfigError(f"--belief-weight {where}")
+        if "distill" in SECTIONS[self.algo]:  # reads the sac section, carries no head
+            raise ConfigError(
+                f"--belief-weight: --algo {self.algo}'s student carries no belief head "
+                "(the state is its teacher's and its critic's input); use it with --algo "
+                "sac, asym-sac, guided-sac or recurrent-sac"
+            )
         if self.policy_input == "state":
             raise ConfigError(
                 "--belief-weight predicts the state from the history: it needs "
