@@ -151,3 +151,37 @@ def test_the_non_privileged_bar_is_the_stricter_one():
     strict = PilotSpec(**{**spec.__dict__, "bar": "non-privileged"})
     walker = next(r for r in mujoco_verdict(study, strict)[0] if r[1] == "Walker2d")
     assert walker[5] == "sac"  # asymmetric SAC reads the state: it cannot set this bar
+
+
+def test_a_mujoco_pilot_with_bases_passes_only_its_arms(tmp_path):
+    """``[pilot.bases]`` says which rows are arms: a base (or a student's teacher) that
+    clears the bar is no arm that passes; the table names each row's role."""
+    import dataclasses
+
+    from guidedrl.experiments.pilot import mujoco_verdict, score_mujoco
+    from guidedrl.experiments.study_file import load_study
+
+    root = Path(__file__).resolve().parent.parent
+    study = load_study(root / "studies" / "privileged-targets-mujoco.toml")
+    study = dataclasses.replace(
+        study, out=tmp_path, runs=tuple(dataclasses.replace(r, config=dataclasses.replace(
+            r.config, out=str(root / r.config.run_dir))) for r in study.runs),
+    )  # fmt: skip
+    loose = PilotSpec(rule=Path("RULE.md"), kind="mujoco", bar_table=root /
+                      "results/pomdp/report/table.csv", ratio=0.1)  # fmt: skip
+    # committed: belief-asym 636 / 952 and asym-sac 910 / 811 against 4258 / 540
+    assert {"belief-asym", "asym-sac"} <= set(mujoco_verdict(study, loose)[1])
+    spec = dataclasses.replace(loose, bases={"belief-asym": "asym-sac"})
+    assert mujoco_verdict(study, spec)[1] == ["belief-asym"]
+    text = score_mujoco(study, spec).read_text()
+    assert "| asym-sac (base of belief-asym) | HalfCheetah |" in text
+    assert "| belief-sac-h4 (not an arm) | HalfCheetah |" in text
+    assert "- Pass: belief-asym" in text
+
+
+def test_pilot_bases_must_name_rows_of_the_study(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text('[algorithms.arm]\nalgo = "sac"\n[pilot]\nrule = "R.md"\nkind = "mujoco"\n'
+                 'bar-table = "t.csv"\n[pilot.bases]\narm = "bsae"\n')  # fmt: skip
+    with pytest.raises(ConfigError, match=r"\[pilot.bases\] names 'bsae', not a row of the study"):
+        pilot_spec(f)

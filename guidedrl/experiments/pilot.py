@@ -24,6 +24,10 @@ while the pedestrian is hidden, and the rule's mechanical verdict — which arms
 eligible, their order (fewer crashes; then the larger slow-down near gaps; then the larger
 discounted return) and which beat the bar. The rule file's prose says what follows
 from the verdict; the table cites it.
+
+``kind = "mujoco"`` scores final returns instead (:func:`mujoco_verdict`: each row's IQM
+over its seeds against a report's best row, ``bar-table``); ``[pilot.bases]`` (arm = its
+base row) says which rows are arms, so that a base or a student's teacher never passes.
 """
 
 from __future__ import annotations
@@ -48,6 +52,7 @@ PILOT_KEYS = {
     "max-timeouts": "max_timeouts",
     "success-margin": "success_margin",
     "baselines": "baselines",
+    "bases": "bases",
 }
 
 
@@ -72,6 +77,10 @@ class PilotSpec:
     max_timeouts: float = 2.0
     success_margin: float = 0.5
     baselines: dict[str, Path] = field(default_factory=dict)
+    bases: dict[str, str] = field(default_factory=dict)
+    """Kind ``mujoco``: each arm's own base (arm row -> base row of the study). Given, only
+    its keys are arms (the verdict's "Pass" names no base, and no other row such as a
+    student's teacher); empty, every row of the study is an arm."""
 
     def __post_init__(self) -> None:
         if self.kind not in ("driving", "mujoco"):
@@ -85,6 +94,10 @@ class PilotSpec:
                 "[pilot] scenario-seed 0 is the reported test set: a pilot scores on "
                 "validation scenarios of another seed"
             )
+        if not all(isinstance(v, str) for v in self.bases.values()):
+            raise ConfigError(
+                f"[pilot.bases] maps an arm to its base row's name, got {self.bases!r}"
+            )
         if not isinstance(self.scenarios, int) or self.scenarios < 1:
             raise ConfigError(
                 f"[pilot] scenarios must be a positive integer, got {self.scenarios!r}"
@@ -94,7 +107,8 @@ class PilotSpec:
 def pilot_spec(path: str | Path) -> PilotSpec | None:
     """The ``[pilot]`` table of the study file at ``path`` (None without one); an
     unknown key is one line naming it."""
-    data = tomllib.loads(Path(path).read_text()).get("pilot")
+    whole = tomllib.loads(Path(path).read_text())
+    data = whole.get("pilot")
     if data is None:
         return None
     if not isinstance(data, dict):
@@ -104,6 +118,9 @@ def pilot_spec(path: str | Path) -> PilotSpec | None:
         raise ConfigError(
             f"{path}: unknown [pilot] key {unknown[0]!r} (known: {', '.join(PILOT_KEYS)})"
         )
+    named = set(data.get("bases", {})) | set(map(str, data.get("bases", {}).values()))
+    if unknown := sorted(named - set(whole.get("algorithms", {}))):
+        raise ConfigError(f"{path}: [pilot.bases] names {unknown[0]!r}, not a row of the study")
     fields = {PILOT_KEYS[k]: v for k, v in data.items()}
     fields["rule"] = Path(fields.get("rule", ""))
     fields["baselines"] = {k: Path(v) for k, v in fields.get("baselines", {}).items()}
@@ -324,9 +341,10 @@ def mujoco_verdict(study, spec: PilotSpec):
         wanted[r.algorithm, r.task] = wanted.get((r.algorithm, r.task), 0) + 1
         if is_finished(run):
             got.append(_final_return(run))
+    arms = set(spec.bases) or set(finals)
     rows, passed = [], []
     for arm, tasks in finals.items():
-        ok = True
+        ok = arm in arms
         for task, got in tasks.items():
             name, bar = bars.get(task, ("none", float("nan")))
             value = float(iqm(np.asarray(got, float))) if got else float("nan")
@@ -337,6 +355,13 @@ def mujoco_verdict(study, spec: PilotSpec):
         if ok:
             passed.append(arm)
     return rows, passed
+
+
+def _role(row: str, bases: dict[str, str], base_of: dict[str, str]) -> str:
+    """A MuJoCo pilot's row as its table names it: an arm, an arm's base, or neither."""
+    if not bases or row in bases:
+        return row
+    return f"{row} (base of {base_of[row]})" if row in base_of else f"{row} (not an arm)"
 
 
 def score_mujoco(study, spec: PilotSpec) -> Path:
@@ -354,8 +379,12 @@ def score_mujoco(study, spec: PilotSpec) -> Path:
         "| ratio |",
         "|---|---|---|---|---:|---|---:|",
     ]
+    base_of: dict[str, str] = {}  # a base row -> the arms it is the base of
+    for arm, base in spec.bases.items():
+        base_of[base] = f"{base_of[base]}, {arm}" if base in base_of else arm
     for arm, task, k, got, value, name, bar, ratio, n in rows:
         finals = " / ".join(f"{x:.0f}" for x in got) or "—"
+        arm = _role(arm, spec.bases, base_of)
         iqm, rel = (f"{value:.1f}", f"{ratio:.2f}") if got else ("—", "—")  # none finished
         lines.append(
             f"| {arm} | {task} | {k}/{n} | {finals} | {iqm} | {name} ({bar:.1f}) | {rel} |"
