@@ -82,6 +82,29 @@ def test_the_regression_target_is_the_teachers_action_on_the_batchs_states(teach
     assert float(metrics["bc_loss"]) == pytest.approx(want, rel=1e-4)
 
 
+def test_a_tuned_temperature_starts_at_the_teachers_and_holds_through_dagger(teacher):
+    """DAgger trains no entropy term: a temperature tuned meanwhile grows without bound
+    (the first pilot student's critic loss became inf). It starts at the teacher's last,
+    holds while DAgger lasts and is tuned after; the student's log-std is taught the
+    teacher's, so that its spread is the one that temperature was tuned for."""
+    sac = SACConfig(tune_alpha=True, alpha=0.7)
+    algo = DistilledSAC(Settings(hidden_sizes=(16,)), sac, DistillConfig(str(teacher), 500), 3,
+                        ENV, update_after=100)  # fmt: skip
+    with open(teacher / "progress.csv", newline="") as f:
+        want = float(list(csv.DictReader(f))[-1]["alpha"])
+    agent = algo.init(jax.random.key(0), 11, 11)
+    assert float(np.exp(agent.log_alpha)) == pytest.approx(want, rel=1e-6) != 0.7
+    batch = random_batch(np.random.default_rng(0), 32, 11, 11, 3)
+    spreads = []
+    for _ in range(60):  # DAgger: 400 gradient steps (500 - update_after)
+        agent, metrics = algo._gradient_step(agent, batch)
+        spreads.append(float(metrics["bc_log_std"]))
+    assert float(np.exp(agent.log_alpha)) == pytest.approx(want, rel=1e-6)  # held
+    assert spreads[-1] < 0.5 * spreads[0]  # the student's spread approaches the teacher's
+    tuned, _ = algo._gradient_step(agent.replace(step=400), batch)  # DAgger is over
+    assert float(tuned.log_alpha) != float(agent.log_alpha)
+
+
 @pytest.mark.parametrize("dagger", [700, 400], ids=["mid-distillation", "mid-fine-tune"])
 def test_a_student_resumes_exactly(small, teacher, tmp_path, dagger):
     """Resumed from the earlier of the two checkpoints kept (at about 600 steps): inside
