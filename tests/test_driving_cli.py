@@ -205,4 +205,10 @@ def test_eval_driving_counts_by_behaviour_and_contrasts_with_safe_policies(tmp_p
     assert sum(int(r["crashes"]) for r in rows) == crashes > 0
     listed = (out / "contrast.csv").read_text().splitlines()[1:]
     assert 0 < len(listed) <= crashes and f"{len(listed)} of 80 scenarios" in text
-    assert "guidedrl drive-video --policy constant-speed --scenario" in text
+    assert "guidedrl drive-video --policy constant-speed --seed 0 --scenario" in text
+    # on another scenario seed (a pilot's validation set) the line names it
+    assert main([*args[:5], "--seed", "1", *args[5:]]) == 0
+    assert (
+        "guidedrl drive-video --policy constant-speed --seed 1 --scenario"
+        in capsys.readouterr().out
+    )

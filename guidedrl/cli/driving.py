@@ -187,9 +187,11 @@ def _print_contrast(ns, scenarios, episodes, out: Path, env_id: str) -> None:
         f.write("scenario," + ",".join(ns.show) + "\n")
         for i in listed:
             f.write(f"{i}," + ",".join(_word(shown[r][i]) for r in ns.show) + "\n")
-            print(f"scenario {i}: " + "; ".join(f"{r}: {_word(shown[r][i])}" for r in ns.show))
-    if listed:
-        print(f"guidedrl drive-video --policy {ns.policy} --scenario {listed[0]} --out ...")
+            beside = "; ".join(f"{r}: {_word(shown[r][i])}" for r in ns.show)
+            print(f"scenario {i}" + (f": {beside}" if beside else ""))
+    if listed:  # the same scenario seed: another seed's scenario i is another scenario
+        print(f"guidedrl drive-video --policy {ns.policy} --seed {ns.seed} "
+              f"--scenario {listed[0]} --out ...")  # fmt: skip
 
 
 def _word(e) -> str:
