@@ -25,10 +25,11 @@ RECIPES = {
     "results/driving/v2/pilot": {"studies/imitation-gap-pilot.toml": True},
     "results/privileged-targets/pilot": {"studies/privileged-targets-pilot.toml": False},
     "results/privileged-targets/mujoco": {"studies/privileged-targets-mujoco.toml": False},
+    "results/privileged-targets/teacher": {"studies/privileged-targets-teacher.toml": True},
     "results/driving/v2/study": {
-        "studies/driving-v2.toml": True,
+        "studies/driving-v2.toml": False,  # issue 44: sac's partial seeds 3-4 training
         "studies/imitation-gap.toml": True,
-        "studies/privileged-targets.toml": False,  # issue 44: seed 0 of sac-h4 so far
+        "studies/privileged-targets.toml": False,  # issue 44: sac-h4 seeds 1-4 training
     },
 }
 

@@ -80,10 +80,9 @@ def add_parsers(subparsers) -> None:
     p.add_argument(
         "--score",
         action="store_true",
-        help="train nothing: score the finished runs of a study file with a [pilot] table "
-        "and its baselines (a driving pilot: on its validation scenarios; kind mujoco: "
-        "final-return IQM against its bar table), and write OUT/pilot.md and OUT/pilot.csv "
-        "with the verdict of the pilot's rule",
+        help="train nothing: score a study's finished runs and its [pilot]'s baselines "
+        "(driving: on validation scenarios; kind mujoco: final-return IQM against its bar "
+        "table); write OUT/pilot.md, OUT/pilot.csv with the verdict of the pilot's rule",
     )
     p.add_argument(
         "--plan",
