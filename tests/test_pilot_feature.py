@@ -185,3 +185,5 @@ def test_pilot_bases_must_name_rows_of_the_study(tmp_path):
                  'bar-table = "t.csv"\n[pilot.bases]\narm = "bsae"\n')  # fmt: skip
     with pytest.raises(ConfigError, match=r"\[pilot.bases\] names 'bsae', not a row of the study"):
         pilot_spec(f)
+    with pytest.raises(ConfigError, match=r"\[pilot.bases\] is for kind mujoco"):
+        PilotSpec(rule=Path("R.md"), bases={"arm": "base"})  # a driving pilot's

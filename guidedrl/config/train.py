@@ -233,10 +233,12 @@ class TrainConfig:
         if (where := misplaced_section(self.algo, "sac")) is not None:
             raise ConfigError(f"--belief-weight {where}")
         if "distill" in SECTIONS[self.algo]:  # reads the sac section, carries no head
+            carriers = [a for a in ALGOS if "sac" in SECTIONS[a] and "distill" not in SECTIONS[a]]
             raise ConfigError(
                 f"--belief-weight: --algo {self.algo}'s student carries no belief head "
                 "(the state is its teacher's and its critic's input); use it with --algo "
-                "sac, asym-sac, guided-sac or recurrent-sac"
+                + ", ".join(carriers[:-1])
+                + f" or {carriers[-1]}"
             )
         if self.policy_input == "state":
             raise ConfigError(

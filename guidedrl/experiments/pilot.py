@@ -94,6 +94,9 @@ class PilotSpec:
                 "[pilot] scenario-seed 0 is the reported test set: a pilot scores on "
                 "validation scenarios of another seed"
             )
+        if self.bases and self.kind != "mujoco":
+            raise ConfigError("[pilot.bases] is for kind mujoco (a driving pilot's baselines "
+                              "are [pilot.baselines])")  # fmt: skip
         if not all(isinstance(v, str) for v in self.bases.values()):
             raise ConfigError(
                 f"[pilot.bases] maps an arm to its base row's name, got {self.bases!r}"
@@ -357,11 +360,12 @@ def mujoco_verdict(study, spec: PilotSpec):
     return rows, passed
 
 
-def _role(row: str, bases: dict[str, str], base_of: dict[str, str]) -> str:
+def _role(row: str, bases: dict[str, str]) -> str:
     """A MuJoCo pilot's row as its table names it: an arm, an arm's base, or neither."""
     if not bases or row in bases:
         return row
-    return f"{row} (base of {base_of[row]})" if row in base_of else f"{row} (not an arm)"
+    of = [arm for arm, base in bases.items() if base == row]
+    return f"{row} (base of {', '.join(of)})" if of else f"{row} (not an arm)"
 
 
 def score_mujoco(study, spec: PilotSpec) -> Path:
@@ -379,12 +383,9 @@ def score_mujoco(study, spec: PilotSpec) -> Path:
         "| ratio |",
         "|---|---|---|---|---:|---|---:|",
     ]
-    base_of: dict[str, str] = {}  # a base row -> the arms it is the base of
-    for arm, base in spec.bases.items():
-        base_of[base] = f"{base_of[base]}, {arm}" if base in base_of else arm
     for arm, task, k, got, value, name, bar, ratio, n in rows:
         finals = " / ".join(f"{x:.0f}" for x in got) or "—"
-        arm = _role(arm, spec.bases, base_of)
+        arm = _role(arm, spec.bases)
         iqm, rel = (f"{value:.1f}", f"{ratio:.2f}") if got else ("—", "—")  # none finished
         lines.append(
             f"| {arm} | {task} | {k}/{n} | {finals} | {iqm} | {name} ({bar:.1f}) | {rel} |"
