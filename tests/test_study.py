@@ -629,6 +629,50 @@ def test_a_study_publishes_each_finished_run_without_its_checkpoints(tmp_path):
         load_study(write_study(tmp_path, inside + text, "in.toml"))
 
 
+def test_retrain_before_trains_an_older_published_run_again_and_replaces_it(tmp_path):
+    """``retrain-before``: a published run that an older guidedrl trained counts as not
+    finished; it trains in OUT while the old copy stays published, and the new run
+    replaces it when it finishes. A row's own key overrides the file's; a current run is
+    skipped; a stale finished run in OUT is refused in one line; a bad version too."""
+    from guidedrl.experiments.plan import plan_lines
+
+    text = SMOKE.replace("seeds = 2\n", "seeds = 1\n")
+    head = f'out = "{tmp_path / "runs"}"\npublish = "{tmp_path / "results"}"\n'
+    path = write_study(tmp_path, head + text)
+    assert run_study(path, workers=1, progress=False).ok
+    shutil.rmtree(tmp_path / "runs")  # a fresh machine: the runs are published only
+    old = {alg: tmp_path / "results" / CELL / alg / "seed0" for alg in ("sac-h2", "td3")}
+    for run in old.values():  # both trained by "0.1.0"
+        saved = json.loads((run / "config.json").read_text())
+        (run / "config.json").write_text(json.dumps({**saved, "guidedrl_version": "0.1.0"}))
+        (run / "old.txt").write_text("the 0.1.0 run\n")
+    # the file says 0.5.0; td3's own table keeps its 0.1.0 run (0.1 is not older than 0.1)
+    stale = text.replace('algo = "td3"\n', 'algo = "td3"\nretrain-before = "0.1"\n')
+    path = write_study(tmp_path, head + 'retrain-before = "0.5.0"\n' + stale)
+    study = load_study(path)
+    assert [r.retrain_before for r in study.runs] == ["0.5.0", "0.1"]
+    plan = "\n".join(plan_lines(study, workers=1, nodes=1, cores=1))
+    assert "the 1 runs left (1 of them published by a guidedrl older than 0.5.0)" in plan
+    summary = run_study(path, workers=1, progress=False)
+    assert summary.ok and summary.done == [str(tmp_path / "runs" / CELL / "sac-h2" / "seed0")]
+    assert summary.finished_before == [str(tmp_path / "runs" / CELL / "td3" / "seed0")]
+    import guidedrl
+
+    now = json.loads((old["sac-h2"] / "config.json").read_text())["guidedrl_version"]
+    assert now == guidedrl.__version__ and not (old["sac-h2"] / "old.txt").exists()
+    assert (old["td3"] / "old.txt").exists()  # not retrained
+    # a stale finished run in OUT itself: refused, naming it
+    run = tmp_path / "runs" / CELL / "sac-h2" / "seed0"
+    saved = json.loads((run / "config.json").read_text())
+    (run / "config.json").write_text(json.dumps({**saved, "guidedrl_version": "0.4.9"}))
+    with pytest.raises(ConfigError, match=r"seed0 holds a finished run older than .* 0\.5\.0"):
+        run_study(path, workers=1, progress=False)
+    with pytest.raises(ConfigError, match=r"retrain-before: expected a guidedrl version .*'new'"):
+        load_study(write_study(tmp_path, head + 'retrain-before = "new"\n' + text, "v.toml"))
+    with pytest.raises(ConfigError, match=r"retrain-before: needs publish"):
+        load_study(write_study(tmp_path, 'retrain-before = "0.5"\n' + text, "p.toml"))
+
+
 TEACHER_STUDY = """\
 tasks = ["Hopper"]
 observability = ["partial"]

@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 # results directory: {study file: complete (every run it names is committed)}
 RECIPES = {
     "results/pomdp": {
-        "studies/pomdp.toml": True,
+        "studies/pomdp.toml": False,  # issue 44 item 5: the 0.5.0 refresh training
         "studies/pomdp-normalisation.toml": False,  # issue 44: training
     },
     "results/pomdp/pilots/imitation": {"studies/imitation-pilot.toml": True},

@@ -24,7 +24,7 @@ from pathlib import Path
 
 from guidedrl.config.algorithms import ALGORITHMS
 from guidedrl.experiments.runs import last_progress_row
-from guidedrl.experiments.study import finished_in_publish, published
+from guidedrl.experiments.study import finished_in_publish, published, stale_in_publish
 from guidedrl.lock import is_finished
 
 
@@ -69,7 +69,7 @@ def _finished(study, run) -> tuple[bool, float | None]:
     run_dir = Path(run.config.run_dir)
     if is_finished(run_dir):
         return True, training_seconds(run_dir)
-    if finished_in_publish(study, run.config):
+    if finished_in_publish(study, run):
         return True, training_seconds(published(study, run_dir))
     return False, None
 
@@ -127,6 +127,9 @@ def plan_lines(study, workers: int, nodes: int, cores: int) -> list[str]:
         return [*lines, "nothing left to run"]
     longest = max(estimate(r) for r in todo)
     left = f"the {len(todo)} runs left" if len(todo) < n else "in all"
+    if stale := [r for r in todo if stale_in_publish(study, r)]:
+        versions = ", ".join(sorted({str(r.retrain_before) for r in stale}))
+        left += f" ({len(stale)} of them published by a guidedrl older than {versions})"
     mem = peak * min(workers, len(todo))
     lines += [
         f"{left}: {total / 3600:,.0f} core-hours",

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from guidedrl.errors import ConfigError
 from guidedrl.experiments.status import FINISHED, Kind, RunStatus
-from guidedrl.experiments.study_file import Study, load_study
+from guidedrl.experiments.study_file import Study, StudyRun, load_study
 from guidedrl.files import atomic_write
 
 
@@ -76,12 +76,27 @@ def check_finished_runs(study: Study) -> None:
     from guidedrl.lock import is_finished
 
     for run in study.runs:
-        differ = config_differences(run.config) if is_finished(run.config.run_dir) else None
+        finished = is_finished(run.config.run_dir)
+        differ = config_differences(run.config) if finished else None
         if differ:
             raise ConfigError(
                 f"{run.config.run_dir} holds a finished run with another config "
                 f"({', '.join(differ[:3])}); choose another --out or remove that run"
             )
+        if finished and study.publish is not None and run.stale(saved_config(run.config.run_dir)):
+            raise ConfigError(
+                f"{run.config.run_dir} holds a finished run older than the study's "
+                f"retrain-before {run.retrain_before}; remove it from out to train it again"
+            )
+
+
+def saved_config(run_dir: str | Path) -> dict:
+    """A run directory's config.json ({} where it has no readable one)."""
+    try:
+        saved = json.loads((Path(run_dir) / "config.json").read_text())
+    except (OSError, ValueError):
+        return {}
+    return saved if isinstance(saved, dict) else {}
 
 
 def published(study: Study, run_dir: str | Path) -> Path | None:
@@ -94,16 +109,29 @@ def published(study: Study, run_dir: str | Path) -> Path | None:
         return None
 
 
-def finished_in_publish(study: Study, config) -> bool:
-    """A run not finished in OUT whose published copy is finished, with the same config:
-    done, though its OUT is gone (a fresh machine, another home directory)."""
+def finished_in_publish(study: Study, run: StudyRun) -> bool:
+    """A run not finished in OUT whose published copy is finished, with the same config
+    and not older than the run's ``retrain-before``: done, though its OUT is gone (a
+    fresh machine, another home directory)."""
     from guidedrl.experiments.one_run import config_differences
     from guidedrl.lock import is_finished
 
+    config = run.config
     dest = published(study, config.run_dir)
     if dest is None or is_finished(config.run_dir) or not is_finished(dest):
         return False
+    if stale_in_publish(study, run):
+        return False
     return not config_differences(dataclasses.replace(config, out=str(dest)))
+
+
+def stale_in_publish(study: Study, run: StudyRun) -> bool:
+    """Whether the run's published copy is finished but older than its ``retrain-before``
+    (trained again)."""
+    from guidedrl.lock import is_finished
+
+    dest = published(study, run.config.run_dir)
+    return dest is not None and is_finished(dest) and run.stale(saved_config(dest))
 
 
 def run_study(
@@ -153,7 +181,7 @@ def run_study(
     _open_out(study, command)
     notes: list[str] = []
     publish_runs(study, notes=notes)
-    elsewhere = {r.config.run_dir for r in study.runs if finished_in_publish(study, r.config)}
+    elsewhere = {r.config.run_dir for r in study.runs if finished_in_publish(study, r)}
     if elsewhere:
         log(f"note: {len(elsewhere)} runs finished in {study.publish} only: skipped")
 
@@ -377,6 +405,7 @@ __all__ = [
     "check_finished_runs",
     "load_study",
     "publish_runs",
+    "stale_in_publish",
     "read_status",
     "run_study",
 ]

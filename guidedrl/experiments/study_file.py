@@ -43,6 +43,13 @@ study trains outside the work tree and commits from inside it. A call with ``--o
 never overwritten. Relative ``out`` and ``publish`` are relative to the working
 directory (the repository root for the presets).
 
+``retrain-before = "0.5.0"`` (top level, or in an algorithm's table for that row only;
+needs ``publish``) brings a results directory up to the current code: a published run
+that an older guidedrl trained (its config.json's ``guidedrl_version``) counts as not
+finished, trains again in ``out``, and replaces the published one when it finishes —
+until then the old run stays where it is. A finished run in ``out`` itself that is older
+is an error (its published copy is the one to keep; remove it from ``out`` to retrain).
+
 ``env`` names environments by id, beside or instead of ``tasks``: a list (each id's
 observability is then ``custom``) or a table that says it, ``[env]`` with
 ``"mymod:acme/Arm-v1" = "partial"`` (one of partial, full, custom). What it says labels
@@ -121,6 +128,7 @@ STUDY_KEYS = (
     "out",
     "publish",
     "order",
+    "retrain-before",
     "eval",
     "defaults",
     "algorithms",
@@ -134,6 +142,9 @@ short leaves whole tasks); ``seed``: seed 0 of every row first, then seed 1, ...
 cut short leaves a comparable slice)."""
 # keys of an [algorithms.NAME] table that say where it runs, not how it trains
 PLACEMENT_KEYS = ("observability", "tasks", "seeds")
+# ... and which of its published runs count as finished
+ROW_KEYS = (*PLACEMENT_KEYS, "retrain-before")
+_VERSION = re.compile(r"\d+(\.\d+)*")
 # TrainConfig fields a study file may not set, and why.
 RESERVED = {
     "env": "the study sets it from tasks, observability and version, or from env",
@@ -165,6 +176,16 @@ class StudyRun:
     algorithm: str
     seed: int
     config: TrainConfig
+    retrain_before: str | None = None
+    """A published run trained by a guidedrl older than this is trained again (the
+    ``retrain-before`` key of the file or of the row); None: any finished run counts."""
+
+    def stale(self, saved: dict) -> bool:
+        """Whether a finished run's saved config.json (``saved``) is older than
+        ``retrain_before`` (one that names no version is)."""
+        if self.retrain_before is None:
+            return False
+        return version_key(saved.get("guidedrl_version")) < version_key(self.retrain_before)
 
     @property
     def cell(self) -> str:
@@ -376,6 +397,22 @@ def _seeds_value(where: Where, keys: tuple[str, ...], value: Any) -> list[int]:
     return value
 
 
+def version_key(version: object) -> tuple[int, ...]:
+    """A guidedrl version's sort key: ``"0.5.0"`` is ``(0, 5, 0)``; anything that does
+    not start with a dotted number (no version saved) sorts first."""
+    m = _VERSION.match(version) if isinstance(version, str) else None
+    return tuple(int(part) for part in m.group(0).split(".")) if m else ()
+
+
+def _retrain_before(where: Where, keys: tuple, table: dict, default: str | None) -> str | None:
+    """A ``retrain-before`` key (a version such as ``"0.5.0"``), validated; ``default``
+    where the table has none."""
+    value = table.get(keys[-1], default) if isinstance(table, dict) else default
+    if value is not None and not (isinstance(value, str) and _VERSION.fullmatch(value)):
+        raise where.error(keys, f'expected a guidedrl version such as "0.5.0", got {value!r}')
+    return value
+
+
 def _seed_list(where: Where, data: dict) -> list[int]:
     """The file's seeds (a count or a list): every row's, unless its table says its own."""
     return _seeds_value(where, ("seeds",), data.get("seeds", 1))
@@ -528,7 +565,7 @@ def _algorithm(
     if not isinstance(table, dict):
         raise where.error(keys, "expected a table with algo = ... and flags")
     placement = _placement(where, keys, table, cells)
-    table = {k: v for k, v in table.items() if k not in PLACEMENT_KEYS}
+    table = {k: v for k, v in table.items() if k not in ROW_KEYS}
     if not _NAME.fullmatch(alg_name):
         raise where.error(keys, "algorithm names become directory names: use A-Z a-z 0-9 _ . + -")
     algo = table.get("algo")
@@ -565,7 +602,7 @@ def _row_runs(
     row's seeds; a privileged row's fully observable cells are left out with a note in
     ``skipped``. ``fixed`` holds what every run shares; ``rows`` every table of the file
     (a ``{row:NAME}`` teacher's)."""
-    alg_name, algo, flags, placement = row
+    alg_name, algo, flags, placement, retrain = row
     teacher = _teacher_row(where, alg_name, flags, rows)
     runs = []
     for task, obs, env, cell_dir in cells:
@@ -598,7 +635,7 @@ def _row_runs(
                 path = str(out_dir / cell_dir / teacher / f"seed{seed}")
                 own = {**flags, "teacher": (flags["teacher"][0], path)}
             cfg = _build_config(where, algo, own, ("algorithms", alg_name), cell)
-            runs.append((StudyRun(task, obs, alg_name, seed, cfg), i))
+            runs.append((StudyRun(task, obs, alg_name, seed, cfg, retrain), i))
     return runs
 
 
@@ -666,9 +703,12 @@ def load_study(
     whole = tasks is None and observability is None and algorithms is None
     skipped: list[str] = []
     placed = []  # (run, its seed's position in its row's seeds)
+    retrain = _retrain_before(where, ("retrain-before",), data, None)
     for alg_name in keep:
         algo, flags, placement = rows[alg_name]
-        row = (alg_name, algo, flags, placement)
+        keys = ("algorithms", alg_name, "retrain-before")
+        own = _retrain_before(where, keys, tables[alg_name], retrain)
+        row = (alg_name, algo, flags, placement, own)
         mine = _row_runs(where, row, cells, seed_list, skipped, fixed, out_dir, rows)
         if whole and not mine and not any(n.startswith(f"{alg_name} (") for n in skipped):
             raise where.error(("algorithms", alg_name), "runs nowhere: its tasks and "
@@ -683,5 +723,11 @@ def load_study(
         raise where.error((), "no runs: every algorithm was skipped")
     runs = _in_order(order, placed, cells)
     publish = None if overridden else _publish(where, data, out_dir)
+    if publish is None and not overridden and any(r.retrain_before for r in runs):
+        raise where.error(
+            ("retrain-before",),
+            "needs publish: a stale published run stays until the run "
+            "that replaces it, trained in out, finishes",
+        )
     every_seed = tuple(sorted({r.seed for r in runs}))
     return Study(path, name, out_dir, budget, every_seed, tuple(runs), tuple(skipped), publish)
