@@ -263,9 +263,12 @@ def late():
 
 
 def test_scripts_holds_only_entry_points():
-    """Package logic lives in the package: scripts/ keeps the README's two commands and
-    the goldens' recorder (a pilot, a study's order, a diagnostic are study features or
-    CLI options: issue 42)."""
+    """Package logic lives in the package: scripts/ keeps the README's two commands, the
+    goldens' recorder and this machine's training lanes, which only call ``guidedrl
+    study`` (a pilot, a study's order, a diagnostic are study features or CLI options:
+    issue 42)."""
     root = Path(__file__).resolve().parents[1]
     held = sorted(p.name for p in (root / "scripts").iterdir() if p.name != "__pycache__")
-    assert held == ["quickstart.sh", "record_goldens.py", "test.sh"]
+    assert held == ["lanes.sh", "quickstart.sh", "record_goldens.py", "test.sh"]
+    lanes = (root / "scripts" / "lanes.sh").read_text()
+    assert "python" not in lanes  # guidedrl's CLI only

@@ -697,18 +697,18 @@ def load_study(
     _choose(where, ("order",), order, ORDERS, "order")
     names = _names(where, data, envs)
     rows = {}  # name: (algo, flags, placement), every table validated, sliced or not
+    retrain = _retrain_before(where, ("retrain-before",), data, None)
+    retrains = {}  # name: its retrain-before (the file's where its table has none)
     for alg_name, table in tables.items():
         rows[alg_name] = _algorithm(where, alg_name, table, default_flags, names)
+        keys = ("algorithms", alg_name, "retrain-before")
+        retrains[alg_name] = _retrain_before(where, keys, table, retrain)
     keep = _slice(path, "--algorithms", algorithms, list(tables))
     whole = tasks is None and observability is None and algorithms is None
     skipped: list[str] = []
     placed = []  # (run, its seed's position in its row's seeds)
-    retrain = _retrain_before(where, ("retrain-before",), data, None)
     for alg_name in keep:
-        algo, flags, placement = rows[alg_name]
-        keys = ("algorithms", alg_name, "retrain-before")
-        own = _retrain_before(where, keys, tables[alg_name], retrain)
-        row = (alg_name, algo, flags, placement, own)
+        row = (alg_name, *rows[alg_name], retrains[alg_name])
         mine = _row_runs(where, row, cells, seed_list, skipped, fixed, out_dir, rows)
         if whole and not mine and not any(n.startswith(f"{alg_name} (") for n in skipped):
             raise where.error(("algorithms", alg_name), "runs nowhere: its tasks and "
