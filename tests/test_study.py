@@ -171,10 +171,11 @@ def test_killed_study_reruns_only_the_missing_runs(tmp_path):
     # The CLI call left its command line; the status file covers both runs.
     cli = shlex.join(["guidedrl", "study", str(path), "--out", str(out), "--workers", "1"])
     assert (out / "commands.txt").read_text() == cli + "\n"
-    assert json.loads((out / "status.json").read_text()) == {
-        f"{CELL}/sac-h2/seed0": "skipped (finished)",
-        f"{CELL}/sac-h2/seed1": "done",
-    }
+    status = json.loads((out / "status.json").read_text())
+    # seed 0: "done" where the killed call recorded it before its kill, which a later
+    # call keeps; else this call's "skipped (finished)"
+    assert status.pop(f"{CELL}/sac-h2/seed0") in ("done", "skipped (finished)")
+    assert status == {f"{CELL}/sac-h2/seed1": "done"}
 
 
 @pytest.mark.parametrize("changed", ["checkpoint_every", "threads"])
@@ -620,7 +621,7 @@ def test_a_study_publishes_each_finished_run_without_its_checkpoints(tmp_path):
     assert again.finished_before == [str(run)] and not run.exists()  # not trained again
     # ... and the fresh OUT took up the published history, which publishing it kept
     assert json.loads((tmp_path / "results" / "status.json").read_text()) == {
-        f"{CELL}/sac-h2/seed0": "skipped (finished)",  # this call's word for it
+        f"{CELL}/sac-h2/seed0": "done",  # the first call's word for it, kept
         f"{CELL}/td3/seed0": "done",
     }
     assert (tmp_path / "results" / "commands.txt").read_text() == "first\nsecond\n"

@@ -333,13 +333,15 @@ def _record_status(out: Path, summary: StudySummary) -> None:
     """Merge the summary into ``OUT/status.json``, one study process at a time (a run
     another process was training keeps the status that process records). Each status is
     written as its text (:meth:`~guidedrl.experiments.status.RunStatus.to_json`), as
-    every earlier release wrote it."""
+    every earlier release wrote it. A run an earlier call trained (``done``) stays
+    ``done`` when a later call skips it as finished."""
     status_file = out / "status.json"
     with _holding(status_file):
         merged = _read_status(out, status_file)
         for k, v in summary.status.items():
             key = _under(out, k)
-            if key not in merged or v.kind is not Kind.IN_USE:
+            kept = v.kind is Kind.IN_USE or (v.kind is Kind.FINISHED and merged.get(key) == "done")
+            if key not in merged or not kept:
                 merged[key] = v.to_json()
         with atomic_write(status_file) as tmp:
             tmp.write_text(json.dumps(merged, indent=2, sort_keys=True) + "\n")
