@@ -14,7 +14,8 @@
 # A running lane's bash reads this file as it goes: change it while the lanes are stopped,
 # or replace it whole (git checkout, sed -i, an editor that writes a new file).
 set -euo pipefail
-cd "$(dirname "$0")/.."
+SELF=$(realpath "$0")
+cd "$(dirname "$SELF")/.."
 
 # Lane a: issue 41's 1M-step runs. Lane b: issue 44 (its driving baselines, the refresh
 # of results/pomdp's non-privileged rows, the result sets, the normalisation rows).
@@ -31,21 +32,32 @@ LANE_b=(
   "studies/pomdp.toml"
 )
 LANES=(a b)
-STATE=training/lanes
+STATE=${LANES_STATE:-training/lanes}  # (the variables: for tests/test_lanes.py)
+LOGS=${LANES_LOGS:-training}
 GUIDEDRL=${GUIDEDRL:-$PWD/.venv/bin/guidedrl}
 
-alive() { [[ -f $1 ]] && kill -0 "$(cat "$1")" 2>/dev/null; }
+# Whether the pid in file $1 is alive and is what it should be ($2 in its command line):
+# a pid file a recovered work tree kept may name another machine's process.
+alive() {
+  [[ -f $1 ]] || return 1
+  local pid
+  pid=$(cat "$1")
+  kill -0 "$pid" 2>/dev/null && tr '\0' ' ' <"/proc/$pid/cmdline" 2>/dev/null | grep -q -- "$2"
+}
 
 run_lane() {  # the lane's studies in turn, until a stop mark
-  local lane=$1 entry
+  local lane=$1 entry child
   local -n studies="LANE_$lane"
   for entry in "${studies[@]}"; do
     [[ -e $STATE/$lane.stop ]] && break
     echo "== $(date -u +%FT%TZ) lane $lane: guidedrl study $entry --workers 1"
     # shellcheck disable=SC2086  # entry is a file and its flags
     "$GUIDEDRL" study $entry --workers 1 &
-    echo $! >"$STATE/$lane.driver"
-    wait $! || echo "== lane $lane: guidedrl study $entry exited $?"
+    child=$!
+    echo "$child" >"$STATE/$lane.driver"
+    # a stop that came between the check above and the driver file: stop this one too
+    [[ -e $STATE/$lane.stop ]] && kill -TERM "$child"
+    wait "$child" || echo "== lane $lane: guidedrl study $entry exited $?"
   done
   rm -f "$STATE/$lane.driver" "$STATE/$lane.pid"
   echo "== $(date -u +%FT%TZ) lane $lane: ended"
@@ -54,27 +66,39 @@ run_lane() {  # the lane's studies in turn, until a stop mark
 start() {
   mkdir -p "$STATE"
   for lane in "${LANES[@]}"; do
-    if alive "$STATE/$lane.pid"; then
+    if alive "$STATE/$lane.pid" lanes.sh; then
       echo "lane $lane: already running (pid $(cat "$STATE/$lane.pid"))"
       continue
     fi
-    rm -f "$STATE/$lane.stop"
-    nohup nice -n 10 bash "$0" run "$lane" >>"training/lane-$lane.log" 2>&1 &
+    if alive "$STATE/$lane.driver" guidedrl; then
+      echo "lane $lane: its lane is gone but its study runs (pid $(cat "$STATE/$lane.driver"))" \
+        "- stop it first: kill -TERM $(cat "$STATE/$lane.driver")" >&2
+      continue
+    fi
+    rm -f "$STATE/$lane.stop" "$STATE/$lane.driver"
+    # its own session: a signal to the caller's process group does not reach the lanes
+    nohup setsid nice -n 10 bash "$SELF" run "$lane" >>"$LOGS/lane-$lane.log" 2>&1 &
     echo $! >"$STATE/$lane.pid"
-    echo "lane $lane: started (pid $!, log training/lane-$lane.log)"
+    echo "lane $lane: started (pid $!, log $LOGS/lane-$lane.log)"
   done
 }
 
 stop() {
+  local stopping=()
   for lane in "${LANES[@]}"; do
-    alive "$STATE/$lane.pid" || { echo "lane $lane: not running"; continue; }
-    touch "$STATE/$lane.stop"  # no next study
-    if alive "$STATE/$lane.driver"; then  # the study stops its run with a checkpoint
+    if ! alive "$STATE/$lane.pid" lanes.sh; then
+      echo "lane $lane: not running"
+      continue
+    fi
+    stopping+=("$lane")
+    [[ -e $STATE/$lane.stop ]] && continue  # asked already: a second SIGTERM kills runs
+    touch "$STATE/$lane.stop"               # no next study
+    if alive "$STATE/$lane.driver" guidedrl; then  # the study stops its run, checkpointed
       kill -TERM "$(cat "$STATE/$lane.driver")"
     fi
   done
-  for lane in "${LANES[@]}"; do
-    while alive "$STATE/$lane.pid"; do sleep 5; done
+  for lane in "${stopping[@]}"; do
+    while alive "$STATE/$lane.pid" lanes.sh; do sleep 5; done
     rm -f "$STATE/$lane.stop"
     echo "lane $lane: stopped"
   done
@@ -82,14 +106,17 @@ stop() {
 
 status() {
   for lane in "${LANES[@]}"; do
-    if alive "$STATE/$lane.pid"; then
-      echo "lane $lane: running; $(grep '^== ' "training/lane-$lane.log" | tail -n 1)"
+    if alive "$STATE/$lane.pid" lanes.sh; then
+      echo "lane $lane: running; $(grep '^== ' "$LOGS/lane-$lane.log" | tail -n 1)"
     else
       echo "lane $lane: not running"
     fi
   done
-  # the runs being trained: their lock files, and each one's last progress row
+  # the runs being trained: the locks someone holds, and each run's last progress row
   find training results -name '.seed*.lock' 2>/dev/null | while read -r lock; do
+    # "pid N on HOST", written by its holder: a lock file a killed process left is skipped
+    holder=$(awk '{print $2}' "$lock" 2>/dev/null)
+    [[ -n $holder ]] && kill -0 "$holder" 2>/dev/null || continue
     run=$(dirname "$lock")/$(basename "$lock" .lock | cut -c2-)
     [[ -f $run/progress.csv ]] || continue
     echo "  $run: step $(tail -n 1 "$run/progress.csv" | cut -d, -f1)," \
@@ -104,3 +131,4 @@ case ${1:-} in
   run) run_lane "$2" ;;
   *) echo "usage: bash scripts/lanes.sh start|stop|status" >&2; exit 2 ;;
 esac
+exit

@@ -16,16 +16,21 @@ ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "scripts" / "lanes.sh"
 
 
-def lane_entries() -> list[str]:
-    """Each ``LANE_<name>=( "..." )`` entry of the script: a study file and its flags."""
+def lanes_of() -> list[list[str]]:
+    """Each lane's ``LANE_<name>=( "..." )`` entries: a study file and its flags."""
     text = SCRIPT.read_text()
     lanes = re.findall(r"^LANE_\w+=\(\n(.*?)^\)", text, flags=re.S | re.M)
-    return [e for body in lanes for e in re.findall(r'^\s+"([^"]+)"\s*$', body, re.M)]
+    return [re.findall(r'^\s+"([^"]+)"\s*$', body, re.M) for body in lanes]
+
+
+def lane_entries() -> list[str]:
+    return [entry for lane in lanes_of() for entry in lane]
 
 
 def test_the_script_parses_and_names_its_lanes():
     subprocess.run(["bash", "-n", str(SCRIPT)], check=True)
-    assert len(lane_entries()) >= 2
+    assert len(lanes_of()) == 2 and all(lanes_of())
+    assert re.search(r"^LANES=\(a b\)$", SCRIPT.read_text(), re.M)  # one LANE_x each
     usage = subprocess.run(["bash", str(SCRIPT)], capture_output=True, text=True)
     assert usage.returncode == 2 and "usage: bash scripts/lanes.sh" in usage.stderr
 
@@ -39,3 +44,54 @@ def test_every_lane_entry_is_a_study_that_loads_with_its_flags(entry, monkeypatc
         observability=ns.observability,
     )  # fmt: skip
     assert study.runs
+
+
+FAKE = """#!/usr/bin/env bash
+echo "$$ $*" >> "$FAKE_LOG"
+trap 'echo "$$ TERM" >> "$FAKE_LOG"; exit 130' TERM
+while true; do sleep 0.1; done
+"""
+
+
+def test_start_status_and_a_graceful_stop(tmp_path):
+    """``start`` runs each lane's first study; a second ``start`` starts nothing; ``stop``
+    sends each study one SIGTERM (its runs then stop with a checkpoint), waits for it, and
+    no lane goes on to its next study."""
+    import os
+    import time
+
+    fake = tmp_path / "fake-guidedrl"
+    fake.write_text(FAKE)
+    fake.chmod(0o755)
+    log = tmp_path / "fake.log"
+    env = {
+        **os.environ, "GUIDEDRL": str(fake), "FAKE_LOG": str(log),
+        "LANES_STATE": str(tmp_path / "state"), "LANES_LOGS": str(tmp_path),
+    }  # fmt: skip
+
+    def lanes(*args):
+        return subprocess.run(
+            ["bash", str(SCRIPT), *args], env=env, capture_output=True, text=True, timeout=60
+        )
+
+    def calls():
+        return [line for line in (log.read_text() if log.exists() else "").splitlines()]
+
+    try:
+        assert lanes("start").returncode == 0
+        deadline = time.monotonic() + 30
+        while sum(" study " in c for c in calls()) < 2 and time.monotonic() < deadline:
+            time.sleep(0.1)
+        studies = [c.split(" ", 1)[1] for c in calls() if " study " in c]
+        firsts = [lane[0].split()[0] for lane in lanes_of()]
+        assert sorted(s.split()[1] for s in studies) == sorted(firsts)
+        assert all(s.endswith("--workers 1") for s in studies)
+        assert lanes("status").stdout.count(": running;") == 2
+        assert "already running" in lanes("start").stdout
+        stopped = lanes("stop")
+        assert stopped.returncode == 0 and stopped.stdout.count(": stopped") == 2
+        assert sum(c.endswith(" TERM") for c in calls()) == 2  # one SIGTERM each
+        assert sum(" study " in c for c in calls()) == 2  # and no next study
+        assert lanes("status").stdout.count(": not running") == 2
+    finally:
+        subprocess.run(["pkill", "-f", str(fake)], check=False)

@@ -666,12 +666,20 @@ def test_retrain_before_trains_an_older_published_run_again_and_replaces_it(tmp_
     run = tmp_path / "runs" / CELL / "sac-h2" / "seed0"
     saved = json.loads((run / "config.json").read_text())
     (run / "config.json").write_text(json.dumps({**saved, "guidedrl_version": "0.4.9"}))
-    with pytest.raises(ConfigError, match=r"seed0 holds a finished run older than .* 0\.5\.0"):
+    with pytest.raises(ConfigError, match=r"seed0 hold finished runs older than .* 0\.5\.0"):
         run_study(path, workers=1, progress=False)
     with pytest.raises(ConfigError, match=r"retrain-before: expected a guidedrl version .*'new'"):
         load_study(write_study(tmp_path, head + 'retrain-before = "new"\n' + text, "v.toml"))
     with pytest.raises(ConfigError, match=r"retrain-before: needs publish"):
         load_study(write_study(tmp_path, 'retrain-before = "0.5"\n' + text, "p.toml"))
+    with pytest.raises(ConfigError, match=r"retrain-before: needs publish"):  # any slice
+        load_study(write_study(tmp_path, stale, "s.toml"), algorithms=["sac-h2"])
+    with pytest.raises(ConfigError, match=r"td3.retrain-before: 999.0 is newer than"):
+        load_study(write_study(tmp_path, head + stale.replace('"0.1"', '"999.0"'), "n.toml"))
+    from guidedrl.experiments.study_file import version_key
+
+    assert version_key("0.5") == version_key("0.5.0") < version_key("0.5.1")
+    assert version_key(None) < version_key("0.0.1") and version_key("0.10") > version_key("0.9")
 
 
 TEACHER_STUDY = """\

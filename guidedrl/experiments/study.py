@@ -75,6 +75,7 @@ def check_finished_runs(study: Study) -> None:
     from guidedrl.experiments.one_run import config_differences
     from guidedrl.lock import is_finished
 
+    stale = []
     for run in study.runs:
         finished = is_finished(run.config.run_dir)
         differ = config_differences(run.config) if finished else None
@@ -84,10 +85,14 @@ def check_finished_runs(study: Study) -> None:
                 f"({', '.join(differ[:3])}); choose another --out or remove that run"
             )
         if finished and study.publish is not None and run.stale(saved_config(run.config.run_dir)):
-            raise ConfigError(
-                f"{run.config.run_dir} holds a finished run older than the study's "
-                f"retrain-before {run.retrain_before}; remove it from out to train it again"
-            )
+            stale.append(run)
+    if stale:
+        more = f" and {len(stale) - 1} more" if len(stale) > 1 else ""
+        raise ConfigError(
+            f"{stale[0].config.run_dir}{more} hold finished runs older than the study's "
+            f"retrain-before {stale[0].retrain_before}; remove them from out to train them "
+            "again"
+        )
 
 
 def saved_config(run_dir: str | Path) -> dict:

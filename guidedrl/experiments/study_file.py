@@ -401,15 +401,25 @@ def version_key(version: object) -> tuple[int, ...]:
     """A guidedrl version's sort key: ``"0.5.0"`` is ``(0, 5, 0)``; anything that does
     not start with a dotted number (no version saved) sorts first."""
     m = _VERSION.match(version) if isinstance(version, str) else None
-    return tuple(int(part) for part in m.group(0).split(".")) if m else ()
+    parts = [int(part) for part in m.group(0).split(".")] if m else []
+    while len(parts) > 1 and parts[-1] == 0:  # "0.5" is "0.5.0"
+        parts.pop()
+    return tuple(parts) if m else (-1,)
 
 
 def _retrain_before(where: Where, keys: tuple, table: dict, default: str | None) -> str | None:
     """A ``retrain-before`` key (a version such as ``"0.5.0"``), validated; ``default``
     where the table has none."""
+    import guidedrl
+
     value = table.get(keys[-1], default) if isinstance(table, dict) else default
     if value is not None and not (isinstance(value, str) and _VERSION.fullmatch(value)):
         raise where.error(keys, f'expected a guidedrl version such as "0.5.0", got {value!r}')
+    if value is not None and version_key(value) > version_key(guidedrl.__version__):
+        raise where.error(
+            keys, f"{value} is newer than this guidedrl ({guidedrl.__version__}): every run "
+            "it trains would be older than it"
+        )  # fmt: skip
     return value
 
 
@@ -723,7 +733,7 @@ def load_study(
         raise where.error((), "no runs: every algorithm was skipped")
     runs = _in_order(order, placed, cells)
     publish = None if overridden else _publish(where, data, out_dir)
-    if publish is None and not overridden and any(r.retrain_before for r in runs):
+    if publish is None and not overridden and any(retrains.values()):
         raise where.error(
             ("retrain-before",),
             "needs publish: a stale published run stays until the run "
