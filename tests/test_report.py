@@ -394,3 +394,24 @@ def test_each_guided_row_meets_the_best_non_guided_row_by_final_return_iqm(tmp_p
     assert "## Each guided row against each task's best baseline" in md
     assert "| Hopper | partial | 200 | guided-weak | 4 | 2.50 [" in md
     assert "| asym-sac | 4 | 5.50 [" in md and "| 0.45 | below |" in md
+
+
+def test_the_report_says_which_guidedrl_trained_each_cell(tmp_path):
+    """Equal footing (issue 44, item 5) is checkable: table.csv's ``guidedrl_versions``
+    counts each cell's runs by the guidedrl that trained them, and table.md names every
+    cell whose runs more than one version trained."""
+    out, pomdp = tmp_path / "s", "guidedrl/POMDP-Hopper-v4"
+    for seed, version in ((0, "0.2.0"), (1, "0.2.0"), (2, "0.5.0")):
+        run = out / "Hopper-partial" / "sac" / f"seed{seed}"
+        write_run(run, pomdp, "sac", seed, [1, 2 + seed])
+        saved = json.loads((run / "config.json").read_text())
+        (run / "config.json").write_text(json.dumps({**saved, "guidedrl_version": version}))
+    write_run(out / "Hopper-partial" / "td3" / "seed0", pomdp, "td3", 0, [1, 2])  # says none
+    make_report([out], tmp_path / "report")
+    rows = read_table(tmp_path / "report" / "table.csv")
+    assert rows[("partial", "sac")]["guidedrl_versions"] == "0.2.0 x2, 0.5.0 x1"
+    assert rows[("partial", "td3")]["guidedrl_versions"] == "? x1"
+    md = (tmp_path / "report" / "table.md").read_text()
+    assert "guidedrl (each run's `config.json`): 0.2.0: 2 runs, 0.5.0: 1 run, ?: 1 run." in md
+    assert "- Hopper partial sac: 0.2.0 x2, 0.5.0 x1" in md
+    assert "- Hopper partial td3" not in md  # one version (unknown): not mixed

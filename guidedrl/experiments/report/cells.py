@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections import defaultdict
+from collections import Counter, defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -71,6 +71,11 @@ class CellRun:
         return self.dir.teacher_steps
 
     @property
+    def code_version(self) -> str:
+        """The guidedrl version that trained it (``"?"`` where its config.json says none)."""
+        return str(self.config.get("guidedrl_version") or "?")
+
+    @property
     def complete(self) -> bool:
         return len(self.steps) > 0 and int(self.steps[-1]) == self.budget
 
@@ -119,6 +124,13 @@ class Cell:
     @property
     def seeds(self) -> list[int]:
         return sorted(int(r.config["seed"]) for r in self.runs)
+
+    @property
+    def code_versions(self) -> dict[str, int]:
+        """How many of its runs each guidedrl version trained (``config.json``'s
+        ``guidedrl_version``; ``"?"`` where a run names none): a comparison on equal
+        footing is one between cells of one version (issue 44, item 5)."""
+        return dict(sorted(Counter(r.code_version for r in self.runs).items()))
 
     @property
     def teacher_steps(self) -> int | None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import math
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -48,6 +49,7 @@ CSV_COLUMNS = (
     "iqm_ratio",
     "iqm_cis",
     "teacher_steps",
+    "guidedrl_versions",
 )
 
 
@@ -102,6 +104,7 @@ def write_csv(cells: list[Cell], path: Path) -> Path:
                 float(c.iqm_ratio),
                 c.iqm_cis,
                 c.teacher_steps,
+                _versions(c),
             )
             w.writerow([_csv_value(v) for v in row])
     return path
@@ -134,7 +137,7 @@ def write_markdown(
         *_iqm_table(cells),
         *_reference_notes(cells),
         *_figure_lines(figures, path.parent),
-        *_provenance(found),
+        *_provenance(found, cells),
     ]
     path.write_text("\n".join(lines) + "\n")
     return path
@@ -340,12 +343,32 @@ def _figure_lines(figures: list[Path] | tuple, out: Path) -> list[str]:
     ]
 
 
-def _provenance(found: Collection) -> list[str]:
+def _versions(c: Cell) -> str:
+    """A cell's guidedrl versions with their runs: ``0.2.0 x3, 0.5.0 x2``."""
+    return ", ".join(f"{v} x{n}" for v, n in c.code_versions.items())
+
+
+def _code_lines(cells: list[Cell]) -> list[str]:
+    """Which guidedrl versions trained the cells' runs, and each cell that mixes them."""
+    total = Counter(r.code_version for c in cells for r in c.runs)
+    if not total:
+        return []
+    each = ", ".join(f"{v}: {n} run{'s' * (n > 1)}" for v, n in sorted(total.items()))
+    lines = ["", "## Code versions", "", f"guidedrl (each run's `config.json`): {each}."]
+    mixed = [c for c in cells if len(c.code_versions) > 1]
+    if mixed:
+        lines += ["", "Cells whose runs more than one version trained:", ""]
+        lines += [f"- {c.task} {c.observability} {c.algorithm}: {_versions(c)}" for c in mixed]
+    return lines
+
+
+def _provenance(found: Collection, cells: list[Cell]) -> list[str]:
     skipped = found.incomplete
     lines: list[str] = []
     lines += ["", "## Where the runs came from", ""]
     lines += [f"- {src.describe()}" for src in found.sources]
     lines += [f"\n**Warning:** {w}." for w in found.warnings]
+    lines += _code_lines(cells)
     if skipped:
         lines += ["", f"## Incomplete runs (left out: {len(skipped)})", ""]
         for r in skipped:
