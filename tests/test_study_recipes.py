@@ -13,10 +13,16 @@ from guidedrl.experiments.one_run import config_differences
 from guidedrl.experiments.study_file import load_study
 
 ROOT = Path(__file__).resolve().parents[1]
-# results directory: {study file: complete (every run it names is committed)}
+# results directory: {study file: complete (every run it names is committed)}; a tuple
+# of patterns: complete but for the runs that match them (new seeds being trained)
 RECIPES = {
     "results/pomdp": {
-        "studies/pomdp.toml": False,  # issue 44 item 5: the 0.5.0 refresh training
+        "studies/pomdp.toml": (  # issue 44 item 5: the 0.5.0 refresh's new seeds
+            "*-partial/td3/seed[34]",
+            "Hopper-partial/sac-h4/seed[34]",
+            "Swimmer-partial/sac-h4/seed[34]",
+            "*-partial/recurrent-sac/seed[34]",
+        ),
         "studies/pomdp-normalisation.toml": False,  # issue 44: training
     },
     "results/pomdp/pilots/imitation": {"studies/imitation-pilot.toml": True},
@@ -45,7 +51,10 @@ def test_the_study_files_are_their_results_directory(results, monkeypatch):
         assert results_dir == out, f"{study_file} writes to {results_dir}"
         runs = {Path(r.config.run_dir).relative_to(study.out): r for r in study.runs}
         wanted |= runs
-        complete |= set(runs) if is_complete else set()
+        if isinstance(is_complete, tuple):  # complete but for these
+            complete |= {d for d in runs if not any(d.match(p) for p in is_complete)}
+        elif is_complete:
+            complete |= set(runs)
     held = {p.parent.relative_to(out) for p in out.glob("*-*/*/seed*/policy.safetensors")}
     assert sorted(map(str, held - set(wanted))) == [], "committed runs no file names"
     assert sorted(map(str, complete - held)) == [], "runs a complete file names, not committed"
