@@ -5,6 +5,7 @@ the batch's states, by value; the deployed policy is the student on the history;
 resumes exactly mid-distillation and mid-fine-tune; a bad teacher is one line."""
 
 import csv
+import io
 import shutil
 
 import jax
@@ -153,7 +154,7 @@ def test_the_reports_show_the_teachers_steps_beside_the_students(small, teacher,
     assert read_run(teacher).teacher_steps is None
     table, csv_table = (p.read_text() for p in make_report([run], tmp_path / "report")[:2])
     assert "| 800 + 400 teacher |" in table
-    assert csv_table.splitlines()[0].endswith(",teacher_steps")
-    assert csv_table.splitlines()[1].endswith(",400")
+    (row,) = csv.DictReader(io.StringIO(csv_table))
+    assert row["teacher_steps"] == "400"
     (line,) = timing_lines([Row("student", "partial", ENV, [run])])
     assert "(800 decisions; + 400 of its teacher = 1,200 in all)" in line
