@@ -125,7 +125,7 @@ def finished_in_publish(study: Study, run: StudyRun) -> bool:
     dest = published(study, config.run_dir)
     if dest is None or is_finished(config.run_dir) or not is_finished(dest):
         return False
-    if stale_in_publish(study, run):
+    if run.stale(saved_config(dest)):  # trained again (stale_in_publish)
         return False
     return not config_differences(dataclasses.replace(config, out=str(dest)))
 

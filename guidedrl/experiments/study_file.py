@@ -398,8 +398,9 @@ def _seeds_value(where: Where, keys: tuple[str, ...], value: Any) -> list[int]:
 
 
 def version_key(version: object) -> tuple[int, ...]:
-    """A guidedrl version's sort key: ``"0.5.0"`` is ``(0, 5, 0)``; anything that does
-    not start with a dotted number (no version saved) sorts first."""
+    """A guidedrl version's sort key: ``"0.5.0"`` and ``"0.5"`` are ``(0, 5)`` (trailing
+    zeros dropped); anything that does not start with a dotted number (no version saved)
+    sorts first."""
     m = _VERSION.match(version) if isinstance(version, str) else None
     parts = [int(part) for part in m.group(0).split(".")] if m else []
     while len(parts) > 1 and parts[-1] == 0:  # "0.5" is "0.5.0"
