@@ -144,16 +144,15 @@ def test_episode_budget_ends_the_run_at_an_episode_end(tmp_path, small):
     assert TrainConfig(env="guidedrl/POMDP-Hopper-v4").episodes is None
 
 
-@pytest.mark.parametrize(
-    "run",
-    ["results/pomdp/Hopper-partial/guided-sac/seed0", "results/pomdp/Hopper-partial/td3/seed0"],
-)
-def test_policies_written_by_earlier_versions_still_load_and_act(run):
-    """Committed 0.1 policy files (sources spelt ``observation``, TD3 layers under ``mlp``)
-    load, read the history, and act exactly as their own parameters say."""
+@pytest.mark.parametrize("name", ["guided-sac-hopper-0.1.0", "td3-hopper-0.2.0"])
+def test_policies_written_by_earlier_versions_still_load_and_act(name):
+    """Policy files that guidedrl 0.1.0 and 0.2.0 wrote (sources spelt ``observation``, the
+    metadata's old keys) load, read the history, and act exactly as their own parameters
+    say. They are results/pomdp's Hopper PO seed-0 files as those versions committed them,
+    kept in tests/legacy/ since issue 44's refresh retrains such runs at the current code."""
     from pathlib import Path
 
-    path = Path(__file__).resolve().parent.parent / run / "policy.safetensors"
+    path = Path(__file__).resolve().parent / "legacy" / f"{name}.safetensors"
     policy = Policy.load(path)
     assert policy.input.source is Source.HISTORY
     x = np.linspace(-1, 1, policy.input.dim).astype(np.float32)
