@@ -35,7 +35,7 @@ RECIPES = {
     "results/driving/v2/study": {
         "studies/driving-v2.toml": False,  # issue 44: sac's partial seeds 3-4 training
         "studies/imitation-gap.toml": True,
-        "studies/privileged-targets.toml": False,  # issue 44: sac-h4 seeds 1-4 training
+        "studies/privileged-targets.toml": True,
     },
 }
 
