@@ -44,7 +44,7 @@ def test_the_committed_runs_are_the_driving_studys_runs_and_all_finished():
     assert [(r.name, len(r.runs)) for r in rows[:5]] == [
         ("guided-sac-partial", 3),
         ("guided-sac-full", 3),
-        ("sac-partial", 4),  # issue 44 trains its seeds 3-4 (5 seeds, as the rows below)
+        ("sac-partial", 5),  # seeds 3-4 trained for issue 44
         ("sac-full", 3),
         ("asym-sac-partial", 3),
     ]

@@ -33,7 +33,7 @@ RECIPES = {
     "results/privileged-targets/mujoco": {"studies/privileged-targets-mujoco.toml": False},
     "results/privileged-targets/teacher": {"studies/privileged-targets-teacher.toml": True},
     "results/driving/v2/study": {
-        "studies/driving-v2.toml": False,  # issue 44: sac's partial seeds 3-4 training
+        "studies/driving-v2.toml": True,
         "studies/imitation-gap.toml": True,
         "studies/privileged-targets.toml": True,
     },
