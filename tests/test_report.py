@@ -177,7 +177,7 @@ def test_report_says_how_many_runs_it_read_from_where(study_dir, tmp_path):
     assert logged[2].endswith(
         "study (study): 12 runs, 1 not finished; version v4; budget 300 steps"
     )
-    assert warned == [
+    assert [w for w in warned if not w.startswith("run health:")] == [
         "runs of 2 places are reported together; a cell pools runs of several places only "
         "when their configurations agree"
     ]

@@ -43,7 +43,9 @@ The report is split by job: :mod:`.reference` (the original's numbers and protoc
 :mod:`.statistics` (IQM, bootstrap, probability of improvement, Wilson), :mod:`.cells`
 (cells, gains and each row's role), :mod:`.collection` (finding runs), :mod:`.writers`
 (the tables), :mod:`.normalisation` (random-policy returns and each task's reference),
-:mod:`.aggregate` (the over-tasks statistics), :mod:`.figures` (the figures).
+:mod:`.aggregate` (the over-tasks statistics), :mod:`.figures` (the figures); a run's
+health findings (a critic that diverged, a curve that never beat its first evaluation)
+are :mod:`guidedrl.experiments.health`'s, listed under ``## Run health``.
 """
 
 from __future__ import annotations
@@ -59,6 +61,7 @@ from guidedrl.experiments.report.collection import (
     collect,
     default_out,
     mixing_error,
+    shown,
 )
 from guidedrl.experiments.report.figures import plot_curves, write_figures
 from guidedrl.experiments.report.reference import REFERENCE, off_protocol
@@ -69,7 +72,12 @@ from guidedrl.experiments.report.statistics import (
     probability_of_improvement,
     wilson,
 )
-from guidedrl.experiments.report.writers import CSV_COLUMNS, write_csv, write_markdown
+from guidedrl.experiments.report.writers import (
+    CSV_COLUMNS,
+    flagged_runs,
+    write_csv,
+    write_markdown,
+)
 
 
 def make_report(
@@ -101,6 +109,9 @@ def make_report(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     figures = write_figures(cells, out)
+    for run, found_here in flagged_runs(found) if warn else []:
+        for f in found_here:
+            warn(f"run health: {shown(run.path)}: {f.kind}: {f.text}")
     return [
         write_markdown(cells, found, out / "table.md", figures),
         write_csv(cells, out / "table.csv"),

@@ -10,7 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from guidedrl.experiments.report.cells import Cell, compare_cis
+from guidedrl.experiments.health import DIVERGENCE_FACTOR, Finding, findings
+from guidedrl.experiments.report.cells import Cell, CellRun, compare_cis
 from guidedrl.experiments.report.collection import Collection, cell_name, shown
 from guidedrl.experiments.report.reference import REFERENCE_BUDGET, REFERENCE_SEEDS
 from guidedrl.experiments.report.statistics import CONFIDENCE, N_RESAMPLES
@@ -137,6 +138,7 @@ def write_markdown(
         *_iqm_table(cells),
         *_reference_notes(cells),
         *_figure_lines(figures, path.parent),
+        *health_lines(found),
         *_provenance(found, cells),
     ]
     path.write_text("\n".join(lines) + "\n")
@@ -359,6 +361,34 @@ def _code_lines(cells: list[Cell]) -> list[str]:
     if mixed:
         lines += ["", "Cells whose runs more than one version trained:", ""]
         lines += [f"- {c.task} {c.observability} {c.algorithm}: {_versions(c)}" for c in mixed]
+    return lines
+
+
+def flagged_runs(found: Collection) -> list[tuple[CellRun, list[Finding]]]:
+    """Each complete run with a finding of :mod:`guidedrl.experiments.health`."""
+    checked = [(r, findings(r.dir)) for r in found.complete]
+    return [(r, f) for r, f in checked if f]
+
+
+def health_lines(found: Collection) -> list[str]:
+    """``## Run health``: :func:`flagged_runs`, each finding a line (nothing where there
+    is none)."""
+    flagged = flagged_runs(found)
+    if not flagged:
+        return []
+    lines = [
+        "",
+        f"## Run health ({len(flagged)} of {len(found.complete)} complete runs with a finding)",
+        "",
+        "Read from each run's progress.csv (`guidedrl.experiments.health`): *critic-diverged* "
+        f"— the last critic loss ≥ {DIVERGENCE_FACTOR:,.0f} × the smallest of the first "
+        "three; *never-improved* — no evaluation after the first scored higher. The runs "
+        "count in the tables as they are.",
+        "",
+    ]
+    for r, found_here in flagged:
+        for f in found_here:
+            lines.append(f"- `{shown(r.path)}`: **{f.kind}**: {f.text}")
     return lines
 
 

@@ -1,0 +1,78 @@
+"""Signs that a run failed in a way its mean return does not say, read from its
+``progress.csv`` alone (so every run ever written can be checked, and nothing about
+training changes).
+
+Two findings, each a plain rule over the logged columns:
+
+- ``critic-diverged``: the last logged critic loss is at least
+  :data:`DIVERGENCE_FACTOR` times the smallest of the first three logged — the critic's
+  targets running away from the returns (TD3's Walker2d seed 0 at 1M: 5.2 at 10k,
+  5.9 million at 1M, its deterministic actor saturated at ±1 the whole way). Over the
+  341 committed runs with a critic loss, the healthy ones' growth is at most 258×
+  (InvertedDoublePendulum, whose returns rise from ~300 to ~9,300), so the factor leaves
+  a margin of about 40.
+- ``never-improved``: no evaluation after the first scores higher than the first (at
+  least three evaluations): whatever the run learned after its first 10,000 steps or
+  so, the policy it deploys is not better than what it had then — on Walker2d, a
+  walker that learned to stand or fall, not to walk.
+
+Neither is a verdict on the method: a finding is printed beside the numbers, which
+count as they are.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from guidedrl.experiments.runs import RunDir
+
+DIVERGENCE_FACTOR = 10_000.0
+"""How many times its early critic loss a run's last one must be to count as diverged."""
+
+
+@dataclass(frozen=True)
+class Finding:
+    kind: str  # "critic-diverged" or "never-improved"
+    text: str  # one sentence with the numbers behind it
+
+
+def _logged(run: RunDir, column: str) -> tuple[np.ndarray, np.ndarray]:
+    values = run.progress.get(column)
+    if values is None:
+        return np.zeros(0, np.int64), np.zeros(0)
+    kept = ~np.isnan(values)
+    return run.steps[kept], values[kept]
+
+
+def critic_diverged(run: RunDir) -> Finding | None:
+    steps, loss = _logged(run, "critic_loss")
+    if len(loss) < 4:
+        return None
+    first = int(np.argmin(loss[:3]))
+    early = float(loss[first])
+    if not loss[-1] >= DIVERGENCE_FACTOR * max(early, 1e-12):
+        return None
+    return Finding(
+        "critic-diverged",
+        f"critic loss {early:.3g} at step {int(steps[first]):,} and {float(loss[-1]):.3g} "
+        f"at step {int(steps[-1]):,} ({float(loss[-1]) / max(early, 1e-12):,.0f}×)",
+    )
+
+
+def never_improved(run: RunDir) -> Finding | None:
+    steps, returns = _logged(run, "eval_return_mean")
+    if len(returns) < 3 or np.any(returns[1:] > returns[0]):
+        return None
+    return Finding(
+        "never-improved",
+        f"no evaluation after the first (step {int(steps[0]):,}: {float(returns[0]):.1f}) "
+        f"scored higher; the best of the {len(returns) - 1} later ones "
+        f"{float(np.max(returns[1:])):.1f}",
+    )
+
+
+def findings(run: RunDir) -> list[Finding]:
+    """Every finding of one run (an empty list for a healthy-looking one)."""
+    return [f for f in (critic_diverged(run), never_improved(run)) if f is not None]

@@ -1,0 +1,102 @@
+"""Run health: the two findings read from progress.csv, at their thresholds, and where
+the report shows them."""
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from guidedrl.experiments.health import DIVERGENCE_FACTOR, findings
+from guidedrl.experiments.report import make_report
+from guidedrl.experiments.runs import read_run
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def write_run(run_dir: Path, returns, critic_loss=None, seed=0) -> Path:
+    """A finished sac run on Hopper PO with these evaluation means (and critic losses,
+    '' where a row logged none)."""
+    run_dir.mkdir(parents=True)
+    steps = [1000 * (i + 1) for i in range(len(returns))]
+    cfg = {"algo": "sac", "env": "guidedrl/POMDP-Hopper-v4", "steps": steps[-1], "seed": seed}
+    (run_dir / "config.json").write_text(json.dumps(cfg))
+    with open(run_dir / "progress.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["step", "eval_return_mean"] + ["critic_loss"] * (critic_loss is not None))
+        for i, (t, r) in enumerate(zip(steps, returns, strict=True)):
+            w.writerow([t, r] + ([critic_loss[i]] if critic_loss is not None else []))
+    return run_dir
+
+
+def kinds(run_dir: Path) -> list[str]:
+    return [f.kind for f in findings(read_run(run_dir))]
+
+
+def test_a_learning_run_with_a_steady_critic_has_no_finding(tmp_path):
+    run = write_run(tmp_path / "r", [1, 5, 3, 9], [2.0, 1.0, 3.0, 250.0])
+    assert kinds(run) == []
+
+
+@pytest.mark.parametrize(
+    ("last", "diverged"),
+    [(DIVERGENCE_FACTOR * 0.5 * 0.999, False), (DIVERGENCE_FACTOR * 0.5, True)],
+)
+def test_critic_diverged_at_its_factor_of_the_smallest_early_loss(tmp_path, last, diverged):
+    # the smallest of the first three logged losses (0.5, at the second row) is the base;
+    # an unlogged row ('') is skipped, not read as zero
+    run = write_run(tmp_path / "r", [1, 2, 3, 4, 5], [4.0, "", 0.5, 2.0, last])
+    assert kinds(run) == (["critic-diverged"] if diverged else [])
+    if diverged:
+        (f,) = findings(read_run(run))
+        assert "0.5 at step 3,000" in f.text and "(10,000×)" in f.text
+
+
+def test_a_run_without_critic_losses_or_with_too_few_is_not_judged_by_them(tmp_path):
+    assert kinds(write_run(tmp_path / "a", [1, 2, 3])) == []
+    assert kinds(write_run(tmp_path / "b", [1, 2, 3], [1.0, 2.0, 1e9])) == []  # 3 logged
+
+
+@pytest.mark.parametrize(
+    ("returns", "flagged"),
+    [
+        ([5, 5, 4, 5], True),  # ties with the first do not count as better
+        ([5, 1, 2, 5.001], False),  # the last one beat it
+        ([-7.9, -8.5, -9.0], True),
+        ([5, 9], False),  # two evaluations: too few to say
+    ],
+)
+def test_never_improved_means_no_later_evaluation_beat_the_first(tmp_path, returns, flagged):
+    assert kinds(write_run(tmp_path / "r", returns)) == (["never-improved"] if flagged else [])
+
+
+def test_the_report_lists_each_finding_and_warns_of_it(tmp_path):
+    out = tmp_path / "study" / "Hopper-partial" / "sac"
+    write_run(out / "seed0", [1, 5, 3, 9], [1.0, 1.0, 1.0, 2.0], seed=0)
+    write_run(out / "seed1", [6, 5, 4, 5], [1.0, 1.0, 1.0, 1e5], seed=1)  # both findings
+    warnings: list[str] = []
+    table, *_ = make_report([tmp_path / "study"], tmp_path / "report", warn=warnings.append)
+    text = table.read_text()
+    assert "## Run health (1 of 2 complete runs with a finding)" in text
+    assert text.count("seed1`: **") == 2 and "seed0`: **" not in text
+    health = [w for w in warnings if w.startswith("run health:")]
+    assert [w.split(": ")[2] for w in health] == ["critic-diverged", "never-improved"]
+
+
+def test_a_report_without_findings_has_no_health_section(tmp_path):
+    write_run(tmp_path / "study" / "Hopper-partial" / "sac" / "seed0", [1, 5, 3, 9])
+    table, *_ = make_report([tmp_path / "study"], tmp_path / "report")
+    assert "Run health" not in table.read_text()
+
+
+def test_the_committed_td3_walker_run_that_never_learned_is_found_and_no_1m_run_else():
+    """results/pomdp-1m's TD3 Walker2d seed 0 (critic loss 5.2 → 5.9 million, actions at
+    ±1): the finding that motivated the check; the 1M runs that learned have none."""
+    root = ROOT / "results" / "pomdp-1m"
+    flagged = {
+        str(run.relative_to(root)): kinds(run)
+        for run in sorted(root.glob("*/*/seed*"))
+        if (run / "progress.csv").is_file()
+    }
+    assert flagged.pop("Walker2d-partial/td3/seed0") == ["critic-diverged"]
+    assert flagged and all(k == [] for k in flagged.values()), flagged
