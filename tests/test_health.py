@@ -100,3 +100,22 @@ def test_the_committed_td3_walker_run_that_never_learned_is_found_and_no_1m_run_
     }
     assert flagged.pop("Walker2d-partial/td3/seed0") == ["critic-diverged"]
     assert flagged and all(k == [] for k in flagged.values()), flagged
+
+
+def test_a_study_says_the_findings_of_each_run_it_finishes(tmp_path):
+    from guidedrl.config import TrainConfig
+    from guidedrl.experiments.runner import _Monitor
+    from guidedrl.experiments.status import DONE, FINISHED
+
+    sick = write_run(tmp_path / "sick", [5, 1, 2, 3], [1.0, 1.0, 1.0, 1e5])
+    well = write_run(tmp_path / "well", [1, 5, 3, 9], [1.0, 1.0, 1.0, 2.0])
+    gone = tmp_path / "gone"  # trained on a cluster node: nothing here to read
+    cfgs = [TrainConfig(env="Pendulum-v1", steps=4000, out=str(p)) for p in (sick, well, gone)]
+    lines: list[str] = []
+    monitor = _Monitor(cfgs, lines.append, progress=False, slots=1)
+    for cfg in cfgs:
+        monitor.finished(cfg, DONE, [])
+    monitor.finished(cfgs[0], FINISHED, [])  # a run finished before: not judged again
+    health = [line for line in lines if "run health:" in line]
+    assert [line.split(": ")[2] for line in health] == ["critic-diverged", "never-improved"]
+    assert all(str(sick) in line for line in health)

@@ -211,6 +211,18 @@ def _logged_step(cfg: TrainConfig, since: float) -> int | None:
         return None
 
 
+def _health(cfg: TrainConfig) -> list:
+    """A finished run's health findings (:mod:`.health`); none where its directory cannot
+    be read here (a cluster node's disk)."""
+    from guidedrl.experiments.health import findings
+    from guidedrl.experiments.runs import read_run
+
+    try:
+        return findings(read_run(cfg.run_dir))
+    except (GuidedRLError, OSError):
+        return []
+
+
 class _Monitor:
     """Live summary: one bar over all environment steps, and a line per finished run."""
 
@@ -254,6 +266,8 @@ class _Monitor:
             f"{self.running(pending)} running{skipped}, {self.failed} failed]"
         )
         self.emit(f"{counts} {cfg.run_dir}: {status.headline}")
+        for finding in _health(cfg) if status.kind is Kind.DONE else []:
+            self.emit(f"  {cfg.run_dir}: run health: {finding.kind}: {finding.text}")
         self.refresh(pending, force=True)
 
     def refresh(self, pending: list[TrainConfig], force: bool = False) -> None:
