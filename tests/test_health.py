@@ -119,3 +119,18 @@ def test_a_study_says_the_findings_of_each_run_it_finishes(tmp_path):
     health = [line for line in lines if "run health:" in line]
     assert [line.split(": ")[2] for line in health] == ["critic-diverged", "never-improved"]
     assert all(str(sick) in line for line in health)
+
+
+def test_the_driving_report_lists_the_findings_of_its_rows_runs(tmp_path):
+    from guidedrl.experiments.report.driving import Row, health_lines
+
+    sick = write_run(tmp_path / "sick", [5, 1, 2, 3])
+    well = write_run(tmp_path / "well", [1, 5, 3, 9])
+    env = "guidedrl/PedestrianCrossing-PO-v2"
+    lines = health_lines([Row("sac-partial", "partial", env, runs=[sick, well])])
+    assert lines[1] == "## Run health (1 of 2 complete runs with a finding)"
+    assert [line for line in lines if line.startswith("- ")] == [
+        f"- `{sick}`: **never-improved**: no evaluation after the first (step 1,000: 5.0) "
+        "scored higher; the best of the 3 later ones 3.0"
+    ]
+    assert health_lines([Row("sac-partial", "partial", env, runs=[well])]) == []

@@ -76,3 +76,24 @@ def never_improved(run: RunDir) -> Finding | None:
 def findings(run: RunDir) -> list[Finding]:
     """Every finding of one run (an empty list for a healthy-looking one)."""
     return [f for f in (critic_diverged(run), never_improved(run)) if f is not None]
+
+
+def section(flagged: list[tuple[str, list[Finding]]], runs: int) -> list[str]:
+    """``## Run health``, a report's section: each run (its name as the report shows it)
+    with its findings, a line each, out of ``runs`` finished runs (nothing where no run
+    has a finding)."""
+    if not flagged:
+        return []
+    lines = [
+        "",
+        f"## Run health ({len(flagged)} of {runs} complete runs with a finding)",
+        "",
+        "Read from each run's progress.csv (`guidedrl.experiments.health`): *critic-diverged* "
+        f"— the last critic loss ≥ {DIVERGENCE_FACTOR:,.0f} × the smallest of the first "
+        "three; *never-improved* — no evaluation after the first scored higher. The runs "
+        "count in the tables as they are.",
+        "",
+    ]
+    for name, found in flagged:
+        lines += [f"- `{name}`: **{f.kind}**: {f.text}" for f in found]
+    return lines

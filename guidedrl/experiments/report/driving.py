@@ -450,6 +450,17 @@ def timing_lines(rows: list[Row]) -> list[str]:
     return lines or ["- none finished yet"]
 
 
+def health_lines(rows: list[Row]) -> list[str]:
+    """``## Run health`` of the rows' finished runs (:mod:`guidedrl.experiments.health`)."""
+    from guidedrl.experiments.health import findings, section
+    from guidedrl.experiments.report.collection import shown
+    from guidedrl.experiments.runs import read_run
+
+    runs = [run for row in rows for run in row.runs]
+    checked = [(shown(run), findings(read_run(run))) for run in runs]
+    return section([(name, f) for name, f in checked if f], len(runs))
+
+
 def _span(seeds: list[int]) -> str:
     return f"{seeds[0]}–{seeds[-1]}" if len(seeds) > 1 else f"{seeds[0]}"
 
@@ -528,6 +539,7 @@ def make_driving_report(
         "Training time of each finished run:",
         "",
         *timing_lines(rows),
+        *health_lines(rows),
         "",
         "## Slowing where the pedestrian may be hidden (partially observable)",
         "",

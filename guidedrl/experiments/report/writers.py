@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from guidedrl.experiments.health import DIVERGENCE_FACTOR, Finding, findings
+from guidedrl.experiments.health import Finding, findings, section
 from guidedrl.experiments.report.cells import Cell, CellRun, compare_cis
 from guidedrl.experiments.report.collection import Collection, cell_name, shown
 from guidedrl.experiments.report.reference import REFERENCE_BUDGET, REFERENCE_SEEDS
@@ -371,25 +371,9 @@ def flagged_runs(found: Collection) -> list[tuple[CellRun, list[Finding]]]:
 
 
 def health_lines(found: Collection) -> list[str]:
-    """``## Run health``: :func:`flagged_runs`, each finding a line (nothing where there
-    is none)."""
-    flagged = flagged_runs(found)
-    if not flagged:
-        return []
-    lines = [
-        "",
-        f"## Run health ({len(flagged)} of {len(found.complete)} complete runs with a finding)",
-        "",
-        "Read from each run's progress.csv (`guidedrl.experiments.health`): *critic-diverged* "
-        f"— the last critic loss ≥ {DIVERGENCE_FACTOR:,.0f} × the smallest of the first "
-        "three; *never-improved* — no evaluation after the first scored higher. The runs "
-        "count in the tables as they are.",
-        "",
-    ]
-    for r, found_here in flagged:
-        for f in found_here:
-            lines.append(f"- `{shown(r.path)}`: **{f.kind}**: {f.text}")
-    return lines
+    """``## Run health``: :func:`flagged_runs` (:func:`~guidedrl.experiments.health.section`)."""
+    flagged = [(shown(r.path), f) for r, f in flagged_runs(found)]
+    return section(flagged, len(found.complete))
 
 
 def _provenance(found: Collection, cells: list[Cell]) -> list[str]:
