@@ -18,13 +18,15 @@ SELF=$(realpath "$0")
 cd "$(dirname "$SELF")/.."
 
 # Lane a: issue 41's 1M-step runs. Lane b: issue 44 (its driving baselines, the refresh
-# of results/pomdp's non-privileged rows, the result sets, the normalisation rows).
+# of results/pomdp's non-privileged rows — the minutes-long rows on every task first,
+# then recurrent SAC's hour-long ones —, the result sets, the normalisation rows).
 LANE_a=(
   "studies/pomdp-1m.toml"
 )
 LANE_b=(
   "studies/privileged-targets.toml"
   "studies/driving-v2.toml --algorithms sac --observability partial"
+  "studies/pomdp.toml --observability partial --algorithms sac,sac-h4,td3"
   "studies/pomdp.toml --observability partial --algorithms sac,sac-h4,td3,recurrent-sac"
   "studies/privileged-targets-result-mujoco.toml"
   "studies/privileged-targets-result.toml"
