@@ -386,7 +386,10 @@ def test_sigterm_to_a_study_stops_its_runs_with_a_checkpoint(tmp_path, reference
     assert proc.returncode == 130, err  # the study's "interrupted"
     assert b"SIGTERM received: stopping at the next episode end" in err
     steps = [int(p.name.split("-")[1]) for p in checkpoints(run)]
-    assert max(steps) % 200 == 0 and checkpoints(run)[-1].name != first  # an episode end
+    # stopped at an episode end with a checkpoint: the next one after the signal, or the
+    # one it came in the middle of writing (its manifest, which the wait saw, is written
+    # before the loop reads the stop: under load the signal can land in between)
+    assert max(steps) % 200 == 0 and max(steps) >= int(first.split("-")[1])
     again = subprocess.run(argv, capture_output=True, text=True)
     assert again.returncode == 0, again.stderr
     assert rows(run) == reference
