@@ -51,13 +51,14 @@ def critic_diverged(run: RunDir) -> Finding | None:
     if len(loss) < 4:
         return None
     first = int(np.argmin(loss[:3]))
-    early = float(loss[first])
-    if not loss[-1] >= DIVERGENCE_FACTOR * max(early, 1e-12):
+    early, last = float(loss[first]), float(loss[-1])
+    growth = last / max(early, 1e-12)
+    if not growth >= DIVERGENCE_FACTOR:
         return None
     return Finding(
         "critic-diverged",
-        f"critic loss {early:.3g} at step {int(steps[first]):,} and {float(loss[-1]):.3g} "
-        f"at step {int(steps[-1]):,} ({float(loss[-1]) / max(early, 1e-12):,.0f}×)",
+        f"critic loss {early:.3g} at step {int(steps[first]):,} and {last:.3g} "
+        f"at step {int(steps[-1]):,} ({growth:,.0f}×)",
     )
 
 
