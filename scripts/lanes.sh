@@ -121,8 +121,12 @@ status() {
     [[ -n $holder ]] && kill -0 "$holder" 2>/dev/null || continue
     run=$(dirname "$lock")/$(basename "$lock" .lock | cut -c2-)
     [[ -f $run/progress.csv ]] || continue
-    echo "  $run: step $(tail -n 1 "$run/progress.csv" | cut -d, -f1)," \
-      "eval return $(tail -n 1 "$run/progress.csv" | cut -d, -f3)"
+    last=$(tail -n 1 "$run/progress.csv")
+    if [[ $last == step,* ]]; then  # the header alone: no evaluation written yet
+      echo "  $run: no evaluation yet"
+    else
+      echo "  $run: step $(cut -d, -f1 <<<"$last"), eval return $(cut -d, -f3 <<<"$last")"
+    fi
   done
 }
 
