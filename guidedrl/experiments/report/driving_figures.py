@@ -24,11 +24,9 @@ from guidedrl.experiments.plots import (
     seeds_label,
 )
 from guidedrl.experiments.report.cells import report_role
+from guidedrl.experiments.report.figures import MAX_LINES, ROLE_MARKERS, ROLE_STYLES
 from guidedrl.experiments.report.statistics import CONFIDENCE, iqm_band, mean_ci, wilson
 
-MAX_LINES = 6
-ROLE_STYLES = {"guided": "-", "privileged": "-.", "baseline": "--"}
-ROLE_MARKERS = {"guided": "o", "privileged": "s", "baseline": "D"}
 OBSERVABILITIES = (("partial", "partially observable"), ("full", "fully observable"))
 
 
