@@ -1,0 +1,128 @@
+"""The numbers the README and the results' READMEs quote are the committed reports' and
+runs' own: a run retrained or added that moves one fails here until the prose follows.
+
+Each check reads a sentence by its fixed words, so a sentence reworded without its
+numbers fails loudly (its pattern is not found) rather than passing unchecked."""
+
+import csv
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+TASKS = ("HalfCheetah", "Hopper", "InvertedDoublePendulum", "Walker2d", "Swimmer")
+
+
+def flat(text: str) -> str:
+    """Markdown's wrapped lines as one line each paragraph, minus signs as ASCII."""
+    return re.sub(r"\s+", " ", text).replace("−", "-")
+
+
+def mujoco_rows(algorithm: str) -> dict[str, dict[str, str]]:
+    """``results/pomdp/report/table.csv``'s partially observable rows of one algorithm,
+    by task."""
+    with open(ROOT / "results/pomdp/report/table.csv", newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r["observability"] == "partial"]
+    return {r["task"]: r for r in rows if r["algorithm"] == algorithm}
+
+
+def found(pattern: str, text: str) -> re.Match:
+    match = re.search(pattern, text)
+    assert match, f"the sentence {pattern!r} is gone: update this test with the prose"
+    return match
+
+
+README = flat((ROOT / "README.md").read_text())
+
+
+def test_the_readme_quotes_guided_sacs_gain_on_each_task_as_the_report_has_it():
+    sentence = found(r"guided SAC wins (.*?) and loses (.*?); by final-return IQM", README)
+    quoted = dict(re.findall(r"(\w+) \(([+-]\d+) %\)", sentence[1] + " " + sentence[2]))
+    rows = mujoco_rows("guided-sac")
+    assert sorted(quoted) == sorted(TASKS)
+    assert {t: int(v) for t, v in quoted.items()} == {
+        t: round(float(rows[t]["gain_pct"])) for t in TASKS
+    }
+    assert all(int(quoted[t]) > 0 for t in re.findall(r"(\w+) \(", sentence[1]))
+    assert all(int(quoted[t]) < 0 for t in re.findall(r"(\w+) \(", sentence[2]))
+
+
+@pytest.mark.parametrize(
+    ("algorithm", "pattern"),
+    [
+        (
+            "guided-sac",
+            r"it reaches ([\d.]+), ([\d.]+), ([\d.]+) and ([\d.]+) of the best on "
+            r"HalfCheetah, Hopper, InvertedDoublePendulum and Walker2d, and ([\d.]+) on "
+            r"Swimmer",
+        ),
+        (
+            "guided-tgrl",
+            r"TGRL's final-return IQM is ([\d.]+), ([\d.]+), ([\d.]+), ([\d.]+) and "
+            r"([\d.]+) of the best baseline's \(HalfCheetah, Hopper, "
+            r"InvertedDoublePendulum, Walker2d, Swimmer\)",
+        ),
+    ],
+)
+def test_the_readme_quotes_each_final_return_iqm_ratio_as_the_report_has_it(algorithm, pattern):
+    quoted = [float(v) for v in found(pattern, README).groups()]
+    rows = mujoco_rows(algorithm)
+    assert quoted == [round(float(rows[t]["iqm_ratio"]), 2) for t in TASKS]
+
+
+def final_returns(study: Path) -> dict[tuple[str, str, int], list[tuple[int, float]]]:
+    """Each finished run's evaluations, (step, mean return), by (task, row, seed)."""
+    runs = {}
+    for progress in sorted(study.glob("*-partial/*/seed*/progress.csv")):
+        seed_dir = progress.parent
+        with open(progress, newline="") as f:
+            evals = [
+                (int(r["step"]), float(r["eval_return_mean"]))
+                for r in csv.DictReader(f)
+                if r["eval_return_mean"]
+            ]
+        task = seed_dir.parent.parent.name.removesuffix("-partial")
+        runs[task, seed_dir.parent.name, int(seed_dir.name[4:])] = evals
+    return runs
+
+
+ONE_M = ROOT / "results" / "pomdp-1m"
+
+
+def test_the_1m_readmes_table_is_its_runs_and_counts_them():
+    """results/pomdp-1m/README.md's "Finished so far": a row a finished run, its final
+    return, best evaluation with its step and return at 100k from the run's progress.csv."""
+    text = (ONE_M / "README.md").read_text()
+    runs = final_returns(ONE_M)
+    done = {k: v for k, v in runs.items() if v and v[-1][0] == 1_000_000}
+    total = int(found(r"## Finished so far: (\d+) of 21 runs", text)[1])
+    rows = re.findall(
+        r"^\| (\w+) PO \| ([\w-]+) \| (\d) \| (−?[\d.]+) \| (−?[\d.]+) \(([\d,]+)\) \| "
+        r"(−?[\d.]+) \|",
+        text,
+        flags=re.M,
+    )
+    assert total == len(rows) == len(done)
+    for task, row, seed, final, best, best_step, at_100k in rows:
+        evals = done[task, row, int(seed)]
+        step, value = max(evals, key=lambda e: e[1])
+        n = lambda s: float(s.replace("−", "-"))  # noqa: E731
+        assert n(final) == round(evals[-1][1], 1), (task, row, seed)
+        assert (n(best), int(best_step.replace(",", ""))) == (round(value, 1), step)
+        assert n(at_100k) == round(dict(evals)[100_000], 1), (task, row, seed)
+
+
+def test_the_readmes_1m_numbers_are_final_returns_of_committed_1m_runs():
+    bullet = found(r"\*\*At the original budget, 1M steps\*\*(.*?)(?= ## |$)", README)[1]
+    finals = {round(e[-1][1]) for e in final_returns(ONE_M).values() if e}
+    quoted = {int(v) for v in re.findall(r"(?<![\w.,])(-?\d{3,5})(?![\w.,%])", bullet)}
+    assert quoted and quoted <= finals, sorted(quoted - finals)
+
+
+def test_results_readme_counts_the_runs_of_the_100k_study():
+    text = flat((ROOT / "results" / "README.md").read_text())
+    quoted = int(found(r"Swimmer: (\d+) runs \(growing", text)[1])
+    study = ROOT / "results" / "pomdp"
+    runs = [p for p in study.glob("*/*/seed*/progress.csv")]
+    assert quoted == len(runs)
