@@ -15,8 +15,9 @@ TASKS = ("HalfCheetah", "Hopper", "InvertedDoublePendulum", "Walker2d", "Swimmer
 
 
 def flat(text: str) -> str:
-    """Markdown's wrapped lines as one line each paragraph, minus signs as ASCII."""
-    return re.sub(r"\s+", " ", text).replace("−", "-")
+    """Markdown's wrapped lines as one line each paragraph, minus signs and dashes as
+    ASCII hyphens."""
+    return re.sub(r"\s+", " ", text).replace("−", "-").replace("–", "-")
 
 
 def mujoco_rows(algorithm: str) -> dict[str, dict[str, str]]:
@@ -126,3 +127,60 @@ def test_results_readme_counts_the_runs_of_the_100k_study():
     study = ROOT / "results" / "pomdp"
     runs = [p for p in study.glob("*/*/seed*/progress.csv")]
     assert quoted == len(runs)
+
+
+def driving_pooled() -> dict[str, tuple[float, ...]]:
+    """``results/driving/v2/table.md``'s pooled rows: crash % with its Wilson interval and
+    success %, by row name."""
+    text = (ROOT / "results/driving/v2/table.md").read_text()
+    rows = re.findall(
+        r"^\| ([\w-]+) \| \d \| [\d,]+ \| \d+ \| ([\d.]+) \(([\d.]+)–([\d.]+)\) \| \d+ \| "
+        r"([\d.]+) \(",
+        text,
+        flags=re.M,
+    )
+    return {name: tuple(float(v) for v in values) for name, *values in rows}
+
+
+@pytest.mark.parametrize(
+    ("row", "pattern", "quotes"),
+    [
+        (
+            "guided-sac-partial",
+            r"least safe learner\*\*: ([\d.]+) % crashes pooled over 3,000 episodes "
+            r"\(95 % Wilson ([\d.]+)-([\d.]+)\)",
+            "crash interval",
+        ),
+        ("sac-partial", r"issue 44: ([\d.]+) %, ([\d.]+)-([\d.]+) over 5,000", "crash interval"),
+        (
+            "sac-h4-partial",
+            r"SAC with a 4-step history, 5 seeds: ([\d.]+) %, ([\d.]+)-([\d.]+)\)",
+            "crash interval",
+        ),
+        (
+            "guided-tgrl-partial",
+            r"seeds 1-3: \*\*([\d.]+) % crashes pooled \(([\d.]+)-([\d.]+)\)\*\*, half the "
+            r"published setting's and still above SAC's, success ([\d.]+) %",
+            "crash interval success",
+        ),
+        (
+            "guided-no-imitation-partial",
+            r"`--imitation none`, seeds 1-3: ([\d.]+) % \(([\d.]+)-([\d.]+)\)",
+            "crash interval",
+        ),
+        (
+            "guided-tgrl-full",
+            r"fully observable it meets its target \(([\d.]+) % pooled, success ([\d.]+) %\)",
+            "crash success",
+        ),
+    ],
+)
+def test_the_readme_quotes_the_driving_reports_pooled_crash_rates(row, pattern, quotes):
+    quoted = [float(v) for v in found(pattern, README).groups()]
+    crash, low, high, success = driving_pooled()[row]
+    expected = {
+        "crash interval": [crash, low, high],
+        "crash interval success": [crash, low, high, success],
+        "crash success": [crash, success],
+    }[quotes]
+    assert quoted == expected
