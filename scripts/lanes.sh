@@ -6,7 +6,7 @@
 # (the studies resume their runs from their checkpoints).
 #
 #   bash scripts/lanes.sh start    # both lanes, in the background (nice 10)
-#   bash scripts/lanes.sh status   # what each lane trains now, and its runs' last rows
+#   bash scripts/lanes.sh status   # what each lane trains now; its runs' last rows, time to go
 #   bash scripts/lanes.sh stop     # graceful: each run stops at its next episode end
 #                                  # with a checkpoint; waits until they have
 #
@@ -36,6 +36,7 @@ LANE_b=(
 LANES=(a b)
 STATE=${LANES_STATE:-training/lanes}  # (the variables: for tests/test_lanes.py)
 LOGS=${LANES_LOGS:-training}
+RUNS=${LANES_RUNS:-training results}  # where status looks for the runs being trained
 GUIDEDRL=${GUIDEDRL:-$PWD/.venv/bin/guidedrl}
 
 # Whether the pid in file $1 is alive and is what it should be ($2 in its command line):
@@ -106,6 +107,25 @@ stop() {
   done
 }
 
+# "step S, eval return R, ~M min to go at V steps/s" from a run's last progress row (its
+# columns found by name) and its config's step budget; "at most" where the run ends by an
+# episode count first (driving), "no evaluation yet" where only the header is written
+progress_line() {
+  local budget bound=""
+  budget=$(grep -o '"steps": [0-9]*' "$1/config.json" 2>/dev/null | grep -o '[0-9]*$')
+  grep -q '"episodes": [0-9]' "$1/config.json" 2>/dev/null && bound="at most "
+  awk -F, -v budget="${budget:-0}" -v bound="$bound" '
+    NR == 1 { for (i = 1; i <= NF; i++) col[$i] = i; next }
+    { step = $col["step"]; ret = $col["eval_return_mean"]; rate = $col["steps_per_second"] }
+    END {
+      if (NR < 2) { print "no evaluation yet"; exit }
+      line = sprintf("step %d, eval return %.1f", step, ret)
+      if (rate > 0 && budget > step)
+        line = line sprintf(", %s~%.0f min to go at %.0f steps/s", bound, (budget - step) / rate / 60, rate)
+      print line
+    }' "$1/progress.csv"
+}
+
 status() {
   for lane in "${LANES[@]}"; do
     if alive "$STATE/$lane.pid" lanes.sh; then
@@ -115,18 +135,14 @@ status() {
     fi
   done
   # the runs being trained: the locks someone holds, and each run's last progress row
-  find training results -name '.seed*.lock' 2>/dev/null | while read -r lock; do
+  # shellcheck disable=SC2086  # RUNS: the folders to search, split on spaces
+  find $RUNS -name '.seed*.lock' 2>/dev/null | while read -r lock; do
     # "pid N on HOST", written by its holder: a lock file a killed process left is skipped
     holder=$(awk '{print $2}' "$lock" 2>/dev/null)
     [[ -n $holder ]] && kill -0 "$holder" 2>/dev/null || continue
     run=$(dirname "$lock")/$(basename "$lock" .lock | cut -c2-)
     [[ -f $run/progress.csv ]] || continue
-    last=$(tail -n 1 "$run/progress.csv")
-    if [[ $last == step,* ]]; then  # the header alone: no evaluation written yet
-      echo "  $run: no evaluation yet"
-    else
-      echo "  $run: step $(cut -d, -f1 <<<"$last"), eval return $(cut -d, -f3 <<<"$last")"
-    fi
+    echo "  $run: $(progress_line "$run")"
   done
 }
 

@@ -95,3 +95,41 @@ def test_start_status_and_a_graceful_stop(tmp_path):
         assert lanes("status").stdout.count(": not running") == 2
     finally:
         subprocess.run(["pkill", "-f", str(fake)], check=False)
+
+
+def test_status_says_each_locked_runs_last_row_and_time_to_go(tmp_path):
+    """``status`` lists the runs whose lock a live process holds: the last progress row
+    (its columns found by name), the minutes left at the row's rate ("at most" for a run
+    that ends by episodes first), and "no evaluation yet" for a header alone; a lock a dead
+    process left is skipped."""
+    import json
+    import os
+
+    header = "step,episodes,eval_return_mean,steps_per_second,critic_loss"
+
+    def run(name, rows, episodes=None, pid=None):
+        pid = os.getpid() if pid is None else pid
+        seed = tmp_path / "runs" / name / "seed0"
+        seed.mkdir(parents=True)
+        (seed / "config.json").write_text(json.dumps({"steps": 100_000, "episodes": episodes}))
+        (seed / "progress.csv").write_text("\n".join([header, *rows]) + "\n")
+        (seed.parent / ".seed0.lock").write_text(f"pid {pid} on here\n")
+
+    run("mujoco", ["10000,10,5.5,300,1.0", "40000,40,1154.04,250,2.0"])
+    run("driving", ["40000,600,-3.26,100,2.0"], episodes=10_000)
+    run("fresh", [])
+    dead = 2**22 + 1  # above the largest pid Linux hands out: no such process
+    run("stale", ["40000,40,9.0,250,2.0"], pid=dead)
+    env = {**os.environ, "LANES_STATE": str(tmp_path / "state"), "LANES_RUNS": str(tmp_path)}
+    lines = subprocess.run(
+        ["bash", str(SCRIPT), "status"], env=env, capture_output=True, text=True, timeout=60
+    ).stdout.splitlines()
+    runs = {
+        Path(line.split(": ", 1)[0].strip()).parent.name: line.split(": ", 1)[1]
+        for line in lines[2:]
+    }
+    assert runs == {
+        "mujoco": "step 40000, eval return 1154.0, ~4 min to go at 250 steps/s",
+        "driving": "step 40000, eval return -3.3, at most ~10 min to go at 100 steps/s",
+        "fresh": "no evaluation yet",
+    }
