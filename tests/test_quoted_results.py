@@ -184,3 +184,27 @@ def test_the_readme_quotes_the_driving_reports_pooled_crash_rates(row, pattern, 
         "crash success": [crash, success],
     }[quotes]
     assert quoted == expected
+
+
+def test_the_studies_guides_summary_table_is_the_reports():
+    """docs/studies.md's "What the committed study shows": each task's best baseline (its
+    name, maximum average return ± std), guided SAC's and the Δ, as the report has them."""
+    text = (ROOT / "docs" / "studies.md").read_text().replace("−", "-")
+    rows = re.findall(
+        r"^\| (\w+) \| ([\w-]+) ([\d.]+) ± ([\d.]+) \| ([\d.]+) ± ([\d.]+) \| "
+        r"\*\*([+-][\d.]+) %\*\* \|",
+        text,
+        flags=re.M,
+    )
+    assert [r[0] for r in rows] == list(TASKS)
+    guided = mujoco_rows("guided-sac")
+    for task, best, b_mean, b_std, g_mean, g_std, gain in rows:
+        baseline = mujoco_rows(best)[task]
+        assert guided[task]["best_baseline"] == best, task
+        assert [float(b_mean), float(b_std), float(g_mean), float(g_std), float(gain)] == [
+            round(float(baseline["max_avg_mean"]), 1),
+            round(float(baseline["max_avg_std"]), 1),
+            round(float(guided[task]["max_avg_mean"]), 1),
+            round(float(guided[task]["max_avg_std"]), 1),
+            round(float(guided[task]["gain_pct"]), 1),
+        ], task
