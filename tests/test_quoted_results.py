@@ -20,6 +20,11 @@ def flat(text: str) -> str:
     return re.sub(r"\s+", " ", text).replace("−", "-").replace("–", "-")
 
 
+def number(text: str) -> float:
+    """A number as the prose prints it: a minus sign, thousands commas."""
+    return float(text.replace("−", "-").replace(",", ""))
+
+
 def mujoco_rows(algorithm: str) -> dict[str, dict[str, str]]:
     """``results/pomdp/report/table.csv``'s partially observable rows of one algorithm,
     by task."""
@@ -108,10 +113,9 @@ def test_the_1m_readmes_table_is_its_runs_and_counts_them():
     for task, row, seed, final, best, best_step, at_100k in rows:
         evals = done[task, row, int(seed)]
         step, value = max(evals, key=lambda e: e[1])
-        n = lambda s: float(s.replace("−", "-"))  # noqa: E731
-        assert n(final) == round(evals[-1][1], 1), (task, row, seed)
-        assert (n(best), int(best_step.replace(",", ""))) == (round(value, 1), step)
-        assert n(at_100k) == round(dict(evals)[100_000], 1), (task, row, seed)
+        assert number(final) == round(evals[-1][1], 1), (task, row, seed)
+        assert (number(best), number(best_step)) == (round(value, 1), step)
+        assert number(at_100k) == round(dict(evals)[100_000], 1), (task, row, seed)
 
 
 def test_the_readmes_1m_numbers_are_final_returns_of_committed_1m_runs():
