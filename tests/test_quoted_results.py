@@ -72,9 +72,13 @@ def test_the_readme_quotes_guided_sacs_gain_on_each_task_as_the_report_has_it():
     ],
 )
 def test_the_readme_quotes_each_final_return_iqm_ratio_as_the_report_has_it(algorithm, pattern):
-    quoted = [float(v) for v in found(pattern, README).groups()]
+    quoted = found(pattern, README).groups()
     rows = mujoco_rows(algorithm)
-    assert quoted == [round(float(rows[t]["iqm_ratio"]), 2) for t in TASKS]
+    # to as many decimals as the prose gives (0.945 where 0.95 would pass for the target)
+    assert [float(v) for v in quoted] == [
+        round(float(rows[t]["iqm_ratio"]), len(v.split(".")[1]))
+        for v, t in zip(quoted, TASKS, strict=True)
+    ]
 
 
 def final_returns(study: Path) -> dict[tuple[str, str, int], list[tuple[int, float]]]:
