@@ -9,6 +9,8 @@
 #   bash scripts/lanes.sh status   # what each lane trains now; its runs' last rows, time to go
 #   bash scripts/lanes.sh stop     # graceful: each run stops at its next episode end
 #                                  # with a checkpoint; waits until they have
+#   bash scripts/lanes.sh stop b   # one lane only (the other core for a CI run, say);
+#                                  # `start` then starts just the stopped one
 #
 # Logs: training/lane-<name>.log. State (pids, stop marks): training/lanes/.
 # A running lane's bash reads this file as it goes: change it while the lanes are stopped,
@@ -87,8 +89,14 @@ start() {
 }
 
 stop() {
-  local stopping=()
-  for lane in "${LANES[@]}"; do
+  local stopping=() lanes=("${@:-${LANES[@]}}")
+  for lane in "${lanes[@]}"; do
+    if [[ ! " ${LANES[*]} " == *" $lane "* ]]; then
+      echo "lanes.sh: no lane '$lane' (the lanes: ${LANES[*]})" >&2
+      exit 2
+    fi
+  done
+  for lane in "${lanes[@]}"; do
     if ! alive "$STATE/$lane.pid" lanes.sh; then
       echo "lane $lane: not running"
       continue
@@ -148,9 +156,9 @@ status() {
 
 case ${1:-} in
   start) start ;;
-  stop) stop ;;
+  stop) shift; stop "$@" ;;
   status) status ;;
   run) run_lane "$2" ;;
-  *) echo "usage: bash scripts/lanes.sh start|stop|status" >&2; exit 2 ;;
+  *) echo "usage: bash scripts/lanes.sh start|stop [LANE...]|status" >&2; exit 2 ;;
 esac
 exit

@@ -97,6 +97,54 @@ def test_start_status_and_a_graceful_stop(tmp_path):
         subprocess.run(["pkill", "-f", str(fake)], check=False)
 
 
+def test_one_lane_stops_alone_and_start_starts_just_it(tmp_path):
+    """``stop b`` stops lane b only (lane a trains on); a ``start`` then starts lane b
+    again and leaves a alone; an unknown lane is a one-line error, nothing stopped."""
+    import os
+    import time
+
+    fake = tmp_path / "fake-guidedrl"
+    fake.write_text(FAKE)
+    fake.chmod(0o755)
+    log = tmp_path / "fake.log"
+    env = {
+        **os.environ, "GUIDEDRL": str(fake), "FAKE_LOG": str(log),
+        "LANES_STATE": str(tmp_path / "state"), "LANES_LOGS": str(tmp_path),
+    }  # fmt: skip
+
+    def lanes(*args):
+        return subprocess.run(
+            ["bash", str(SCRIPT), *args], env=env, capture_output=True, text=True, timeout=60
+        )
+
+    def studies():
+        return sum(" study " in c for c in (log.read_text() if log.exists() else "").split("\n"))
+
+    def wait_for(n):
+        deadline = time.monotonic() + 30
+        while studies() < n and time.monotonic() < deadline:
+            time.sleep(0.1)
+
+    try:
+        assert lanes("start").returncode == 0
+        wait_for(2)
+        wrong = lanes("stop", "c")
+        assert wrong.returncode == 2 and wrong.stderr.strip() == (
+            "lanes.sh: no lane 'c' (the lanes: a b)"
+        )
+        stopped = lanes("stop", "b")
+        assert stopped.returncode == 0 and stopped.stdout.strip() == "lane b: stopped"
+        status = lanes("status").stdout
+        assert "lane a: running;" in status and "lane b: not running" in status
+        started = lanes("start").stdout
+        assert "lane a: already running" in started and "lane b: started" in started
+        wait_for(3)
+        assert studies() == 3  # a's first study, b's first twice: nothing else began
+        assert lanes("stop").stdout.count(": stopped") == 2
+    finally:
+        subprocess.run(["pkill", "-f", str(fake)], check=False)
+
+
 def test_status_says_each_locked_runs_last_row_and_time_to_go(tmp_path):
     """``status`` lists the runs whose lock a live process holds: the last progress row
     (its columns found by name), the minutes left at the row's rate ("at most" for a run
