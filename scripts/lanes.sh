@@ -14,7 +14,9 @@
 #
 # Logs: training/lane-<name>.log. State (pids, stop marks): training/lanes/.
 # A running lane's bash reads this file as it goes: change it while the lanes are stopped,
-# or replace it whole (git checkout, sed -i, an editor that writes a new file).
+# or replace it whole (git checkout, sed -i, an editor that writes a new file) — never
+# rewrite it in place (`> lanes.sh`, Python's open(path, 'w')): a lane returning from its
+# loop would go on reading the new text at the old offset.
 set -euo pipefail
 SELF=$(realpath "$0")
 cd "$(dirname "$SELF")/.."
