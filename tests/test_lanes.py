@@ -53,12 +53,12 @@ while true; do sleep 0.1; done
 """
 
 
-def test_start_status_and_a_graceful_stop(tmp_path):
-    """``start`` runs each lane's first study; a second ``start`` starts nothing; ``stop``
-    sends each study one SIGTERM (its runs then stop with a checkpoint), waits for it, and
-    no lane goes on to its next study."""
+@pytest.fixture
+def fake_lanes(tmp_path):
+    """The script run with a fake ``guidedrl`` that logs each call and waits for SIGTERM:
+    ``(lanes, calls)`` — run ``lanes.sh ARGS``, and the fake's calls so far; every fake
+    left is killed after the test."""
     import os
-    import time
 
     fake = tmp_path / "fake-guidedrl"
     fake.write_text(FAKE)
@@ -75,74 +75,58 @@ def test_start_status_and_a_graceful_stop(tmp_path):
         )
 
     def calls():
-        return [line for line in (log.read_text() if log.exists() else "").splitlines()]
+        return (log.read_text() if log.exists() else "").splitlines()
 
-    try:
-        assert lanes("start").returncode == 0
-        deadline = time.monotonic() + 30
-        while sum(" study " in c for c in calls()) < 2 and time.monotonic() < deadline:
-            time.sleep(0.1)
-        studies = [c.split(" ", 1)[1] for c in calls() if " study " in c]
-        firsts = [lane[0].split()[0] for lane in lanes_of()]
-        assert sorted(s.split()[1] for s in studies) == sorted(firsts)
-        assert all(s.endswith("--workers 1") for s in studies)
-        assert lanes("status").stdout.count(": running;") == 2
-        assert "already running" in lanes("start").stdout
-        stopped = lanes("stop")
-        assert stopped.returncode == 0 and stopped.stdout.count(": stopped") == 2
-        assert sum(c.endswith(" TERM") for c in calls()) == 2  # one SIGTERM each
-        assert sum(" study " in c for c in calls()) == 2  # and no next study
-        assert lanes("status").stdout.count(": not running") == 2
-    finally:
-        subprocess.run(["pkill", "-f", str(fake)], check=False)
+    yield lanes, calls
+    subprocess.run(["pkill", "-f", str(fake)], check=False)
 
 
-def test_one_lane_stops_alone_and_start_starts_just_it(tmp_path):
-    """``stop b`` stops lane b only (lane a trains on); a ``start`` then starts lane b
-    again and leaves a alone; an unknown lane is a one-line error, nothing stopped."""
-    import os
+def wait_for_studies(calls, n: int) -> None:
     import time
 
-    fake = tmp_path / "fake-guidedrl"
-    fake.write_text(FAKE)
-    fake.chmod(0o755)
-    log = tmp_path / "fake.log"
-    env = {
-        **os.environ, "GUIDEDRL": str(fake), "FAKE_LOG": str(log),
-        "LANES_STATE": str(tmp_path / "state"), "LANES_LOGS": str(tmp_path),
-    }  # fmt: skip
+    deadline = time.monotonic() + 30
+    while sum(" study " in c for c in calls()) < n and time.monotonic() < deadline:
+        time.sleep(0.1)
 
-    def lanes(*args):
-        return subprocess.run(
-            ["bash", str(SCRIPT), *args], env=env, capture_output=True, text=True, timeout=60
-        )
 
-    def studies():
-        return sum(" study " in c for c in (log.read_text() if log.exists() else "").split("\n"))
+def test_start_status_and_a_graceful_stop(fake_lanes):
+    """``start`` runs each lane's first study; a second ``start`` starts nothing; ``stop``
+    sends each study one SIGTERM (its runs then stop with a checkpoint), waits for it, and
+    no lane goes on to its next study."""
+    lanes, calls = fake_lanes
+    assert lanes("start").returncode == 0
+    wait_for_studies(calls, 2)
+    studies = [c.split(" ", 1)[1] for c in calls() if " study " in c]
+    firsts = [lane[0].split()[0] for lane in lanes_of()]
+    assert sorted(s.split()[1] for s in studies) == sorted(firsts)
+    assert all(s.endswith("--workers 1") for s in studies)
+    assert lanes("status").stdout.count(": running;") == 2
+    assert "already running" in lanes("start").stdout
+    stopped = lanes("stop")
+    assert stopped.returncode == 0 and stopped.stdout.count(": stopped") == 2
+    assert sum(c.endswith(" TERM") for c in calls()) == 2  # one SIGTERM each
+    assert sum(" study " in c for c in calls()) == 2  # and no next study
+    assert lanes("status").stdout.count(": not running") == 2
 
-    def wait_for(n):
-        deadline = time.monotonic() + 30
-        while studies() < n and time.monotonic() < deadline:
-            time.sleep(0.1)
 
-    try:
-        assert lanes("start").returncode == 0
-        wait_for(2)
-        wrong = lanes("stop", "c")
-        assert wrong.returncode == 2 and wrong.stderr.strip() == (
-            "lanes.sh: no lane 'c' (the lanes: a b)"
-        )
-        stopped = lanes("stop", "b")
-        assert stopped.returncode == 0 and stopped.stdout.strip() == "lane b: stopped"
-        status = lanes("status").stdout
-        assert "lane a: running;" in status and "lane b: not running" in status
-        started = lanes("start").stdout
-        assert "lane a: already running" in started and "lane b: started" in started
-        wait_for(3)
-        assert studies() == 3  # a's first study, b's first twice: nothing else began
-        assert lanes("stop").stdout.count(": stopped") == 2
-    finally:
-        subprocess.run(["pkill", "-f", str(fake)], check=False)
+def test_one_lane_stops_alone_and_start_starts_just_it(fake_lanes):
+    """``stop b`` stops lane b only (lane a trains on); a ``start`` then starts lane b
+    again and leaves a alone; an unknown lane is a one-line error, nothing stopped."""
+    lanes, calls = fake_lanes
+    assert lanes("start").returncode == 0
+    wait_for_studies(calls, 2)
+    wrong = lanes("stop", "c")
+    assert wrong.returncode == 2
+    assert wrong.stderr.strip() == "lanes.sh: no lane 'c' (the lanes: a b)"
+    stopped = lanes("stop", "b")
+    assert stopped.returncode == 0 and stopped.stdout.strip() == "lane b: stopped"
+    status = lanes("status").stdout
+    assert "lane a: running;" in status and "lane b: not running" in status
+    started = lanes("start").stdout
+    assert "lane a: already running" in started and "lane b: started" in started
+    wait_for_studies(calls, 3)
+    assert sum(" study " in c for c in calls()) == 3  # a's first study, b's twice: no other
+    assert lanes("stop").stdout.count(": stopped") == 2
 
 
 def test_status_says_each_locked_runs_last_row_and_time_to_go(tmp_path):
