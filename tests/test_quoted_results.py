@@ -8,7 +8,10 @@ import csv
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
+
+from guidedrl.experiments.runs import read_run
 
 ROOT = Path(__file__).resolve().parents[1]
 TASKS = ("HalfCheetah", "Hopper", "InvertedDoublePendulum", "Walker2d", "Swimmer")
@@ -81,19 +84,15 @@ def test_the_readme_quotes_each_final_return_iqm_ratio_as_the_report_has_it(algo
     ]
 
 
-def final_returns(study: Path) -> dict[tuple[str, str, int], list[tuple[int, float]]]:
-    """Each finished run's evaluations, (step, mean return), by (task, row, seed)."""
+def evaluations(study: Path) -> dict[tuple[str, str, int], list[tuple[int, float]]]:
+    """Each run's evaluations, (step, mean return), by (task, row, seed)."""
     runs = {}
     for progress in sorted(study.glob("*-partial/*/seed*/progress.csv")):
-        seed_dir = progress.parent
-        with open(progress, newline="") as f:
-            evals = [
-                (int(r["step"]), float(r["eval_return_mean"]))
-                for r in csv.DictReader(f)
-                if r["eval_return_mean"]
-            ]
-        task = seed_dir.parent.parent.name.removesuffix("-partial")
-        runs[task, seed_dir.parent.name, int(seed_dir.name[4:])] = evals
+        run = read_run(progress.parent)
+        kept = ~np.isnan(run.returns)
+        task = progress.parent.parent.parent.name.removesuffix("-partial")
+        key = (task, progress.parent.parent.name, int(progress.parent.name[4:]))
+        runs[key] = list(zip(run.steps[kept].tolist(), run.returns[kept].tolist(), strict=True))
     return runs
 
 
@@ -104,7 +103,7 @@ def test_the_1m_readmes_table_is_its_runs_and_counts_them():
     """results/pomdp-1m/README.md's "Finished so far": a row a finished run, its final
     return, best evaluation with its step and return at 100k from the run's progress.csv."""
     text = (ONE_M / "README.md").read_text()
-    runs = final_returns(ONE_M)
+    runs = evaluations(ONE_M)
     done = {k: v for k, v in runs.items() if v and v[-1][0] == 1_000_000}
     total = int(found(r"## Finished so far: (\d+) of 21 runs", text)[1])
     rows = re.findall(
@@ -124,7 +123,7 @@ def test_the_1m_readmes_table_is_its_runs_and_counts_them():
 
 def test_the_readmes_1m_numbers_are_final_returns_of_committed_1m_runs():
     bullet = found(r"\*\*At the original budget, 1M steps\*\*(.*?)(?= ## |$)", README)[1]
-    finals = {round(e[-1][1]) for e in final_returns(ONE_M).values() if e}
+    finals = {round(e[-1][1]) for e in evaluations(ONE_M).values() if e}
     quoted = {int(v) for v in re.findall(r"(?<![\w.,])(-?\d{3,5})(?![\w.,%])", bullet)}
     assert quoted and quoted <= finals, sorted(quoted - finals)
 
@@ -133,8 +132,7 @@ def test_results_readme_counts_the_runs_of_the_100k_study():
     text = flat((ROOT / "results" / "README.md").read_text())
     quoted = int(found(r"Swimmer: (\d+) runs \(growing", text)[1])
     study = ROOT / "results" / "pomdp"
-    runs = [p for p in study.glob("*/*/seed*/progress.csv")]
-    assert quoted == len(runs)
+    assert quoted == len(list(study.glob("*/*/seed*/progress.csv")))
 
 
 def driving_pooled() -> dict[str, tuple[float, ...]]:
