@@ -1,4 +1,4 @@
-"""Run health: the two findings read from progress.csv, at their thresholds, and where
+"""Run health: the three findings read from progress.csv, at their thresholds, and where
 the report shows them."""
 
 import csv
@@ -70,21 +70,58 @@ def test_never_improved_means_no_later_evaluation_beat_the_first(tmp_path, retur
     assert kinds(write_run(tmp_path / "r", returns)) == (["never-improved"] if flagged else [])
 
 
+@pytest.mark.parametrize(
+    ("returns", "random_return", "flagged"),
+    [
+        ([1, 5, 3, 9], 18.0, True),  # Hopper PO's random policy: 18.0
+        ([1, 5, 3, 18], 18.0, True),  # level with random is no better than it
+        ([1, 5, 3, 18.01], 18.0, False),
+        ([-7.9, -8.5, -7.5, -8.3], 6.7, True),  # TD3's Walker2d seed 0 at 100k, in short
+        ([1, 5, 3, 9], None, False),  # no random return given: not judged
+        ([1, 2], 18.0, False),  # two evaluations: too few to say
+    ],
+)
+def test_below_random_means_no_evaluation_beat_a_random_policy(
+    tmp_path, returns, random_return, flagged
+):
+    run = read_run(write_run(tmp_path / "r", returns))
+    found = [f for f in findings(run, random_return) if f.kind == "below-random"]
+    assert bool(found) == flagged
+    if flagged:
+        assert found[0].text.endswith(f"mean return on the task ({random_return:.1f})")
+
+
 def test_the_report_lists_each_finding_and_warns_of_it(tmp_path):
     out = tmp_path / "study" / "Hopper-partial" / "sac"
-    write_run(out / "seed0", [1, 5, 3, 9], [1.0, 1.0, 1.0, 2.0], seed=0)
-    write_run(out / "seed1", [6, 5, 4, 5], [1.0, 1.0, 1.0, 1e5], seed=1)  # both findings
+    write_run(out / "seed0", [20, 50, 30, 90], [1.0, 1.0, 1.0, 2.0], seed=0)
+    write_run(out / "seed1", [60, 50, 40, 50], [1.0, 1.0, 1.0, 1e5], seed=1)  # two findings
+    write_run(out / "seed2", [1, 5, 3, 9], [1.0, 1.0, 1.0, 2.0], seed=2)  # below random's 18
     warnings: list[str] = []
     table, *_ = make_report([tmp_path / "study"], tmp_path / "report", warn=warnings.append)
     text = table.read_text()
-    assert "## Run health (1 of 2 complete runs with a finding)" in text
-    assert text.count("seed1`: **") == 2 and "seed0`: **" not in text
+    assert "## Run health (2 of 3 complete runs with a finding)" in text
+    assert text.count("seed1`: **") == 2 and text.count("seed2`: **below-random**") == 1
+    assert "seed0`: **" not in text
+    assert "*below-random* — no evaluation scored above a uniform-random policy's" in text
     health = [w for w in warnings if w.startswith("run health:")]
-    assert [w.split(": ")[2] for w in health] == ["critic-diverged", "never-improved"]
+    assert [w.split(": ")[2] for w in health] == [
+        "critic-diverged",
+        "never-improved",
+        "below-random",
+    ]
+
+
+def test_the_section_defines_only_the_findings_it_lists(tmp_path):
+    out = tmp_path / "study" / "Hopper-partial" / "sac"
+    write_run(out / "seed0", [60, 50, 40, 50])  # never-improved alone
+    table, *_ = make_report([tmp_path / "study"], tmp_path / "report")
+    text = table.read_text()
+    assert "*never-improved* — " in text
+    assert "*critic-diverged*" not in text and "*below-random*" not in text
 
 
 def test_a_report_without_findings_has_no_health_section(tmp_path):
-    write_run(tmp_path / "study" / "Hopper-partial" / "sac" / "seed0", [1, 5, 3, 9])
+    write_run(tmp_path / "study" / "Hopper-partial" / "sac" / "seed0", [20, 50, 30, 90])
     table, *_ = make_report([tmp_path / "study"], tmp_path / "report")
     assert "Run health" not in table.read_text()
 
@@ -100,6 +137,28 @@ def test_the_committed_td3_walker_run_that_never_learned_is_found_and_no_1m_run_
     }
     assert flagged.pop("Walker2d-partial/td3/seed0") == ["critic-diverged"]
     assert flagged and all(k == [] for k in flagged.values()), flagged
+
+
+def test_the_committed_runs_below_random_are_td3_runs_that_fell_from_the_start():
+    """With the random returns the 100k report cached: TD3's Walker2d seed 0 (100k and
+    1M: it falls over backwards every episode) and its Hopper seed 4 (5.9 at every
+    evaluation) are below random; no run of another algorithm is."""
+    from guidedrl.experiments.report.normalisation import cached_random_returns
+
+    randoms = cached_random_returns(ROOT / "results" / "pomdp" / "report" / "random_returns.json")
+    below = set()
+    for root in ("pomdp", "pomdp-1m"):
+        for run in sorted((ROOT / "results" / root).glob("*/*/seed*")):
+            if (run / "progress.csv").is_file():
+                env = json.loads((run / "config.json").read_text())["env"]
+                if "below-random" in [f.kind for f in findings(read_run(run), randoms.get(env))]:
+                    below.add(f"{root}/{run.relative_to(ROOT / 'results' / root)}")
+    assert {
+        "pomdp/Walker2d-partial/td3/seed0",
+        "pomdp/Hopper-partial/td3/seed4",
+        "pomdp-1m/Walker2d-partial/td3/seed0",
+    } <= below
+    assert all("/td3/" in run for run in below), below
 
 
 def test_a_study_says_the_findings_of_each_run_it_finishes(tmp_path):

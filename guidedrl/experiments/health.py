@@ -2,7 +2,7 @@
 ``progress.csv`` alone (so every run ever written can be checked, and nothing about
 training changes).
 
-Two findings, each a plain rule over the logged columns:
+Three findings, each a plain rule over the logged columns:
 
 - ``critic-diverged``: the last logged critic loss is at least
   :data:`DIVERGENCE_FACTOR` times the smallest of the first three logged — the critic's
@@ -15,8 +15,13 @@ Two findings, each a plain rule over the logged columns:
   least three evaluations): whatever the run learned after its first 10,000 steps or
   so, the policy it deploys is not better than what it had then — on Walker2d, a
   walker that learned to stand or fall, not to walk.
+- ``below-random``: no evaluation scored above a uniform-random policy's mean return on
+  the run's task (the report's ``random_returns.json``; so only where a report gives
+  that return): the deployed policy is no better than flailing — TD3's Walker2d seed 0
+  at 100k, which falls over backwards every episode (−8.3 against random's 6.7), and
+  whose critic had not diverged yet.
 
-Neither is a verdict on the method: a finding is printed beside the numbers, which
+None is a verdict on the method: a finding is printed beside the numbers, which
 count as they are.
 """
 
@@ -34,7 +39,7 @@ DIVERGENCE_FACTOR = 10_000.0
 
 @dataclass(frozen=True)
 class Finding:
-    kind: str  # "critic-diverged" or "never-improved"
+    kind: str  # "critic-diverged", "never-improved" or "below-random"
     text: str  # one sentence with the numbers behind it
 
 
@@ -74,9 +79,33 @@ def never_improved(run: RunDir) -> Finding | None:
     )
 
 
-def findings(run: RunDir) -> list[Finding]:
-    """Every finding of one run (an empty list for a healthy-looking one)."""
-    return [f for f in (critic_diverged(run), never_improved(run)) if f is not None]
+def below_random(run: RunDir, random_return: float | None) -> Finding | None:
+    steps, returns = _logged(run, "eval_return_mean")
+    if random_return is None or len(returns) < 3 or np.max(returns) > random_return:
+        return None
+    best = int(np.argmax(returns))
+    return Finding(
+        "below-random",
+        f"its best evaluation ({float(returns[best]):.1f}, step {int(steps[best]):,}) is no "
+        f"better than a uniform-random policy's mean return on the task ({random_return:.1f})",
+    )
+
+
+def findings(run: RunDir, random_return: float | None = None) -> list[Finding]:
+    """Every finding of one run (an empty list for a healthy-looking one);
+    ``below-random`` only where ``random_return`` (the task's random policy's mean
+    return) is given."""
+    found = (critic_diverged(run), never_improved(run), below_random(run, random_return))
+    return [f for f in found if f is not None]
+
+
+DEFINITIONS = {
+    "critic-diverged": f"the last critic loss ≥ {DIVERGENCE_FACTOR:,.0f} × the smallest of "
+    "the first three",
+    "never-improved": "no evaluation after the first scored higher",
+    "below-random": "no evaluation scored above a uniform-random policy's mean return on "
+    "the task (`random_returns.json`)",
+}
 
 
 def section(flagged: list[tuple[str, list[Finding]]], runs: int) -> list[str]:
@@ -85,14 +114,14 @@ def section(flagged: list[tuple[str, list[Finding]]], runs: int) -> list[str]:
     has a finding)."""
     if not flagged:
         return []
+    kinds = {f.kind for _, found in flagged for f in found}
     lines = [
         "",
         f"## Run health ({len(flagged)} of {runs} complete runs with a finding)",
         "",
-        "Read from each run's progress.csv (`guidedrl.experiments.health`): *critic-diverged* "
-        f"— the last critic loss ≥ {DIVERGENCE_FACTOR:,.0f} × the smallest of the first "
-        "three; *never-improved* — no evaluation after the first scored higher. The runs "
-        "count in the tables as they are.",
+        "Read from each run's progress.csv (`guidedrl.experiments.health`): "
+        + "; ".join(f"*{k}* — {DEFINITIONS[k]}" for k in DEFINITIONS if k in kinds)
+        + ". The runs count in the tables as they are.",
         "",
     ]
     for name, found in flagged:

@@ -64,6 +64,7 @@ from guidedrl.experiments.report.collection import (
     shown,
 )
 from guidedrl.experiments.report.figures import plot_curves, write_figures
+from guidedrl.experiments.report.normalisation import RANDOM_FILE, cached_random_returns
 from guidedrl.experiments.report.reference import REFERENCE, off_protocol
 from guidedrl.experiments.report.statistics import (
     iqm,
@@ -109,11 +110,12 @@ def make_report(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     figures = write_figures(cells, out)
-    for run, found_here in flagged_runs(found) if warn else []:
+    flagged = flagged_runs(found, cached_random_returns(out / RANDOM_FILE))
+    for run, found_here in flagged if warn else []:
         for f in found_here:
             warn(f"run health: {shown(run.path)}: {f.kind}: {f.text}")
     return [
-        write_markdown(cells, found, out / "table.md", figures),
+        write_markdown(cells, found, out / "table.md", figures, flagged),
         write_csv(cells, out / "table.csv"),
         *figures,
     ]

@@ -92,6 +92,14 @@ def random_returns(env_ids: Iterable[str], path: Path) -> dict[str, float | str]
     return out
 
 
+def cached_random_returns(path: Path) -> dict[str, float]:
+    """The random policy's mean return of each id that ``path`` (:func:`random_returns`'
+    cache) holds; nothing is rolled out (an empty dict where there is no cache)."""
+    path = Path(path)
+    table = json.loads(path.read_text()).get("returns", {}) if path.is_file() else {}
+    return {env_id: float(v["mean"]) for env_id, v in table.items()}
+
+
 @dataclass
 class Normaliser:
     """``(x - random) / (reference - random)`` of one task."""

@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import math
 from collections import Counter
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -128,17 +129,23 @@ def _cis(a: Cell, b: Cell) -> str:
 
 
 def write_markdown(
-    cells: list[Cell], found: Collection, path: Path, figures: list[Path] | tuple = ()
+    cells: list[Cell],
+    found: Collection,
+    path: Path,
+    figures: list[Path] | tuple = (),
+    flagged: Flagged | None = None,
 ) -> Path:
     """``table.md``: the results table, guided SAC's gains, the reference numbers, the
-    figures written beside it (``figures``) and where the runs came from."""
+    figures written beside it (``figures``), the run health findings (``flagged``, from
+    :func:`flagged_runs`; found here without random returns where not given) and where
+    the runs came from."""
     lines = [
         *_results_table(cells, found),
         *_gain_tables(cells),
         *_iqm_table(cells),
         *_reference_notes(cells),
         *_figure_lines(figures, path.parent),
-        *health_lines(found),
+        *health_lines(found, flagged_runs(found) if flagged is None else flagged),
         *_provenance(found, cells),
     ]
     path.write_text("\n".join(lines) + "\n")
@@ -364,16 +371,21 @@ def _code_lines(cells: list[Cell]) -> list[str]:
     return lines
 
 
-def flagged_runs(found: Collection) -> list[tuple[CellRun, list[Finding]]]:
-    """Each complete run with a finding of :mod:`guidedrl.experiments.health`."""
-    checked = [(r, findings(r.dir)) for r in found.complete]
+Flagged = list[tuple[CellRun, list[Finding]]]
+
+
+def flagged_runs(found: Collection, randoms: Mapping[str, float] | None = None) -> Flagged:
+    """Each complete run with a finding of :mod:`guidedrl.experiments.health`;
+    ``randoms`` (env id → a random policy's mean return) for *below-random*."""
+    randoms = randoms or {}
+    checked = [(r, findings(r.dir, randoms.get(r.config.get("env")))) for r in found.complete]
     return [(r, f) for r, f in checked if f]
 
 
-def health_lines(found: Collection) -> list[str]:
+def health_lines(found: Collection, flagged: Flagged) -> list[str]:
     """``## Run health``: :func:`flagged_runs` (:func:`~guidedrl.experiments.health.section`)."""
-    flagged = [(shown(r.path), f) for r, f in flagged_runs(found)]
-    return section(flagged, len(found.complete))
+    shown_runs = [(shown(r.path), f) for r, f in flagged]
+    return section(shown_runs, len(found.complete))
 
 
 def _provenance(found: Collection, cells: list[Cell]) -> list[str]:
