@@ -16,6 +16,9 @@ from guidedrl.errors import GuidedRLError, PolicyFileError
 from guidedrl.training import train
 from guidedrl.training.evaluation import evaluate
 
+# One worker for the module, so that its fixture's two runs train once (see test_export).
+pytestmark = pytest.mark.xdist_group("deploy")
+
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):

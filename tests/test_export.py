@@ -21,6 +21,9 @@ from guidedrl.training import train
 
 ort = pytest.importorskip("onnxruntime")
 ROOT = Path(__file__).resolve().parent.parent
+# One worker for the module: its fixture trains every variant, and split over two
+# pytest-xdist workers it trained them twice (about a minute each, session 30's CI).
+pytestmark = pytest.mark.xdist_group("export")
 
 # name -> TrainConfig fields: every algorithm of the table, and the input variants
 VARIANTS = {
