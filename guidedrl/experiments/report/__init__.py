@@ -44,8 +44,9 @@ The report is split by job: :mod:`.reference` (the original's numbers and protoc
 (cells, gains and each row's role), :mod:`.collection` (finding runs), :mod:`.writers`
 (the tables), :mod:`.normalisation` (random-policy returns and each task's reference),
 :mod:`.aggregate` (the over-tasks statistics), :mod:`.figures` (the figures); a run's
-health findings (a critic that diverged, a curve that never beat its first evaluation)
-are :mod:`guidedrl.experiments.health`'s, listed under ``## Run health``.
+health findings (a critic that diverged, a curve that never beat its first evaluation,
+a policy no better than a random one) are :mod:`guidedrl.experiments.health`'s, listed
+under ``## Run health``.
 """
 
 from __future__ import annotations
