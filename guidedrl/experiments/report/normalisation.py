@@ -56,14 +56,18 @@ def random_policy_returns(env_id: str, episodes: int = RANDOM_EPISODES) -> tuple
     return tuple(out)
 
 
+def _cached_table(path: Path) -> dict:
+    """``path``'s ``returns`` (env id → ``{"mean", "returns"}``); empty where no file."""
+    return json.loads(path.read_text()).get("returns", {}) if path.is_file() else {}
+
+
 def random_returns(env_ids: Iterable[str], path: Path) -> dict[str, float | str]:
     """The random policy's mean return of each id, read from ``path`` (a JSON file) or,
     for an id it lacks, rolled out and added to it. An id that cannot be made here maps
     to the reason (a string), and is not cached; so does one whose random rollout fails
     (a user's environment: the report is written without its normalised scores)."""
     path = Path(path)
-    saved = json.loads(path.read_text()) if path.is_file() else {}
-    table = saved.get("returns", {})
+    table = _cached_table(path)
     out: dict[str, float | str] = {}
     changed = False
     for env_id in sorted(set(env_ids)):
@@ -95,9 +99,7 @@ def random_returns(env_ids: Iterable[str], path: Path) -> dict[str, float | str]
 def cached_random_returns(path: Path) -> dict[str, float]:
     """The random policy's mean return of each id that ``path`` (:func:`random_returns`'
     cache) holds; nothing is rolled out (an empty dict where there is no cache)."""
-    path = Path(path)
-    table = json.loads(path.read_text()).get("returns", {}) if path.is_file() else {}
-    return {env_id: float(v["mean"]) for env_id, v in table.items()}
+    return {env_id: float(v["mean"]) for env_id, v in _cached_table(Path(path)).items()}
 
 
 @dataclass
