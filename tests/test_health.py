@@ -3,11 +3,13 @@ the report shows them."""
 
 import csv
 import json
+import re
 from pathlib import Path
 
 import pytest
 
-from guidedrl.experiments.health import DIVERGENCE_FACTOR, findings
+from guidedrl.experiments import health
+from guidedrl.experiments.health import DIVERGENCE_FACTOR, critic_loss_growth, findings
 from guidedrl.experiments.report import make_report
 from guidedrl.experiments.runs import read_run
 
@@ -193,3 +195,32 @@ def test_the_driving_report_lists_the_findings_of_its_rows_runs(tmp_path):
         "scored higher; the best of the 3 later ones 3.0"
     ]
     assert health_lines([Row("sac-partial", "partial", env, runs=[well])]) == []
+
+
+def test_the_quoted_margin_holds_over_every_committed_run():
+    """docs/studies.md's "over the committed runs with a critic loss — N on <date> — the
+    healthy ones grow at most X ×": at least N committed runs log a critic loss, and no
+    run below the divergence factor grows more than X (a new run that does makes the
+    sentence, and the module's docstring, stale), with the factor ≥ 30 × X."""
+    text = " ".join((ROOT / "docs" / "studies.md").read_text().split())
+    quoted = re.search(
+        r"over the committed runs with a critic loss — (\d+) on [\d-]+ — the healthy ones "
+        r"grow at most (\d+) ×",
+        text,
+    )
+    assert quoted, "docs/studies.md no longer quotes the healthy runs' growth"
+    count, most = int(quoted.group(1)), int(quoted.group(2))
+    assert f"({count} on" in " ".join(health.__doc__.split()) and f"most {most}×" in " ".join(
+        health.__doc__.split()
+    )
+    growths = []
+    for progress in sorted((ROOT / "results").glob("**/progress.csv")):
+        if {"tb", "driving-eval", "checkpoints"} & set(progress.parts):
+            continue
+        growth = critic_loss_growth(read_run(progress.parent))
+        if growth is not None:
+            growths.append(growth)
+    healthy = [g for g in growths if g < DIVERGENCE_FACTOR]
+    assert len(growths) >= count
+    assert round(max(healthy)) == most
+    assert DIVERGENCE_FACTOR >= 30 * most

@@ -8,9 +8,10 @@ Three findings, each a plain rule over the logged columns:
   :data:`DIVERGENCE_FACTOR` times the smallest of the first three logged — the critic's
   targets running away from the returns (TD3's Walker2d seed 0 at 1M: 5.2 at 10k,
   5.9 million at 1M, its deterministic actor saturated at ±1 the whole way). Over the
-  341 committed runs with a critic loss, the healthy ones' growth is at most 258×
-  (InvertedDoublePendulum, whose returns rise from ~300 to ~9,300), so the factor leaves
-  a margin of about 40.
+  committed runs with a critic loss (363 on 2026-12-23), the healthy ones' growth is at
+  most 272× (InvertedDoublePendulum, whose returns rise from ~300 to ~9,300), so the
+  factor leaves a margin of about 37 (``docs/studies.md`` quotes it;
+  ``tests/test_health.py`` checks it against every committed run).
 - ``never-improved``: no evaluation after the first scores higher than the first (at
   least three evaluations): whatever the run learned after its first 10,000 steps or
   so, the policy it deploys is not better than what it had then — on Walker2d, a
@@ -51,15 +52,22 @@ def _logged(run: RunDir, column: str) -> tuple[np.ndarray, np.ndarray]:
     return run.steps[kept], values[kept]
 
 
-def critic_diverged(run: RunDir) -> Finding | None:
-    steps, loss = _logged(run, "critic_loss")
+def critic_loss_growth(run: RunDir) -> float | None:
+    """The last logged critic loss over the smallest of the first three (the quantity
+    ``critic-diverged`` thresholds); None with fewer than four logged."""
+    _, loss = _logged(run, "critic_loss")
     if len(loss) < 4:
         return None
+    return float(loss[-1]) / max(float(np.min(loss[:3])), 1e-12)
+
+
+def critic_diverged(run: RunDir) -> Finding | None:
+    growth = critic_loss_growth(run)
+    if growth is None or not growth >= DIVERGENCE_FACTOR:
+        return None
+    steps, loss = _logged(run, "critic_loss")
     first = int(np.argmin(loss[:3]))
     early, last = float(loss[first]), float(loss[-1])
-    growth = last / max(early, 1e-12)
-    if not growth >= DIVERGENCE_FACTOR:
-        return None
     return Finding(
         "critic-diverged",
         f"critic loss {early:.3g} at step {int(steps[first]):,} and {last:.3g} "
