@@ -182,6 +182,33 @@ def test_a_study_says_the_findings_of_each_run_it_finishes(tmp_path):
     assert all(str(sick) in line for line in health)
 
 
+def test_a_study_says_which_runs_it_finishes_are_no_better_than_random(tmp_path):
+    """The study rolls out the task's random policy itself (Pendulum's: about -1154), so
+    its line says *below-random* where the report would, and nothing where the random
+    policy cannot run (an id that is not registered)."""
+    from guidedrl.config import TrainConfig
+    from guidedrl.experiments.runner import _Monitor
+    from guidedrl.experiments.status import DONE
+
+    flailing = write_run(tmp_path / "flailing", [-1900, -1800, -1700, -1600])
+    learning = write_run(tmp_path / "learning", [-1900, -1500, -900, -200])
+    cfgs = [TrainConfig(env="Pendulum-v1", steps=4000, out=str(p)) for p in (flailing, learning)]
+    lines: list[str] = []
+    monitor = _Monitor(cfgs, lines.append, progress=False, slots=1)
+    for cfg in cfgs:
+        monitor.finished(cfg, DONE, [])
+    health = [line for line in lines if "run health:" in line]
+    assert len(health) == 1 and str(flailing) in health[0]
+    assert (
+        "below-random: its best evaluation (-1600.0, step 4,000) is no better than a "
+        "uniform-random policy's mean return on the task (-1154.4)" in health[0]
+    )
+
+    from guidedrl.experiments.runner import _random_return
+
+    assert _random_return("NoSuchTask-v0") is None
+
+
 def test_the_driving_report_lists_the_findings_of_its_rows_runs(tmp_path):
     from guidedrl.experiments.report.driving import Row, health_lines
 

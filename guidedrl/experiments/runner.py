@@ -211,16 +211,30 @@ def _logged_step(cfg: TrainConfig, since: float) -> int | None:
         return None
 
 
+def _random_return(env_id: str) -> float | None:
+    """A uniform random policy's mean return on ``env_id`` (the report's, rolled out once
+    per process and id), or None where it cannot be rolled out here."""
+    from guidedrl.experiments.report.normalisation import random_policy_returns
+
+    try:
+        returns = random_policy_returns(env_id)
+        return sum(returns) / len(returns)
+    except Exception:  # a user's environment: the other findings still count
+        return None
+
+
 def _health(cfg: TrainConfig) -> list:
-    """A finished run's health findings (:mod:`.health`); none where its directory cannot
-    be read here (a cluster node's disk)."""
+    """A finished run's health findings (:mod:`.health`), ``below-random`` included (its
+    task's random return rolled out here); none where its directory cannot be read here
+    (a cluster node's disk)."""
     from guidedrl.experiments.health import findings
     from guidedrl.experiments.runs import read_run
 
     try:
-        return findings(read_run(cfg.run_dir))
+        run = read_run(cfg.run_dir)
     except (GuidedRLError, OSError):
         return []
+    return findings(run, _random_return(cfg.env))
 
 
 class _Monitor:
