@@ -415,3 +415,34 @@ def test_the_report_says_which_guidedrl_trained_each_cell(tmp_path):
     assert "guidedrl (each run's `config.json`): 0.2.0: 2 runs, 0.5.0: 1 run, ?: 1 run." in md
     assert "- Hopper partial sac: 0.2.0 x2, 0.5.0 x1" in md
     assert "- Hopper partial td3" not in md  # one version (unknown): not mixed
+
+
+def test_a_longer_budget_says_whether_the_ranking_at_100k_holds(tmp_path, study_dir):
+    """Issue 41's third question, read off the runs: guided SAC behind SAC at 100,000
+    steps (mean 2 vs 4) and ahead at the end (9 vs 5) does not hold; ahead of TD3 at
+    both does. A run that has no evaluation at 100,000 exactly counts its last one
+    before it; a report whose budget is 100,000 has no such section."""
+    out, pomdp = tmp_path / "s", "guidedrl/POMDP-Walker2d-v4"
+    steps, off_grid = [50_000, 100_000, 200_000], [60_000, 120_000, 200_000]
+    runs = [
+        ("sac", 0, [1, 3, 5], steps),  # sac at 100k: 4, final 5
+        ("sac", 1, [2, 5, 5], steps),
+        ("td3", 0, [0, 1, 1], steps),  # td3 at 100k: 1 (seed 1's 60k evaluation), final 2
+        ("td3", 1, [1, 7, 3], off_grid),
+        ("guided-sac", 0, [1, 2, 8], steps),  # guided at 100k: 2, final 9
+        ("guided-sac", 1, [1, 2, 10], steps),
+    ]
+    for algo, seed, returns, at in runs:
+        run = out / "Walker2d-partial" / algo / f"seed{seed}"
+        write_run(run, pomdp, algo, seed, returns, steps=at)
+    make_report([out], tmp_path / "rep")
+    md = (tmp_path / "rep" / "table.md").read_text()
+    assert "## Does the ranking at 100,000 steps hold" in md
+    assert [line for line in md.splitlines() if " | 2 / 2 | " in line] == [
+        "| Walker2d | partial | 200,000 | guided-sac | sac | 2 / 2 | 2.00 | 4.00 | behind | "
+        "9.00 | 5.00 | ahead | no |",
+        "| Walker2d | partial | 200,000 | guided-sac | td3 | 2 / 2 | 2.00 | 1.00 | ahead | "
+        "9.00 | 2.00 | ahead | yes |",
+    ]
+    make_report([study_dir], tmp_path / "rep100")
+    assert "## Does the ranking" not in (tmp_path / "rep100" / "table.md").read_text()

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from guidedrl.config.algorithms import GUIDED_ALGO
 from guidedrl.experiments.health import Finding, findings, section
 from guidedrl.experiments.report.cells import Cell, CellRun, compare_cis
 from guidedrl.experiments.report.collection import Collection, cell_name, shown
@@ -143,6 +144,7 @@ def write_markdown(
         *_results_table(cells, found),
         *_gain_tables(cells),
         *_iqm_table(cells),
+        *_early_ranking_table(cells),
         *_reference_notes(cells),
         *_figure_lines(figures, path.parent),
         *health_lines(found, flagged_runs(found) if flagged is None else flagged),
@@ -271,6 +273,68 @@ def _iqm_table(cells: list[Cell]) -> list[str]:
             f"| {c.task} | {c.observability} | {c.budget:,} | {c.algorithm} | {len(c.runs)} | "
             f"{iqm(c)} | {b.algorithm} | {len(b.runs)} | {iqm(b)} | {c.iqm_ratio:.2f} | "
             f"{c.iqm_cis} |"
+        )
+    return lines
+
+
+EARLY_STEP = 100_000
+"""Where the early ranking is read in a report of longer runs (the budget every other
+committed MuJoCo study trains: does its ranking hold at the longer budget?)."""
+
+
+def _mean_at(c: Cell, step: int) -> float:
+    """The mean over ``c``'s runs of each run's last evaluation at or before ``step``
+    (NaN where a run has none)."""
+    values = []
+    for r in c.runs:
+        kept = r.steps <= step
+        values.append(float(r.returns[kept][-1]) if kept.any() else math.nan)
+    return float(np.mean(values))
+
+
+def _early_ranking_table(cells: list[Cell], step: int = EARLY_STEP) -> list[str]:
+    """``## Does the ranking at 100,000 steps hold``: for a budget beyond ``step``, each
+    guided row against each other row of its task, observability and budget — which is
+    ahead by mean evaluation return at ``step`` (the same runs) and by mean final
+    return at the budget."""
+    pairs = [
+        (c, b)
+        for c in cells
+        if c.algo == GUIDED_ALGO and c.budget > step
+        for b in cells
+        if b.algo != GUIDED_ALGO
+        and (b.task, b.observability, b.version, b.budget)
+        == (c.task, c.observability, c.version, c.budget)
+    ]
+    if not pairs:
+        return []
+    lines = [
+        "",
+        f"## Does the ranking at {step:,} steps hold",
+        "",
+        f"Each guided row against each other row of its task, observability and budget, "
+        f"on the same runs: the mean over seeds of each run's evaluation return at "
+        f"{step:,} steps (its last evaluation at or before it) and of its final return; "
+        "guided: ahead or behind; holds: whether it is on the same side at both.",
+        "",
+        f"| task | obs. | budget | guided | row | seeds | guided at {step:,} | row at "
+        f"{step:,} | guided at {step:,} is | guided final | row final | guided at the end is "
+        "| holds |",
+        "|---|---|---:|---|---|---|---:|---:|---|---:|---:|---|---|",
+    ]
+
+    def side(a: float, b: float) -> str:
+        return "ahead" if a > b else "behind" if a < b else "level"
+
+    for c, b in pairs:
+        early_c, early_b = _mean_at(c, step), _mean_at(b, step)
+        final_c, final_b = float(c.finals.mean()), float(b.finals.mean())
+        early, late = side(early_c, early_b), side(final_c, final_b)
+        holds = "—" if math.isnan(early_c + early_b) else "yes" if early == late else "no"
+        lines.append(
+            f"| {c.task} | {c.observability} | {c.budget:,} | {c.algorithm} | {b.algorithm} | "
+            f"{len(c.runs)} / {len(b.runs)} | {early_c:.2f} | {early_b:.2f} | {early} | "
+            f"{final_c:.2f} | {final_b:.2f} | {late} | {holds} |"
         )
     return lines
 
