@@ -6,6 +6,7 @@ import csv
 import json
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pytest
 from matplotlib.colors import to_hex
@@ -365,3 +366,32 @@ def test_curves_beyond_100k_mark_the_100k_cut_and_no_curve_more(tmp_path, kept):
     marks = [c for c in ax.collections if c.get_gid() is None and c.get_linestyle()[0][1]]
     assert len(marks) == 1 and marks[0].get_segments()[0][0][0] == 100_000
     assert any(t.get_text().strip() == "100k" for t in ax.texts)
+
+
+class _Endless(gym.Env):
+    """An environment without a time limit whose episodes never end."""
+
+    observation_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+    action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return np.zeros(1, np.float32), {}
+
+    def step(self, action):
+        return np.zeros(1, np.float32), 1.0, False, False, {}
+
+
+def test_a_random_episode_that_never_ends_is_a_reason_not_a_hang(tmp_path, monkeypatch):
+    from guidedrl.experiments.report import normalisation
+    from guidedrl.experiments.runner import _random_return
+
+    gym.register("guidedrl-test/Endless-v0", entry_point=_Endless)
+    monkeypatch.setattr(normalisation, "RANDOM_EPISODE_LIMIT", 50)
+    got = normalisation.random_returns(["guidedrl-test/Endless-v0"], tmp_path / "r.json")
+    assert got["guidedrl-test/Endless-v0"] == (
+        "a random episode on guidedrl-test/Endless-v0 did not end within 50 steps "
+        "(no time limit?): no random return"
+    )
+    assert not (tmp_path / "r.json").exists()
+    assert _random_return("guidedrl-test/Endless-v0") is None  # the study's line goes on

@@ -27,6 +27,9 @@ from guidedrl.experiments.report.cells import Cell
 
 RANDOM_FILE = "random_returns.json"
 RANDOM_EPISODES = 10
+RANDOM_EPISODE_LIMIT = 100_000
+"""The most steps a random episode may take: an environment without a time limit would
+otherwise keep the report (and a study's end-of-run line) waiting for ever."""
 FULL_REFERENCE = "sac"  # the row whose fully observable return is 1
 
 
@@ -34,7 +37,8 @@ FULL_REFERENCE = "sac"  # the row whose fully observable return is 1
 def random_policy_returns(env_id: str, episodes: int = RANDOM_EPISODES) -> tuple[float, ...]:
     """The undiscounted returns of ``episodes`` episodes of a uniform random policy on
     ``env_id`` (episode ``k``: ``reset(seed=k)``, actions from ``default_rng(k)``); once
-    per process and id."""
+    per process and id. :class:`GuidedRLError` where an episode runs past
+    :data:`RANDOM_EPISODE_LIMIT` steps."""
     from guidedrl.envs.making import make
 
     env = make(env_id)
@@ -44,12 +48,17 @@ def random_policy_returns(env_id: str, episodes: int = RANDOM_EPISODES) -> tuple
         for k in range(episodes):
             env.reset(seed=k)
             rng = np.random.default_rng(k)
-            total, done = 0.0, False
+            total, done, steps = 0.0, False, 0
             while not done:
+                if steps == RANDOM_EPISODE_LIMIT:
+                    raise GuidedRLError(
+                        f"a random episode on {env_id} did not end within "
+                        f"{RANDOM_EPISODE_LIMIT:,} steps (no time limit?): no random return"
+                    )
                 action = rng.uniform(space.low, space.high).astype(space.dtype)
                 _, reward, terminated, truncated, _ = env.step(action)
                 total += float(reward)
-                done = terminated or truncated
+                done, steps = terminated or truncated, steps + 1
             out.append(total)
     finally:
         env.close()
