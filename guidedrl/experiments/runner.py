@@ -32,6 +32,7 @@ the measurement), so ``workers`` should be the number of cores.
 from __future__ import annotations
 
 import contextlib
+import functools
 import multiprocessing as mp
 import os
 import signal
@@ -211,9 +212,11 @@ def _logged_step(cfg: TrainConfig, since: float) -> int | None:
         return None
 
 
+@functools.cache
 def _random_return(env_id: str) -> float | None:
-    """A uniform random policy's mean return on ``env_id`` (the report's, rolled out once
-    per process and id), or None where it cannot be rolled out here."""
+    """A uniform random policy's mean return on ``env_id`` (the report's), or None where
+    it cannot be rolled out here; once per process and id, a failure included (a study
+    of many runs on an environment without a time limit rolls out to the limit once)."""
     from guidedrl.experiments.report.normalisation import random_policy_returns
 
     try:
