@@ -119,6 +119,16 @@ def _add_report_parser(subparsers) -> None:
         "./report for several; never inside a DIR unless given here)",
     )
     p.add_argument(
+        "--baselines",
+        nargs="+",
+        action="extend",
+        default=[],
+        metavar="BASE_DIR",
+        help="also read the non-privileged runs under BASE_DIR (rows that never read the "
+        "state: what a study of new privileged designs is compared with), leaving out its "
+        "privileged rows, which may share a name with the DIRs' own (not with --driving)",
+    )
+    p.add_argument(
         "--driving",
         action="store_true",
         help="the first DIR is the output of pedestrian-crossing studies "
@@ -181,10 +191,14 @@ def cmd_study(ns: argparse.Namespace, argv: list[str]) -> int:
 def cmd_report(ns: argparse.Namespace, argv: list[str]) -> int:
     import sys
 
-    from guidedrl.errors import check_count
+    from guidedrl.errors import GuidedRLError, check_count
     from guidedrl.experiments.report import default_out, make_report
 
     out = ns.out or default_out(ns.dirs)
+    if ns.driving and ns.baselines:
+        raise GuidedRLError(
+            "--baselines is for MuJoCo reports; --driving takes further runs as DIRs"
+        )
     if ns.driving:
         from guidedrl.experiments.report.driving import make_driving_report
 
@@ -203,6 +217,7 @@ def cmd_report(ns: argparse.Namespace, argv: list[str]) -> int:
     paths = make_report(
         ns.dirs,
         out,
+        baselines=ns.baselines,
         log=print,
         warn=lambda w: print(f"guidedrl report: warning: {w}", file=sys.stderr),
     )

@@ -86,14 +86,15 @@ def make_report(
     dirs: list[str | Path],
     out_dir: str | Path,
     *,
+    baselines: list[str | Path] = (),
     log: Callable[[str], None] | None = None,
     warn: Callable[[str], None] | None = None,
 ) -> list[Path]:
-    """Write ``table.md``, ``table.csv`` and the figures of the runs under ``dirs`` into
-    ``out_dir``; returns their paths, the tables first. ``log`` receives the lines
-    saying how many runs were read from where, ``warn`` each warning (both also go into
-    ``table.md``)."""
-    found = collect(dirs)
+    """Write ``table.md``, ``table.csv`` and the figures of the runs under ``dirs`` (and
+    the non-privileged runs under ``baselines``) into ``out_dir``; returns their paths,
+    the tables first. ``log`` receives the lines saying how many runs were read from
+    where, ``warn`` each warning (both also go into ``table.md``)."""
+    found = collect(dirs, baselines)
     for line in found.summary() if log else []:
         log(line)
     for w in found.warnings if warn else []:

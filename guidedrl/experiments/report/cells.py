@@ -15,6 +15,7 @@ from guidedrl.config.algorithms import BASELINE_ALGOS, GUIDED_ALGO, SAME_TEMPERA
 from guidedrl.experiments.report.reference import (
     REFERENCE,
     REFERENCE_SEEDS,
+    flat,
     off_protocol,
     seeds_reason,
 )
@@ -33,6 +34,53 @@ def report_role(algo: str) -> str:
 
     row = ALGORITHMS.get(algo)
     return row.role if row is not None else "baseline"
+
+
+def run_role(config: dict) -> str:
+    """A run's part in the report: its algorithm's :func:`report_role`, except that a
+    run of a non-privileged algorithm that reads the state all the same is
+    ``privileged`` — one with a belief head (``sac.belief_weight`` > 0: the state as a
+    learning target) or whose policy reads the state (``--policy-input state``, a
+    teacher). Only the rows that never touch ``info["state"]`` are baselines."""
+    role = report_role(config.get("algo", ""))
+    if role != "baseline":
+        return role
+    belief = float((config.get("sac") or {}).get("belief_weight") or 0.0)
+    return "privileged" if belief > 0 or config.get("policy_input") == "state" else role
+
+
+TARGET_KEYS = frozenset(
+    {"sac.belief_weight", "sac.belief_trunk", "distill.teacher", "distill.dagger_steps"}
+)
+"""The flags that make a row one of issue 44's state-as-target designs (:func:`flat`'s
+names): an arm's own base is the row of its task whose configuration is the arm's with
+these left out (and, for a distilled student, ``sac`` as the algorithm)."""
+TARGET_BASE_ALGO = {"distilled-sac": "sac"}
+"""The algorithm of a design's base where it is not the design's own: the student's base
+is SAC on the same history (the pilot's ``[pilot.bases]``)."""
+
+
+def is_target_arm(config: dict) -> bool:
+    """Whether a run is a state-as-target design: a belief head or a distilled student."""
+    belief = float((config.get("sac") or {}).get("belief_weight") or 0.0)
+    return belief > 0 or config.get("algo") in TARGET_BASE_ALGO
+
+
+def own_base(arm: Cell, group: list[Cell]) -> Cell | None:
+    """The cell of ``group`` (one task, observability, version and budget) that is
+    ``arm``'s own base: not an arm itself, of the base algorithm, and whose first run's
+    configuration agrees with ``arm``'s on every key both have except
+    :data:`TARGET_KEYS` (the same flags without the head or the student); None if no
+    cell is."""
+    a = flat(arm.runs[0].config)
+    algo = TARGET_BASE_ALGO.get(arm.algo, arm.algo)
+    for b in group:
+        if b is arm or b.algo != algo or is_target_arm(b.runs[0].config):
+            continue
+        f = flat(b.runs[0].config)
+        if all(a[k] == f[k] for k in (a.keys() & f.keys()) - TARGET_KEYS - {"algo"}):
+            return b
+    return None
 
 
 @dataclass
@@ -107,6 +155,8 @@ class Cell:
     of seeds (shown apart, with that difference named)."""
     # Issue 26's comparison: a guided row's best non-guided row by final-return IQM.
     iqm_rival: Cell | None = field(default=None, repr=False)
+    # Issue 44's comparison: a state-as-target row's own base (:func:`own_base`).
+    target_base: Cell | None = field(default=None, repr=False)
     _iqm_ci: tuple[float, float, float] | None = field(default=None, repr=False)
 
     @property
@@ -115,7 +165,7 @@ class Cell:
 
     @property
     def role(self) -> str:
-        return report_role(self.algo)
+        return run_role(self.runs[0].config)
 
     @property
     def history(self) -> int:
@@ -217,6 +267,12 @@ def _best(c: Cell, rows: list[Cell], score=lambda b: b.max_avgs.mean()) -> Cell:
     return max((b for b in rows if len(b.runs) >= enough), key=score)
 
 
+def best_of(c: Cell, rows: list[Cell]) -> Cell:
+    """The row of highest final-return IQM among ``rows`` with as many seeds as ``c``
+    (:func:`_best`'s rule)."""
+    return _best(c, rows, score=lambda b: b.iqm_ci()[0])
+
+
 def compare_cis(a: Cell, b: Cell) -> str:
     """``above`` or ``below`` when ``a``'s final-return IQM CI lies wholly above or below
     ``b``'s, ``overlap`` otherwise, ``—`` when either cell has no interval."""
@@ -246,10 +302,13 @@ def build_cells(runs: list[CellRun]) -> list[Cell]:
     for c in cells:
         by_env[(c.task, c.observability, c.version, c.budget)].append(c)
     for group in by_env.values():
+        for c in group:
+            if is_target_arm(c.runs[0].config):
+                c.target_base = own_base(c, group)
         others = [c for c in group if c.algo != GUIDED_ALGO]
         for c in group:
             if c.algo == GUIDED_ALGO and others:
-                c.iqm_rival = _best(c, others, score=lambda b: b.iqm_ci()[0])
+                c.iqm_rival = best_of(c, others)
         baselines = [c for c in group if c.algo in BASELINE_ALGOS]
         if not baselines:
             continue

@@ -89,6 +89,7 @@ class Collection:
     sources: list[Source]
     warnings: list[str]
     nested: dict[Path, int] = field(default_factory=dict)  # left-out study -> its runs
+    privileged_left: dict[Path, int] = field(default_factory=dict)  # --baselines' others
 
     @property
     def complete(self) -> list[CellRun]:
@@ -108,6 +109,11 @@ class Collection:
             k = sum(len(s.runs) for s in rest)
             lines.append(
                 f"  ... and {len(rest)} more place{'s' * (len(rest) > 1)} ({k} run{'s' * (k > 1)})"
+            )
+        for where, k in self.privileged_left.items():
+            lines.append(
+                f"  left out {shown(where)}: {k} run{'s' * (k > 1)} that read the state "
+                "(--baselines reads the non-privileged rows only)"
             )
         for where, k in self.nested.items():
             lines.append(
@@ -150,20 +156,34 @@ def cell_name(c: Cell) -> str:
     return f"{c.task}{version} {c.observability} {c.algorithm} at {c.budget:,} steps"
 
 
-def collect(dirs: list[str | Path]) -> Collection:
-    """Every run under ``dirs``, grouped by where it came from; warnings for runs of
-    several places or task versions. :class:`GuidedRLError` if there is none."""
+def collect(dirs: list[str | Path], baselines: list[str | Path] = ()) -> Collection:
+    """Every run under ``dirs``, and the non-privileged runs under ``baselines`` (rows
+    that never read the state, :func:`~guidedrl.experiments.report.cells.run_role`: what
+    a study of new privileged designs is compared with, without the other study's own
+    privileged rows of the same names), grouped by where they came from; warnings for
+    runs of several places or task versions. :class:`GuidedRLError` if there is none."""
+    from guidedrl.experiments.report.cells import run_role
+
     if isinstance(dirs, str | Path):
         dirs = [dirs]
-    paths = find_runs(dirs)
+    resolved = [Path(d).resolve() for d in dirs]
+    for b in map(Path, baselines):
+        r = b.resolve()
+        if any(r == d or r in d.parents or d in r.parents for d in resolved):
+            raise GuidedRLError(
+                f"--baselines {b}: it overlaps a reported DIR; name each place once"
+            )
+    beside = [Path(b).resolve() for b in baselines]
+    paths = find_runs([*dirs, *baselines])
     if not paths:
         shown = ", ".join(map(str, dirs))
         raise GuidedRLError(f"no run directories (config.json + progress.csv) under {shown}")
-    named = [Path(d).resolve() for d in dirs]
+    named = [*resolved, *beside]
     studies = [d for d in named if (d / "status.json").is_file()]
     runs: list[CellRun] = []
     sources: dict[Path, Source] = {}
     nested: dict[Path, int] = defaultdict(int)
+    left_privileged: dict[Path, int] = defaultdict(int)
     for p in paths:
         where, study = _source(p)
         # A study kept inside another (a pilot under results/pomdp/pilots/) is a study of
@@ -172,6 +192,9 @@ def collect(dirs: list[str | Path]) -> Collection:
             nested[where] += 1
             continue
         r = _read_run(p)
+        if any(b == p or b in p.parents for b in beside) and run_role(r.config) != "baseline":
+            left_privileged[where] += 1
+            continue
         runs.append(r)
         sources.setdefault(where, Source(where, study)).runs.append(r)
     if not runs:
@@ -179,7 +202,10 @@ def collect(dirs: list[str | Path]) -> Collection:
             f"the runs under {', '.join(map(str, dirs))} all belong to studies inside it "
             f"({', '.join(map(shown, nested))}); name one of those to report it"
         )
-    found = Collection(runs, sorted(sources.values(), key=lambda s: str(s.path)), [], dict(nested))
+    found = Collection(
+        runs, sorted(sources.values(), key=lambda s: str(s.path)), [], dict(nested),
+        dict(left_privileged),
+    )  # fmt: skip
     if len(found.sources) > 1:
         found.warnings.append(
             f"runs of {len(found.sources)} places are reported together; a cell pools runs "

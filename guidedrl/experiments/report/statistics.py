@@ -2,7 +2,8 @@
 interval and the probability of improvement with its own, as rliable defines them
 (Agarwal et al. 2021, written here against its published definitions: the package pulls
 in pandas, statsmodels, arch and seaborn), a learning curve's IQM band, the bootstrap
-interval of a mean over seeds, and the one Wilson interval of a rate."""
+interval of a mean over seeds and of a difference of IQMs, and the one Wilson interval of
+a rate."""
 
 from __future__ import annotations
 
@@ -49,6 +50,24 @@ def iqm_ci(strata: list[np.ndarray]) -> tuple[float, float, float]:
             rng=np.random.default_rng(0),
         )
     return point, float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
+def iqm_difference_ci(
+    x: np.ndarray, y: np.ndarray, n_resamples: int = N_RESAMPLES, seed: int = 0
+) -> tuple[float, float, float]:
+    """IQM(``x``) − IQM(``y``) and its 95 % percentile-bootstrap CI, the runs of ``x``
+    and those of ``y`` resampled with replacement, independently (two sets of seeds, not
+    pairs): e.g. a design's final returns against its own base's. Fewer than 2 runs on
+    either side give no interval (NaN)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    point = float(iqm(x) - iqm(y))
+    if min(len(x), len(y)) < 2:
+        return point, math.nan, math.nan
+    rng = np.random.default_rng(seed)
+    rx = x[rng.integers(0, len(x), size=(n_resamples, len(x)))]
+    ry = y[rng.integers(0, len(y), size=(n_resamples, len(y)))]
+    lo, hi = _percentiles(iqm(rx, axis=1) - iqm(ry, axis=1))
+    return point, float(lo), float(hi)
 
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:

@@ -13,10 +13,21 @@ import numpy as np
 
 from guidedrl.config.algorithms import GUIDED_ALGO
 from guidedrl.experiments.health import Finding, findings, section
-from guidedrl.experiments.report.cells import Cell, CellRun, compare_cis
+from guidedrl.experiments.report.cells import (
+    Cell,
+    CellRun,
+    best_of,
+    compare_cis,
+    is_target_arm,
+)
 from guidedrl.experiments.report.collection import Collection, cell_name, shown
 from guidedrl.experiments.report.reference import REFERENCE_BUDGET, REFERENCE_SEEDS
-from guidedrl.experiments.report.statistics import CONFIDENCE, N_RESAMPLES
+from guidedrl.experiments.report.statistics import (
+    CONFIDENCE,
+    N_RESAMPLES,
+    iqm_difference_ci,
+    probability_of_improvement,
+)
 
 OBS_NAMES = {
     "partial": "partially observable",
@@ -53,6 +64,11 @@ CSV_COLUMNS = (
     "iqm_cis",
     "teacher_steps",
     "guidedrl_versions",
+    "role",
+    "own_base",
+    "own_base_delta_iqm",
+    "own_base_delta_ci_low",
+    "own_base_delta_ci_high",
 )
 
 
@@ -108,6 +124,13 @@ def write_csv(cells: list[Cell], path: Path) -> Path:
                 c.iqm_cis,
                 c.teacher_steps,
                 _versions(c),
+                c.role,
+                c.target_base.algorithm if c.target_base else "",
+                *(
+                    iqm_difference_ci(c.finals, c.target_base.finals)
+                    if c.target_base
+                    else [None] * 3
+                ),
             )
             w.writerow([_csv_value(v) for v in row])
     return path
@@ -144,6 +167,7 @@ def write_markdown(
         *_results_table(cells, found),
         *_gain_tables(cells),
         *_iqm_table(cells),
+        *_target_tables(cells),
         *_early_ranking_table(cells),
         *_reference_notes(cells),
         *_figure_lines(figures, path.parent),
@@ -275,6 +299,100 @@ def _iqm_table(cells: list[Cell]) -> list[str]:
             f"{c.iqm_cis} |"
         )
     return lines
+
+
+def _interval(point: float, lo: float, hi: float) -> str:
+    return f"{point:.2f} " + (f"[{lo:.2f}, {hi:.2f}]" if not math.isnan(lo) else "[—]")
+
+
+def _target_tables(cells: list[Cell]) -> list[str]:
+    """``## The state as a learning target, beside its own base`` (issue 44, item 5):
+    each belief-head or distilled-student row against its own base (the same flags
+    without it, :func:`~guidedrl.experiments.report.cells.own_base`) — the difference
+    of final-return IQMs and the probability of improvement, each with its CI, the code
+    versions of both — and against the best non-privileged row of its task; over the
+    tasks of a setting, the probability of improvement over its base."""
+    arms = [c for c in cells if c.target_base is not None]
+    missing = [c for c in cells if c.target_base is None and is_target_arm(c.runs[0].config)]
+    if not arms and not missing:
+        return []
+    lines = [
+        "",
+        "## The state as a learning target, beside its own base",
+        "",
+        "Each row with a belief head or a distilled student against its own base: the row "
+        "of the same task, observability and budget whose flags are the same without the "
+        "head or the student (the same seeds and code version, if it is a comparison on "
+        "equal footing: versions are shown). Δ IQM = the row's final-return IQM − its "
+        "base's, with a 95 % bootstrap CI (each row's seeds resampled on their own); "
+        "P(row > base): the probability that a run of the row ends above a run of its "
+        "base (Mann-Whitney, ties one half), with its bootstrap CI. Against the best "
+        "non-privileged row of the task (final-return IQM, among rows with as many "
+        "seeds): ratio = the row's IQM / that row's; CIs: whether its interval lies above "
+        "or below that row's, or overlaps it.",
+        "",
+        "| task | obs. | budget | row | base | seeds | versions | IQM final [95% CI] | "
+        "base's | Δ IQM [95% CI] | P(row > base) [95% CI] | best non-privileged | its IQM "
+        "| ratio | CIs |",
+        "|---|---|---:|---|---|---|---|---:|---:|---:|---:|---|---:|---:|---|",
+    ]
+    groups: dict[tuple, list[Cell]] = {}
+    for c in cells:
+        groups.setdefault((c.task, c.observability, c.version, c.budget), []).append(c)
+    for c in arms:
+        b = c.target_base
+        plain = [x for x in groups[(c.task, c.observability, c.version, c.budget)]
+                 if x.role == "baseline"]  # fmt: skip
+        rival = best_of(c, plain) if plain else None
+        ours, theirs = c.code_versions, b.code_versions
+        versions = (
+            "/".join(ours) if ours == theirs or list(ours) == list(theirs) else
+            f"{_versions(c)} / {_versions(b)}"
+        )  # fmt: skip
+        poi = probability_of_improvement([c.finals], [b.finals])
+        ratio = (
+            c.iqm_ci()[0] / rival.iqm_ci()[0]
+            if rival is not None and rival.iqm_ci()[0] > 0 else math.nan
+        )  # fmt: skip
+        lines.append(
+            f"| {c.task} | {c.observability} | {c.budget:,} | {c.algorithm} | {b.algorithm} "
+            f"| {len(c.runs)} / {len(b.runs)} | {versions} | {_interval(*c.iqm_ci())} | "
+            f"{_interval(*b.iqm_ci())} | {_interval(*iqm_difference_ci(c.finals, b.finals))} "
+            f"| {_interval(*poi)} | {rival.algorithm if rival else '—'} | "
+            f"{f'{rival.iqm_ci()[0]:.2f}' if rival else '—'} | "
+            f"{'—' if math.isnan(ratio) else f'{ratio:.2f}'} | "
+            f"{compare_cis(c, rival) if rival else '—'} |"
+        )
+    lines += _target_over_tasks(arms, groups)
+    if missing:
+        lines += ["", "Rows without their own base here (train it beside them):", ""]
+        lines += [f"- {cell_name(c)}" for c in missing]
+    return lines
+
+
+def _target_over_tasks(arms: list[Cell], groups: dict[tuple, list[Cell]]) -> list[str]:
+    """P(row > base) over every task of a setting (observability, version, budget) on
+    which the row and its base both are, for rows that are on all of them."""
+    tasks: dict[tuple, set[str]] = {}
+    for task, obs, version, budget in groups:
+        tasks.setdefault((obs, version, budget), set()).add(task)
+    by_row: dict[tuple, list[Cell]] = {}
+    for c in arms:
+        by_row.setdefault((c.observability, c.version, c.budget, c.algorithm), []).append(c)
+    lines = []
+    for (obs, version, budget, name), rows in by_row.items():
+        if len(rows) < 2 or {c.task for c in rows} != tasks[(obs, version, budget)]:
+            continue
+        point, lo, hi = probability_of_improvement(
+            [c.finals for c in rows], [c.target_base.finals for c in rows]
+        )
+        bases = sorted({c.target_base.algorithm for c in rows})
+        lines.append(
+            f"- Over the {len(rows)} {obs} tasks at {budget:,} steps: P({name} > "
+            f"{'/'.join(bases)}) = {_interval(point, lo, hi)} (the mean over tasks of each "
+            "task's probability, its CI a bootstrap stratified by task)."
+        )
+    return ["", *lines] if lines else []
 
 
 EARLY_STEP = 100_000
@@ -457,6 +575,11 @@ def _provenance(found: Collection, cells: list[Cell]) -> list[str]:
     lines: list[str] = []
     lines += ["", "## Where the runs came from", ""]
     lines += [f"- {src.describe()}" for src in found.sources]
+    lines += [
+        f"- left out of `{shown(where)}`: {k} run{'s' * (k > 1)} that read the state "
+        "(named with `--baselines`: its non-privileged rows only)"
+        for where, k in found.privileged_left.items()
+    ]
     lines += [f"\n**Warning:** {w}." for w in found.warnings]
     lines += _code_lines(cells)
     if skipped:

@@ -1,0 +1,143 @@
+"""The report's state-as-target comparison (issue 44, item 5): each belief-head or
+distilled-student row beside its own base, by hand-made runs with exact expected
+numbers; which rows are privileged; and ``--baselines``, which brings in another
+study's non-privileged rows only."""
+
+import json
+
+import numpy as np
+import pytest
+from test_report import read_table, write_run
+
+from guidedrl.config import SACConfig
+from guidedrl.errors import GuidedRLError
+from guidedrl.experiments.report import make_report
+from guidedrl.experiments.report.cells import run_role
+from guidedrl.experiments.report.statistics import (
+    iqm_difference_ci,
+    probability_of_improvement,
+)
+
+HOPPER, WALKER = "guidedrl/POMDP-Hopper-v4", "guidedrl/POMDP-Walker2d-v4"
+BELIEF = {"sac": SACConfig(belief_weight=1.0)}
+
+
+def test_the_difference_of_two_iqms_has_a_bootstrap_interval_by_hand():
+    """Two runs a side: a resample's IQM is the mean of its two draws, so the row's is
+    10, 10.5 or 11 (probabilities 1/4, 1/2, 1/4) and the base's 0, 0.5 or 1. The
+    difference is 9 with probability 1/16 = 6.25 % and 11 as often, both beyond the 2.5 %
+    tails: the interval is [9, 11] exactly."""
+    assert iqm_difference_ci([10.0, 11.0], [0.0, 1.0]) == (10.0, 9.0, 11.0)
+    assert iqm_difference_ci([3.0, 3.0, 3.0], [1.0, 1.0]) == (2.0, 2.0, 2.0)
+    point, lo, hi = iqm_difference_ci([4.0], [1.0, 2.0])  # one run: no interval
+    assert point == pytest.approx(2.5) and np.isnan(lo) and np.isnan(hi)
+
+
+def test_a_run_that_reads_the_state_in_any_way_is_not_a_baseline():
+    assert run_role({"algo": "sac", "sac": {"belief_weight": 0.0}}) == "baseline"
+    assert run_role({"algo": "td3"}) == "baseline"  # an older config: no sac section
+    assert run_role({"algo": "sac", "sac": {"belief_weight": 1.0}}) == "privileged"
+    assert run_role({"algo": "sac", "policy_input": "state"}) == "privileged"  # a teacher
+    assert run_role({"algo": "asym-sac"}) == "privileged"
+    assert run_role({"algo": "guided-sac"}) == "guided"
+
+
+def _study(out, env, task, rows):
+    for name, (algo, history, full, finals) in rows.items():
+        for seed, final in enumerate(finals):
+            run = out / f"{task}-partial" / name / f"seed{seed}"
+            write_run(run, env, algo, seed, [0, final], history=history, full=full)
+
+
+def test_each_belief_row_stands_beside_its_own_base_with_its_effect_and_interval(tmp_path):
+    """Hopper: belief-asym (finals 4-7, IQM 5.5) beside asym-sac (1-4, IQM 2.5) — not
+    beside sac-belief, which has a head too, nor sac, whose algorithm differs; the best
+    non-privileged row is sac (IQM 3.0: sac-belief reads the state, so it is not one).
+    P(row > base) = 15.5 / 16 (4 ties with 4, every other pair above). Walker2d as well,
+    so the over-tasks line exists; a belief row whose base is not here is named."""
+    out = tmp_path / "s"
+    hopper = {
+        "asym-sac": ("asym-sac", 4, {}, [1, 2, 3, 4]),
+        "belief-asym": ("asym-sac", 4, BELIEF, [4, 5, 6, 7]),
+        "sac": ("sac", 0, {}, [2, 3, 3, 4]),
+        "sac-belief": ("sac", 0, BELIEF, [9, 9, 9, 9]),
+        "sac-h4-belief": ("sac", 4, BELIEF, [1, 1, 1, 1]),  # no sac at H = 4 here
+    }
+    _study(out, HOPPER, "Hopper", hopper)
+    walker = {k: hopper[k] for k in ("asym-sac", "belief-asym", "sac")}
+    _study(out, WALKER, "Walker2d", walker)
+    make_report([out], tmp_path / "rep")
+    md = (tmp_path / "rep" / "table.md").read_text()
+    assert "## The state as a learning target, beside its own base" in md
+    rows = [line for line in md.splitlines() if line.startswith("| Hopper | partial | 200 |")]
+    rows = sorted(rows, key=lambda line: "sac-belief" in line)  # shown in the table's order
+    base, arm = np.array([1.0, 2, 3, 4]), np.array([4.0, 5, 6, 7])
+    d = iqm_difference_ci(arm, base)
+    p = probability_of_improvement([arm], [base])
+    assert p[0] == 15.5 / 16
+    assert rows[0].startswith(
+        "| Hopper | partial | 200 | belief-asym | asym-sac | 4 / 4 | 0.2.0 | 5.50 ["
+    )
+    assert (
+        f"| {d[0]:.2f} [{d[1]:.2f}, {d[2]:.2f}] | {p[0]:.2f} [{p[1]:.2f}, {p[2]:.2f}] |"
+        in (rows[0])
+    )
+    assert rows[0].endswith("| sac | 3.00 | 1.83 | overlap |")  # [4, 7] and [2, 4]
+    assert rows[1].startswith("| Hopper | partial | 200 | sac-belief | sac | 4 / 4 | 0.2.0 | ")
+    assert rows[1].endswith("| sac | 3.00 | 3.00 | above |")
+    assert len(rows) == 2  # sac-h4-belief has no base: listed below, not compared
+    assert "- Hopper (v4) partial sac-h4-belief at 200 steps" in md
+    over = probability_of_improvement([arm, arm], [base, base])
+    line = f"P(belief-asym > asym-sac) = {over[0]:.2f} [{over[1]:.2f}, {over[2]:.2f}]"
+    assert f"- Over the 2 partial tasks at 200 steps: {line}" in md
+    assert "P(sac-belief" not in md  # not on Walker2d: no over-tasks line
+    table = read_table(tmp_path / "rep" / "table.csv")
+    assert table[("partial", "sac-belief")]["role"] == "privileged"
+    assert table[("partial", "sac")]["role"] == "baseline"
+
+
+def test_a_report_without_belief_rows_has_no_such_section(tmp_path):
+    out = tmp_path / "s"
+    _study(out, HOPPER, "Hopper", {"sac": ("sac", 0, {}, [1, 2]), "td3": ("td3", 0, {}, [2, 3])})
+    make_report([out], tmp_path / "rep")
+    assert "learning target" not in (tmp_path / "rep" / "table.md").read_text()
+
+
+def test_baselines_bring_another_studys_non_privileged_rows_only(tmp_path, capsys):
+    """The result set's asym-sac (seeds 0-1) and the older study's asym-sac of the same
+    seeds would be one cell with each seed twice; ``--baselines`` reads the older
+    study's sac and td3 and leaves its asym-sac and guided-sac out, saying so."""
+    from guidedrl.cli import main
+
+    new, old = tmp_path / "result", tmp_path / "pomdp"
+    _study(
+        new, HOPPER, "Hopper",
+        {"asym-sac": ("asym-sac", 4, {}, [1, 2]), "belief": ("asym-sac", 4, BELIEF, [3, 4])},
+    )  # fmt: skip
+    _study(
+        old, HOPPER, "Hopper",
+        {
+            "asym-sac": ("asym-sac", 4, {}, [5, 6]),
+            "guided-sac": ("guided-sac", 4, {}, [7, 8]),
+            "sac": ("sac", 0, {}, [2, 2]),
+            "td3": ("td3", 0, {}, [1, 1]),
+        },
+    )  # fmt: skip
+    for study in (new, old):
+        (study / "status.json").write_text(json.dumps({"runs": {}}))
+    with pytest.raises(GuidedRLError, match="seed 0 twice"):
+        make_report([new, old], tmp_path / "mixed")
+    assert main(["report", str(new), "--baselines", str(old), "--out", str(tmp_path / "r")]) == 0
+    said = capsys.readouterr().out
+    assert "left out" in said and "4 runs that read the state" in said
+    rows = read_table(tmp_path / "r" / "table.csv")
+    assert set(rows) == {("partial", n) for n in ("asym-sac", "belief", "sac", "td3")}
+    assert rows[("partial", "asym-sac")]["final_mean"] == "1.5"  # the result set's own
+    md = (tmp_path / "r" / "table.md").read_text()
+    assert "| Hopper | partial | 200 | belief | asym-sac | 2 / 2 |" in md
+    assert "4 runs that read the state (named with `--baselines`" in md
+
+    with pytest.raises(GuidedRLError, match="overlaps a reported DIR"):
+        make_report([tmp_path], tmp_path / "x", baselines=[old])
+    assert main(["report", "--driving", str(new), "--baselines", str(old)]) == 2
+    assert "--baselines is for MuJoCo reports" in capsys.readouterr().err
