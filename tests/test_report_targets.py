@@ -4,6 +4,7 @@ numbers; which rows are privileged; and ``--baselines``, which brings in another
 study's non-privileged rows only."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,11 +14,14 @@ from guidedrl.config import SACConfig
 from guidedrl.errors import GuidedRLError
 from guidedrl.experiments.report import make_report
 from guidedrl.experiments.report.cells import run_role
+from guidedrl.experiments.report.driving import METRICS, SPEEDS
 from guidedrl.experiments.report.statistics import (
     iqm_difference_ci,
     probability_of_improvement,
 )
 
+SUMMARY_KEYS = [k for k, _ in METRICS]
+SPEED_KEYS = [k for k, _ in SPEEDS]
 HOPPER, WALKER = "guidedrl/POMDP-Hopper-v4", "guidedrl/POMDP-Walker2d-v4"
 BELIEF = {"sac": SACConfig(belief_weight=1.0)}
 
@@ -139,5 +143,90 @@ def test_baselines_bring_another_studys_non_privileged_rows_only(tmp_path, capsy
 
     with pytest.raises(GuidedRLError, match="overlaps a reported DIR"):
         make_report([tmp_path], tmp_path / "x", baselines=[old])
-    assert main(["report", "--driving", str(new), "--baselines", str(old)]) == 2
-    assert "--baselines is for MuJoCo reports" in capsys.readouterr().err
+
+
+def tiny(out, seeds: str, rows: str) -> str:
+    return (
+        'env = { "guidedrl/PedestrianCrossing-PO-v2" = "partial" }\n'
+        f'budget = 300\nseeds = {seeds}\nout = "{out}"\n' + rows
+    )
+
+
+def finished_runs(study_file, crashes: dict[str, list[float]]) -> None:
+    """The study's runs as finished run directories whose driving evaluations are cached
+    (``driving-eval/``) with the given crash % per seed, the same on each scenario set:
+    a report of them trains and evaluates nothing."""
+    from guidedrl.experiments.study_file import load_study
+
+    study = load_study(study_file)
+    study.out.mkdir(parents=True)
+    (study.out / study_file.name).write_text(study_file.read_text())  # as a study keeps it
+    for run in study.runs:
+        d = Path(run.config.run_dir)
+        (d / "driving-eval").mkdir(parents=True)
+        (d / "config.json").write_text(json.dumps(run.config.to_dict()))
+        (d / "policy.safetensors").write_bytes(b"")  # what marks a run finished
+        (d / "progress.csv").write_text(
+            "step,episodes,eval_return_mean,time_elapsed\n100,5,1.0,60.0\n300,10,2.0,120.0\n"
+        )
+        crash = crashes.get(run.algorithm, [0.0])[run.config.seed]
+        for suite, n, seed in (("summary", 5, 0), ("collision-course", 126, 0)):
+            summary = {k: 0.0 for k in SUMMARY_KEYS} | {"crash_pct": crash}
+            summary["success_pct"] = 100.0 - crash
+            cache = {"scenarios": n, "seed": seed, "summary": summary}
+            (d / "driving-eval" / f"{suite}.json").write_text(json.dumps(cache))
+        speeds = {"scenarios": 5, "seed": 0, "speeds": dict.fromkeys(SPEED_KEYS, 20.0)}
+        (d / "driving-eval" / "hidden-speeds.json").write_text(json.dumps(speeds))
+
+
+def test_a_driving_design_stands_beside_its_own_base_and_other_studies_baselines(tmp_path, capsys):
+    """Driving: the result set's belief row (crashes 0 and 20 % on seeds 0-1) beside its
+    own asym-sac (40 and 60 %): Δ = 10 − 50 = −40 points; a resample's mean is 0, 10 or
+    20 (probabilities 1/4, 1/2, 1/4) against 40, 50 or 60, so Δ is −60 or −20 with
+    probability 1/16 each, beyond the 2.5 % tails: the interval is [−60, −20] exactly.
+    Beside them the non-privileged sac of another study's output, whose asym-sac (the
+    same name, privileged) is left out."""
+    from guidedrl.cli import main
+    from guidedrl.envs.driving import fixed_scenarios
+    from guidedrl.experiments.report.driving import study_rows, target_section
+
+    result, base = tmp_path / "result", tmp_path / "base"
+    (tmp_path / "result.toml").write_text(
+        tiny(
+            result,
+            "2",
+            '[algorithms.asym-sac]\nalgo = "asym-sac"\n'
+            '[algorithms.belief]\nalgo = "asym-sac"\nbelief-weight = 1.0\n',
+        )
+    )
+    (tmp_path / "base.toml").write_text(
+        tiny(
+            base, "1", '[algorithms.sac]\nalgo = "sac"\n[algorithms.asym-sac]\nalgo = "asym-sac"\n'
+        )
+    )
+    finished_runs(tmp_path / "result.toml", {"belief": [0.0, 20.0], "asym-sac": [40.0, 60.0]})
+    finished_runs(tmp_path / "base.toml", {})
+    rows, _ = study_rows(result, baselines=[base])
+    assert [(r.name, len(r.runs)) for r in rows] == [
+        ("asym-sac-partial", 2), ("belief-partial", 2), ("sac-partial", 1)
+    ]  # fmt: skip
+    lines = target_section(rows, fixed_scenarios(5, 0))
+    assert lines[0] == "## The state as a learning target, beside its own base"
+    assert [x for x in lines if x.startswith("| belief")] == [
+        "| belief-partial | asym-sac-partial | test (5) | 2 / 2 | 10.00 | 50.00 | "
+        "-40.00 (-60.00 to -20.00) | 90.00 | 50.00 |",
+        "| belief-partial | asym-sac-partial | collision course (126) | 2 / 2 | 10.00 | "
+        "50.00 | -40.00 (-60.00 to -20.00) | 90.00 | 50.00 |",
+    ]
+    report = tmp_path / "report"
+    args = ["report", "--driving", str(result), "--baselines", str(base), "--out", str(report)]
+    assert main([*args, "--scenarios", "5"]) == 0
+    text = (report / "table.md").read_text()
+    assert f"Beside them, the non-privileged rows of `{base}`" in text
+    assert "| sac-partial | partial | 1 |" in text
+    assert "| belief-partial | asym-sac-partial | test (5) | 2 / 2 | 10.00 |" in text
+    capsys.readouterr()
+    # one output holding both study files: the two asym-sac rows clash, as before
+    (result / "base.toml").write_text((base / "base.toml").read_text())
+    with pytest.raises(GuidedRLError, match=r"algorithm 'asym-sac' \(partial\) is also in"):
+        study_rows(result)

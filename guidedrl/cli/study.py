@@ -126,7 +126,8 @@ def _add_report_parser(subparsers) -> None:
         metavar="BASE_DIR",
         help="also read the non-privileged runs under BASE_DIR (rows that never read the "
         "state: what a study of new privileged designs is compared with), leaving out its "
-        "privileged rows, which may share a name with the DIRs' own (not with --driving)",
+        "privileged rows, which may share a name with the DIRs' own; with --driving, "
+        "BASE_DIR is a study output as the first DIR is",
     )
     p.add_argument(
         "--driving",
@@ -191,14 +192,10 @@ def cmd_study(ns: argparse.Namespace, argv: list[str]) -> int:
 def cmd_report(ns: argparse.Namespace, argv: list[str]) -> int:
     import sys
 
-    from guidedrl.errors import GuidedRLError, check_count
+    from guidedrl.errors import check_count
     from guidedrl.experiments.report import default_out, make_report
 
     out = ns.out or default_out(ns.dirs)
-    if ns.driving and ns.baselines:
-        raise GuidedRLError(
-            "--baselines is for MuJoCo reports; --driving takes further runs as DIRs"
-        )
     if ns.driving:
         from guidedrl.experiments.report.driving import make_driving_report
 
@@ -209,7 +206,7 @@ def cmd_report(ns: argparse.Namespace, argv: list[str]) -> int:
             check_count("--second-test", ns.second_test)
         paths = make_driving_report(
             out_dir, out, scenarios=ns.scenarios, command=command, beside=beside,
-            second_test=ns.second_test,
+            second_test=ns.second_test, baselines=ns.baselines,
         )  # fmt: skip
         for path in paths:
             print(f"wrote {path}")

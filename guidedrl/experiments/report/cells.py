@@ -66,21 +66,22 @@ def is_target_arm(config: dict) -> bool:
     return belief > 0 or config.get("algo") in TARGET_BASE_ALGO
 
 
+def is_own_base(arm: dict, base: dict) -> bool:
+    """Whether the run configuration ``base`` is the base of the state-as-target design
+    ``arm`` (both ``config.json``'s): not a design itself, of the design's base
+    algorithm, and agreeing with ``arm`` on every key both have except
+    :data:`TARGET_KEYS` — the same flags without the head or the student."""
+    if is_target_arm(base) or base.get("algo") != TARGET_BASE_ALGO.get(arm["algo"], arm["algo"]):
+        return False
+    a, b = flat(arm), flat(base)
+    return all(a[k] == b[k] for k in (a.keys() & b.keys()) - TARGET_KEYS - {"algo"})
+
+
 def own_base(arm: Cell, group: list[Cell]) -> Cell | None:
     """The cell of ``group`` (one task, observability, version and budget) that is
-    ``arm``'s own base: not an arm itself, of the base algorithm, and whose first run's
-    configuration agrees with ``arm``'s on every key both have except
-    :data:`TARGET_KEYS` (the same flags without the head or the student); None if no
-    cell is."""
-    a = flat(arm.runs[0].config)
-    algo = TARGET_BASE_ALGO.get(arm.algo, arm.algo)
-    for b in group:
-        if b is arm or b.algo != algo or is_target_arm(b.runs[0].config):
-            continue
-        f = flat(b.runs[0].config)
-        if all(a[k] == f[k] for k in (a.keys() & f.keys()) - TARGET_KEYS - {"algo"}):
-            return b
-    return None
+    ``arm``'s own base (:func:`is_own_base` of their first runs); None if none is."""
+    a = arm.runs[0].config
+    return next((b for b in group if b is not arm and is_own_base(a, b.runs[0].config)), None)
 
 
 @dataclass

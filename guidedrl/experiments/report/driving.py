@@ -38,7 +38,7 @@ import numpy as np
 
 from guidedrl.config import ALWAYS_TUNED
 from guidedrl.errors import GuidedRLError
-from guidedrl.experiments.report.statistics import mean_ci, wilson
+from guidedrl.experiments.report.statistics import mean_ci, mean_difference_ci, wilson
 from guidedrl.experiments.runs import last_progress_row
 from guidedrl.lock import is_finished
 
@@ -90,25 +90,39 @@ class Row:
         return json.loads((self.runs[0] / "config.json").read_text()).get("algo", "")
 
 
-def study_rows(out: str | Path, beside: list | tuple = ()) -> tuple[list[Row], list]:
-    """The rows of every study whose output is ``out``, in each study file's order (the
-    files by name), then one row for each finished run directory in ``beside`` (a run
-    reported beside the study's rows, never pooled with them: e.g. a pilot's seed), and
-    the studies (:class:`~guidedrl.experiments.study_file.Study`)."""
+def _studies(out: Path) -> list:
     from guidedrl.experiments.study_file import load_study
 
-    out = Path(out)
     copies = sorted(out.glob("*.toml")) if out.is_dir() else []
     if not copies:
         raise GuidedRLError(
             f"{out} is not the output of a study (it holds no study file; expected the "
             "copy that guidedrl study keeps there)"
         )
-    studies = [load_study(copy, out=out) for copy in copies]
+    return [load_study(copy, out=out) for copy in copies]
+
+
+def study_rows(
+    out: str | Path, beside: list | tuple = (), baselines: list | tuple = ()
+) -> tuple[list[Row], list]:
+    """The rows of every study whose output is ``out``, in each study file's order (the
+    files by name); then the non-privileged rows of the studies whose output is each of
+    ``baselines`` (those that never read the state: a study of new privileged designs
+    beside the baselines it is compared with, without that output's own privileged rows
+    of the same names); then one row for each finished run directory in ``beside`` (a
+    run reported beside the study's rows, never pooled with them: e.g. a pilot's seed);
+    and the studies (:class:`~guidedrl.experiments.study_file.Study`)."""
+    from guidedrl.experiments.report.cells import run_role
+
+    out = Path(out)
+    studies = _studies(out)
+    base_studies = [s for b in baselines for s in _studies(Path(b))]
     rows: dict[tuple[str, str], Row] = {}
     origin: dict[tuple[str, str], Path] = {}
-    for study in studies:
+    for study, plain_only in [*((s, False) for s in studies), *((s, True) for s in base_studies)]:
         for run in study.runs:
+            if plain_only and run_role(run.config.to_dict()) != "baseline":
+                continue
             key = (run.algorithm, run.observability)
             if origin.setdefault(key, study.path) != study.path:
                 raise GuidedRLError(
@@ -123,7 +137,7 @@ def study_rows(out: str | Path, beside: list | tuple = ()) -> tuple[list[Row], l
             if is_finished(run.config.run_dir):
                 rows[key].runs.append(Path(run.config.run_dir))
     extra = [beside_row(run) for run in beside]
-    return [*rows.values(), *extra], studies
+    return [*rows.values(), *extra], [*studies, *base_studies]
 
 
 def _check_driving(env: str, where: Path | str) -> None:
@@ -337,6 +351,79 @@ def second_test_section(rows: list[Row], n: int) -> list[str]:
     ]
 
 
+def _first_config(row: Row) -> dict:
+    return json.loads((row.runs[0] / "config.json").read_text())
+
+
+def target_pairs(rows: list[Row]) -> list[tuple[Row, Row | None]]:
+    """Each finished row with a belief head or a distilled student, and its own base:
+    the finished row of the same observability whose configuration is the same without
+    it (:func:`~guidedrl.experiments.report.cells.is_own_base`); None where none is."""
+    from guidedrl.experiments.report.cells import is_own_base, is_target_arm
+
+    done = [r for r in rows if r.runs]
+    pairs = []
+    for arm in (r for r in done if is_target_arm(_first_config(r))):
+        a = _first_config(arm)
+        base = next(
+            (b for b in done if b is not arm and b.observability == arm.observability
+             and is_own_base(a, _first_config(b))),
+            None,
+        )  # fmt: skip
+        pairs.append((arm, base))
+    return pairs
+
+
+def target_section(rows: list[Row], fixed: list, second_test: int = 0) -> list[str]:
+    """``## The state as a learning target, beside its own base`` (issue 44, item 5):
+    each design's crash % against its own base's on the fixed test scenarios, the
+    collision course and (when scored) the second test set — the mean over seeds (equal
+    to the pooled rate: every seed has the same episodes) and the difference with its
+    seed-level 95 % bootstrap interval (each row's seeds resampled on their own)."""
+    from guidedrl.envs.driving import collision_course_scenarios, fixed_scenarios
+
+    pairs = target_pairs(rows)
+    if not pairs:
+        return []
+    sets = [("test", fixed, 0, "summary"), ("collision course", collision_course_scenarios(), 0,
+            "collision-course")]  # fmt: skip
+    if second_test:
+        sets.append(
+            ("second test", fixed_scenarios(second_test, SECOND_TEST_SEED), SECOND_TEST_SEED,
+             "second-test")
+        )  # fmt: skip
+    lines = [
+        "## The state as a learning target, beside its own base",
+        "",
+        "Each row with a belief head or a distilled student against its own base (the row "
+        "of the same observability whose flags are the same without it): crash % over "
+        "seeds on each scenario set and the difference Δ = row − base with its seed-level "
+        "95 % bootstrap interval (each row's seeds resampled on their own; an interval "
+        "wholly below 0: fewer crashes than its base beyond the seeds' spread).",
+        "",
+        "| row | base | scenarios | seeds | crash % | base's | Δ crash % (95 % seed bootstrap) "
+        "| success % | base's |",
+        "|---|---|---|---|---:|---:|---:|---:|---:|",
+    ]
+    for arm, base in pairs:
+        if base is None:
+            lines.append(f"| {arm.name} | not in this report | | | | | | | |")
+            continue
+        for name, scenarios, seed, suite in sets:
+            a = [evaluate_run(r, scenarios, seed, suite) for r in arm.runs]
+            b = [evaluate_run(r, scenarios, seed, suite) for r in base.runs]
+            ca, cb = (np.array([x["crash_pct"] for x in v]) for v in (a, b))
+            d, lo, hi = mean_difference_ci(ca, cb)
+            delta = f"{d:+.2f} ({lo:+.2f} to {hi:+.2f})" if not math.isnan(lo) else f"{d:+.2f}"
+            sa, sb = (float(np.mean([x["success_pct"] for x in v])) for v in (a, b))
+            lines.append(
+                f"| {arm.name} | {base.name} | {name} ({len(scenarios):,}) | {len(a)} / "
+                f"{len(b)} | {ca.mean():.2f} | {cb.mean():.2f} | {delta} | {sa:.2f} | "
+                f"{sb:.2f} |"
+            )
+    return [*lines, ""]
+
+
 def speed_lines(rows: list[Row], version: str, scenarios: list) -> list[str]:
     """The partially observable rows' speeds while the pedestrian is hidden, references
     first: does a policy slow where it cannot see?"""
@@ -497,6 +584,17 @@ def _header(studies: list, beside: int, version: str, n: int, command: str) -> l
     ]
 
 
+def _baselines_line(baselines: list | tuple) -> list[str]:
+    if not baselines:
+        return []
+    where = ", ".join(f"`{b}`" for b in baselines)
+    return [
+        f"Beside them, the non-privileged rows of {where} (named with `--baselines`: its "
+        "rows that read the state are left out).",
+        "",
+    ]
+
+
 def make_driving_report(
     out: str | Path,
     report_dir: str | Path,
@@ -505,15 +603,17 @@ def make_driving_report(
     command: str = "",
     beside: list | tuple = (),
     second_test: int = 0,
+    baselines: list | tuple = (),
 ) -> list[Path]:
-    """Write the driving report of the studies whose output is ``out``, and of the run
-    directories ``beside`` (a row each, after the studies' rows), into ``report_dir``;
-    returns the paths of ``table.md``, ``table.csv``, ``collision_course.csv``,
-    ``crashes.png``, ``crashes.csv`` and ``curves.png``."""
+    """Write the driving report of the studies whose output is ``out``, of the
+    non-privileged rows of the studies whose output is each of ``baselines``, and of the
+    run directories ``beside`` (a row each, after the studies' rows), into
+    ``report_dir``; returns the paths of ``table.md``, ``table.csv``,
+    ``collision_course.csv``, ``crashes.png``, ``crashes.csv`` and ``curves.png``."""
     from guidedrl.envs.driving import collision_course_scenarios, fixed_scenarios
     from guidedrl.envs.driving.register import observability_and_version
 
-    rows, studies = study_rows(out, beside)
+    rows, studies = study_rows(out, beside, baselines)
     versions = {observability_and_version(row.env_id)[1] for row in rows}
     if len(versions) != 1:
         raise GuidedRLError(
@@ -527,6 +627,7 @@ def make_driving_report(
     course = suite_rows(rows, version, collision_course_scenarios(), "collision-course")
     text = [
         *_header(studies, len(beside), version, scenarios, command),
+        *_baselines_line(baselines),
         *markdown(table),
         "",
         "Pooled over seeds (every episode of every finished seed; intervals that do not "
@@ -563,6 +664,7 @@ def make_driving_report(
     ]
     if second_test:
         text += second_test_section(rows, second_test)
+    text += target_section(rows, fixed, second_test)
     report = Path(report_dir)
     report.mkdir(parents=True, exist_ok=True)
     (report / "table.md").write_text("\n".join(text))

@@ -59,14 +59,27 @@ def iqm_difference_ci(
     and those of ``y`` resampled with replacement, independently (two sets of seeds, not
     pairs): e.g. a design's final returns against its own base's. Fewer than 2 runs on
     either side give no interval (NaN)."""
+    return _difference_ci(x, y, iqm, n_resamples, seed)
+
+
+def mean_difference_ci(
+    x: np.ndarray, y: np.ndarray, n_resamples: int = N_RESAMPLES, seed: int = 0
+) -> tuple[float, float, float]:
+    """mean(``x``) − mean(``y``) and its 95 % percentile-bootstrap CI, resampled as
+    :func:`iqm_difference_ci`: e.g. a driving design's crash % over its seeds against its
+    base's, the seed being the unit drawn."""
+    return _difference_ci(x, y, np.mean, n_resamples, seed)
+
+
+def _difference_ci(x, y, statistic, n_resamples: int, seed: int) -> tuple[float, float, float]:
     x, y = np.asarray(x, float), np.asarray(y, float)
-    point = float(iqm(x) - iqm(y))
+    point = float(statistic(x) - statistic(y))
     if min(len(x), len(y)) < 2:
         return point, math.nan, math.nan
     rng = np.random.default_rng(seed)
     rx = x[rng.integers(0, len(x), size=(n_resamples, len(x)))]
     ry = y[rng.integers(0, len(y), size=(n_resamples, len(y)))]
-    lo, hi = _percentiles(iqm(rx, axis=1) - iqm(ry, axis=1))
+    lo, hi = _percentiles(statistic(rx, axis=1) - statistic(ry, axis=1))
     return point, float(lo), float(hi)
 
 
