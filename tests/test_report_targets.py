@@ -140,6 +140,12 @@ def test_baselines_bring_another_studys_non_privileged_rows_only(tmp_path, capsy
     md = (tmp_path / "r" / "table.md").read_text()
     assert "| Hopper | partial | 200 | belief | asym-sac | 2 / 2 |" in md
     assert "4 runs that read the state (named with `--baselines`" in md
+    # a base whose runs another release trained says so: not a comparison on equal footing
+    cfg = new / "Hopper-partial" / "asym-sac" / "seed1" / "config.json"
+    cfg.write_text(json.dumps({**json.loads(cfg.read_text()), "guidedrl_version": "0.5.0"}))
+    make_report([new], tmp_path / "r2", baselines=[old])
+    md = (tmp_path / "r2" / "table.md").read_text()
+    assert "| belief | asym-sac | 2 / 2 | 0.2.0 x2 / 0.2.0 x1, 0.5.0 x1 |" in md
 
     with pytest.raises(GuidedRLError, match="overlaps a reported DIR"):
         make_report([tmp_path], tmp_path / "x", baselines=[old])

@@ -344,11 +344,8 @@ def _target_tables(cells: list[Cell]) -> list[str]:
         plain = [x for x in groups[(c.task, c.observability, c.version, c.budget)]
                  if x.role == "baseline"]  # fmt: skip
         rival = best_of(c, plain) if plain else None
-        ours, theirs = c.code_versions, b.code_versions
-        versions = (
-            "/".join(ours) if ours == theirs or list(ours) == list(theirs) else
-            f"{_versions(c)} / {_versions(b)}"
-        )  # fmt: skip
+        same = list(c.code_versions) == list(b.code_versions)  # the same releases
+        versions = "/".join(c.code_versions) if same else f"{_versions(c)} / {_versions(b)}"
         poi = probability_of_improvement([c.finals], [b.finals])
         ratio = (
             c.iqm_ci()[0] / rival.iqm_ci()[0]
