@@ -45,8 +45,7 @@ def run_role(config: dict) -> str:
     role = report_role(config.get("algo", ""))
     if role != "baseline":
         return role
-    belief = float((config.get("sac") or {}).get("belief_weight") or 0.0)
-    return "privileged" if belief > 0 or config.get("policy_input") == "state" else role
+    return "privileged" if is_target_arm(config) or config.get("policy_input") == "state" else role
 
 
 TARGET_KEYS = frozenset(

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from guidedrl.envs.ids import STUDY_OBSERVABILITIES, env_dir, parse_id
 from guidedrl.errors import GuidedRLError
-from guidedrl.experiments.report.cells import Cell, CellRun, task_key
+from guidedrl.experiments.report.cells import Cell, CellRun, run_role, task_key
 from guidedrl.experiments.report.reference import flat, given_text
 from guidedrl.experiments.runs import find_runs, read_run
 
@@ -162,18 +162,15 @@ def collect(dirs: list[str | Path], baselines: list[str | Path] = ()) -> Collect
     a study of new privileged designs is compared with, without the other study's own
     privileged rows of the same names), grouped by where they came from; warnings for
     runs of several places or task versions. :class:`GuidedRLError` if there is none."""
-    from guidedrl.experiments.report.cells import run_role
-
     if isinstance(dirs, str | Path):
         dirs = [dirs]
     resolved = [Path(d).resolve() for d in dirs]
-    for b in map(Path, baselines):
-        r = b.resolve()
+    beside = [Path(b).resolve() for b in baselines]
+    for b, r in zip(baselines, beside, strict=True):
         if any(r == d or r in d.parents or d in r.parents for d in resolved):
             raise GuidedRLError(
                 f"--baselines {b}: it overlaps a reported DIR; name each place once"
             )
-    beside = [Path(b).resolve() for b in baselines]
     paths = find_runs([*dirs, *baselines])
     if not paths:
         shown = ", ".join(map(str, dirs))

@@ -83,11 +83,14 @@ class Row:
         self.algorithm = self.algorithm or self.name
 
     @property
+    def config(self) -> dict:
+        """Its first finished run's ``config.json`` ({} before any has finished)."""
+        return json.loads((self.runs[0] / "config.json").read_text()) if self.runs else {}
+
+    @property
     def algo(self) -> str:
         """The ``--algo`` its runs trained with ("" before any has finished)."""
-        if not self.runs:
-            return ""
-        return json.loads((self.runs[0] / "config.json").read_text()).get("algo", "")
+        return self.config.get("algo", "")
 
 
 def _studies(out: Path) -> list:
@@ -351,10 +354,6 @@ def second_test_section(rows: list[Row], n: int) -> list[str]:
     ]
 
 
-def _first_config(row: Row) -> dict:
-    return json.loads((row.runs[0] / "config.json").read_text())
-
-
 def target_pairs(rows: list[Row]) -> list[tuple[Row, Row | None]]:
     """Each finished row with a belief head or a distilled student, and its own base:
     the finished row of the same observability whose configuration is the same without
@@ -363,11 +362,11 @@ def target_pairs(rows: list[Row]) -> list[tuple[Row, Row | None]]:
 
     done = [r for r in rows if r.runs]
     pairs = []
-    for arm in (r for r in done if is_target_arm(_first_config(r))):
-        a = _first_config(arm)
+    for arm in (r for r in done if is_target_arm(r.config)):
+        a = arm.config
         base = next(
             (b for b in done if b is not arm and b.observability == arm.observability
-             and is_own_base(a, _first_config(b))),
+             and is_own_base(a, b.config)),
             None,
         )  # fmt: skip
         pairs.append((arm, base))
