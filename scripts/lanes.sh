@@ -23,9 +23,16 @@ cd "$(dirname "$SELF")/.."
 
 # Lane a: issue 41's 1M-step runs. Lane b: issue 44 (its driving baselines, the refresh
 # of results/pomdp's non-privileged rows — the minutes-long rows on every task first,
-# then recurrent SAC's hour-long ones —, the result sets, the normalisation rows).
+# then recurrent SAC's hour-long ones —, the result sets, the normalisation rows). When
+# lane a's runs are done it joins lane b on lane b's last studies: two drivers over one
+# study train each run once (each claims a run before it starts it and skips the runs
+# the other has claimed: guidedrl.experiments.claims).
 LANE_a=(
   "studies/pomdp-1m.toml"
+  "studies/privileged-targets-result-mujoco.toml"
+  "studies/privileged-targets-result.toml"
+  "studies/pomdp-normalisation.toml"
+  "studies/pomdp.toml"
 )
 LANE_b=(
   "studies/privileged-targets.toml"
