@@ -360,13 +360,12 @@ def target_pairs(rows: list[Row]) -> list[tuple[Row, Row | None]]:
     it (:func:`~guidedrl.experiments.report.cells.is_own_base`); None where none is."""
     from guidedrl.experiments.report.cells import is_own_base, is_target_arm
 
-    done = [r for r in rows if r.runs]
+    done = [(r, r.config) for r in rows if r.runs]  # each row's config.json read once
     pairs = []
-    for arm in (r for r in done if is_target_arm(r.config)):
-        a = arm.config
+    for arm, a in ((r, c) for r, c in done if is_target_arm(c)):
         base = next(
-            (b for b in done if b is not arm and b.observability == arm.observability
-             and is_own_base(a, b.config)),
+            (b for b, c in done if b is not arm and b.observability == arm.observability
+             and is_own_base(a, c)),
             None,
         )  # fmt: skip
         pairs.append((arm, base))
