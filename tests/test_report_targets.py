@@ -191,7 +191,8 @@ def test_a_driving_design_stands_beside_its_own_base_and_other_studies_baselines
     20 (probabilities 1/4, 1/2, 1/4) against 40, 50 or 60, so Δ is −60 or −20 with
     probability 1/16 each, beyond the 2.5 % tails: the interval is [−60, −20] exactly.
     Beside them the non-privileged sac of another study's output, whose asym-sac (the
-    same name, privileged) is left out."""
+    same name, privileged, and trained for another budget) is left out, from the rows
+    and from the header's budget."""
     from guidedrl.cli import main
     from guidedrl.envs.driving import fixed_scenarios
     from guidedrl.experiments.report.driving import study_rows, target_section
@@ -207,7 +208,10 @@ def test_a_driving_design_stands_beside_its_own_base_and_other_studies_baselines
     )
     (tmp_path / "base.toml").write_text(
         tiny(
-            base, "1", '[algorithms.sac]\nalgo = "sac"\n[algorithms.asym-sac]\nalgo = "asym-sac"\n'
+            base,
+            "1",
+            '[algorithms.sac]\nalgo = "sac"\n'
+            '[algorithms.asym-sac]\nalgo = "asym-sac"\nepisodes = 200\n',
         )
     )
     finished_runs(tmp_path / "result.toml", {"belief": [0.0, 20.0], "asym-sac": [40.0, 60.0]})
@@ -229,6 +233,8 @@ def test_a_driving_design_stands_beside_its_own_base_and_other_studies_baselines
     assert main([*args, "--scenarios", "5"]) == 0
     text = (report / "table.md").read_text()
     assert f"Beside them, the non-privileged rows of `{base}`" in text
+    # the header's budget counts the runs the rows hold: not the base's left-out asym-sac
+    assert "Training: 10,000 episodes per run" in text
     assert "| sac-partial | partial | 1 |" in text
     assert "| belief-partial | asym-sac-partial | test (5) | 2 / 2 | 10.00 |" in text
     capsys.readouterr()

@@ -551,7 +551,17 @@ def _span(seeds: list[int]) -> str:
 
 
 def _header(studies: list, beside: int, version: str, n: int, command: str) -> list[str]:
-    runs = [r for study in studies for r in study.runs]
+    from guidedrl.experiments.report.cells import run_role
+
+    # the runs the rows hold: a --baselines study's (its out is not the first study's)
+    # only where they never read the state, as study_rows keeps them
+    out = studies[0].out
+    runs = [
+        r
+        for study in studies
+        for r in study.runs
+        if study.out == out or run_role(r.config.to_dict()) == "baseline"
+    ]
     if len(studies) == 1:
         seeds = f"seeds {_span(studies[0].seeds)}"
     else:
