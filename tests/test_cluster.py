@@ -54,11 +54,11 @@ keep-checkpoints = true
 
 [algorithms.sac]
 algo = "sac"
-
-[algorithms.td3]
-algo = "td3"
 """
-RUNS = [f"{alg}/seed{s}" for alg in ("sac", "td3") for s in (0, 1)]
+# Two runs, one per worker node: enough for a node to be lost mid-run and for two drivers
+# to overlap (most of a run is its worker's start and JAX compile, so each run more is
+# most of a minute on a loaded 2-core machine). TD3's exact resume is test_resume.py's.
+RUNS = [f"sac/seed{s}" for s in (0, 1)]
 # A user's module: one task that trains, one whose worker process exits hard in its first
 # step (every time), one that raises there. Each start is counted in a file beside it.
 MODULE = textwrap.dedent(
@@ -157,7 +157,7 @@ def local_reference(tmp_path_factory):
     path = tmp / "small.toml"
     path.write_text(SMALL.format(budget=2000))
     summary = run_study(path, out=tmp / "out", backend="local", workers=2, progress=False)
-    assert summary.ok and len(summary.done) == 4, summary
+    assert summary.ok and len(summary.done) == len(RUNS), summary
     return path, tmp / "out"
 
 
@@ -209,7 +209,7 @@ def test_a_node_lost_mid_study_costs_nothing(cluster, local_reference, tmp_path)
     assert not driver.is_alive()
     cluster.add_node(num_cpus=1)  # the next tests have two worker nodes again
     summary = result["summary"]
-    assert summary.ok and len(summary.done) == 4, summary
+    assert summary.ok and len(summary.done) == len(RUNS), summary
     retried = [line for line in lines if "lost its worker or node" in line]
     assert len(retried) == 1 and str(run) in retried[0] and "NodeDiedError" in retried[0]
     for r in RUNS:
@@ -260,7 +260,8 @@ def test_a_node_that_does_not_see_the_output_trains_nothing(cluster, tmp_path):
     cluster.wait_for_nodes()
     path = tmp_path / "study.toml"
     # three runs at once on three nodes of one CPU: one of them lands on the blind node
-    path.write_text(SMALL.format(budget=600) + '[algorithms.sac-h2]\nalgo = "sac"\nhistory = 2\n')
+    three = '[algorithms.td3]\nalgo = "td3"\n[algorithms.sac-h2]\nalgo = "sac"\nhistory = 2\n'
+    path.write_text(SMALL.format(budget=600) + three)
     try:
         summary = run_study(
             path, out=out, backend="ray", address=cluster.address, progress=False,

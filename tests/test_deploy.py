@@ -22,15 +22,19 @@ pytestmark = pytest.mark.xdist_group("deploy")
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    """A finished tiny run of guided SAC (history 4) and of recurrent SAC."""
+    """A finished tiny run of guided SAC (history 4) and of recurrent SAC (a small GRU,
+    as test_export's: the default 128-unit one took ~60 % longer to train, for nothing
+    that these tests read)."""
     from conftest import small_config
 
+    from guidedrl.config import RecurrentConfig
+
     root = tmp_path_factory.mktemp("deploy")
-    out = {}
-    for algo in ("guided-sac", "recurrent-sac"):
-        cfg = small_config(root / algo, algo=algo)
-        out[algo] = train(cfg)
-    return out
+    small_rnn = RecurrentConfig(rnn_hidden=16, embed_dim=8, seq_len=8, seq_batch=8)
+    fields = {"guided-sac": {}, "recurrent-sac": {"recurrent": small_rnn}}
+    return {
+        algo: train(small_config(root / algo, algo=algo, **extra)) for algo, extra in fields.items()
+    }
 
 
 def episode(policy, env, seed, reward=True):
