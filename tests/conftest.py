@@ -97,3 +97,22 @@ def guidedrl_cli(*args, cwd=None, timeout=600, **kw):
         timeout=timeout,
         **kw,
     )
+
+
+def resumed_from_first_checkpoint(whole: Path, cut: Path) -> Path:
+    """A copy of the finished run ``whole`` at ``cut``, cut back to its first checkpoint
+    (the later ones and the final policy and agent files removed, as if killed just after
+    it) and resumed: equal to ``whole`` where resuming is exact."""
+    import shutil
+
+    from guidedrl.training import resume
+
+    shutil.copytree(whole, cut)
+    steps = sorted((cut / "checkpoints").glob("step-*"))
+    assert len(steps) >= 2, steps
+    for later in steps[1:]:
+        shutil.rmtree(later)
+    for f in ("policy.safetensors", "agent.safetensors"):
+        (cut / f).unlink()
+    resume(cut)
+    return cut

@@ -7,7 +7,6 @@ file holds no head; a run resumes exactly mid-way; bad settings are one line."""
 
 import csv
 import math
-import shutil
 
 import jax
 import jax.numpy as jnp
@@ -320,22 +319,16 @@ def rows(path):
     ],
 )
 def test_a_run_with_the_head_resumes_exactly_mid_way(small, tmp_path, algo, env, extra):
-    from guidedrl.training import resume, train
+    from conftest import resumed_from_first_checkpoint
+
+    from guidedrl.training import train
 
     sac = SACConfig(belief_weight=1.0, tune_alpha=True, belief_trunk=extra.pop("trunk", "actor"))
     cfg = small("whole", algo=algo, env=env, steps=800, eval_every=400, checkpoint_every=300,
                 keep_checkpoints=True, sac=sac, **extra)  # fmt: skip
     whole = train(cfg)
     assert "belief_nll" in rows(whole / "progress.csv")[-1]
-    cut = tmp_path / "cut"
-    shutil.copytree(whole, cut)
-    steps = sorted((cut / "checkpoints").glob("step-*"))
-    assert len(steps) >= 2
-    for later in steps[1:]:
-        shutil.rmtree(later)
-    for f in ("policy.safetensors", "agent.safetensors"):
-        (cut / f).unlink()
-    resume(cut)
+    cut = resumed_from_first_checkpoint(whole, tmp_path / "cut")
     assert rows(cut / "progress.csv") == rows(whole / "progress.csv")
     from safetensors import safe_open
 

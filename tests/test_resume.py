@@ -111,23 +111,14 @@ def test_td3_resumes_exactly_from_a_checkpoint_mid_run(small, tmp_path):
     """TD3 (a delayed actor, target-policy and exploration noise) resumed from its first
     checkpoint equals the uninterrupted run, on a POMDP task with a history (the cluster
     tests resume SAC only)."""
-    import shutil
+    from conftest import resumed_from_first_checkpoint
 
-    from guidedrl.training import resume, train
+    from guidedrl.training import train
 
     cfg = small("whole", algo="td3", history=2, steps=800, eval_every=400, checkpoint_every=300,
                 keep_checkpoints=True)  # fmt: skip
     whole = train(cfg)
-    cut = tmp_path / "cut"
-    shutil.copytree(whole, cut)
-    steps = sorted((cut / "checkpoints").glob("step-*"))
-    assert len(steps) >= 2
-    for later in steps[1:]:
-        shutil.rmtree(later)
-    for f in ("policy.safetensors", "agent.safetensors"):
-        (cut / f).unlink()
-    resume(cut)
-    assert rows(cut) == rows(whole)
+    assert rows(resumed_from_first_checkpoint(whole, tmp_path / "cut")) == rows(whole)
 
 
 def test_checkpoint_killed_mid_write_or_truncated_falls_back(tmp_path, reference):
