@@ -115,17 +115,13 @@ def study_rows(
     of the same names); then one row for each finished run directory in ``beside`` (a
     run reported beside the study's rows, never pooled with them: e.g. a pilot's seed);
     and the studies (:class:`~guidedrl.experiments.study_file.Study`)."""
-    from guidedrl.experiments.report.cells import run_role
-
     out = Path(out)
     studies = _studies(out)
     base_studies = [s for b in baselines for s in _studies(Path(b))]
     rows: dict[tuple[str, str], Row] = {}
     origin: dict[tuple[str, str], Path] = {}
     for study, plain_only in [*((s, False) for s in studies), *((s, True) for s in base_studies)]:
-        for run in study.runs:
-            if plain_only and run_role(run.config.to_dict()) != "baseline":
-                continue
+        for run in row_runs(study, plain_only):
             key = (run.algorithm, run.observability)
             if origin.setdefault(key, study.path) != study.path:
                 raise GuidedRLError(
@@ -141,6 +137,16 @@ def study_rows(
                 rows[key].runs.append(Path(run.config.run_dir))
     extra = [beside_row(run) for run in beside]
     return [*rows.values(), *extra], [*studies, *base_studies]
+
+
+def row_runs(study, plain_only: bool) -> list:
+    """The study's runs that its rows hold: all of them, or with ``plain_only`` (a
+    ``--baselines`` study) only those that never read the state."""
+    from guidedrl.experiments.report.cells import run_role
+
+    if not plain_only:
+        return list(study.runs)
+    return [r for r in study.runs if run_role(r.config.to_dict()) == "baseline"]
 
 
 def _check_driving(env: str, where: Path | str) -> None:
@@ -551,17 +557,8 @@ def _span(seeds: list[int]) -> str:
 
 
 def _header(studies: list, beside: int, version: str, n: int, command: str) -> list[str]:
-    from guidedrl.experiments.report.cells import run_role
-
-    # the runs the rows hold: a --baselines study's (its out is not the first study's)
-    # only where they never read the state, as study_rows keeps them
-    out = studies[0].out
-    runs = [
-        r
-        for study in studies
-        for r in study.runs
-        if study.out == out or run_role(r.config.to_dict()) == "baseline"
-    ]
+    out = studies[0].out  # the reported studies' (a --baselines study has its own)
+    runs = [r for study in studies for r in row_runs(study, study.out != out)]
     if len(studies) == 1:
         seeds = f"seeds {_span(studies[0].seeds)}"
     else:
