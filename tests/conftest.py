@@ -38,18 +38,6 @@ os.environ.setdefault(
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
 
 
-@pytest.hookimpl(tryfirst=True)  # before `-m` deselects: `-m ray` / `-m "not ray"` see it
-def pytest_collection_modifyitems(config, items):
-    """Every test of the xdist group "ray" (the tests that start Ray) is also marked
-    ``ray``: scripts/test.sh runs them in a pytest call of their own, after the others."""
-    for item in items:
-        groups = [
-            m.kwargs.get("name", (m.args or (None,))[0]) for m in item.iter_markers("xdist_group")
-        ]
-        if "ray" in groups:
-            item.add_marker(pytest.mark.ray)
-
-
 def small_config(out, **fields):
     """The small, quiet run that most tests train: POMDP-Hopper, 300 steps, one
     16-unit layer, 100 warm-up steps, one evaluation episode at the end; ``fields``

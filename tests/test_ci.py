@@ -15,38 +15,12 @@ def test_plain_pytest_skips_slow_tests_and_ci_runs_them():
     assert addopts[addopts.index("-m") + 1] == "not slow"
     assert any(a.startswith("--durations=") for a in addopts)
     assert "bash scripts/test.sh" in (ROOT / ".ci" / "run").read_text()
-    lines = [x for x in (ROOT / "scripts" / "test.sh").read_text().splitlines() if "pytest" in x
-             and not x.startswith("#")]  # fmt: skip
-    calls = [shlex.split(line) for line in lines]
-    calls = [args[args.index("pytest") :] for args in calls]  # after `python -m pytest`
-    marks = [args[args.index("-m") + 1] for args in calls]  # each overrides the default
-    # every test, slow or not: all but the Ray tests in xdist workers, then those alone
-    assert marks == ["(slow or not slow) and not ray", "ray"]
-    assert calls[0][calls[0].index("--dist") + 1] == "loadgroup"  # xdist groups kept whole
-    assert "-n" not in calls[1]
-    assert all(line.endswith("|| status=$?") for line in lines)  # the second runs anyway
-    assert 'exit "$status"' in (ROOT / "scripts" / "test.sh").read_text()
-
-
-def test_the_ray_mark_is_the_ray_group():
-    """What CI's second pytest call selects (``-m ray``): exactly the tests of the xdist
-    group "ray", in the modules that have some."""
-    import subprocess
-    import sys
-
-    files = ["tests/test_cluster.py", "tests/test_own_env.py", "tests/test_study.py"]
-    cmd = [sys.executable, "-m", "pytest", "--collect-only", "-q", "-p", "no:cacheprovider"]
-    ids = lambda m: {  # noqa: E731
-        line for line in subprocess.run(
-            [*cmd, "-m", m, *files], cwd=ROOT, capture_output=True, text=True, check=True
-        ).stdout.splitlines() if "::" in line
-    }  # fmt: skip
-    ray = ids("ray")
-    assert "tests/test_cluster.py::test_a_node_lost_mid_study_costs_nothing" in ray
-    assert "tests/test_own_env.py::test_ray_workers_import_the_users_module" in ray
-    assert "tests/test_study.py::test_ray_backend_without_ray_says_how_to_install_it" in ray
-    assert not ray & ids("(slow or not slow) and not ray")
-    assert {i for i in ids("slow or not slow") if i.startswith("tests/test_cluster.py")} <= ray
+    (line,) = [x for x in (ROOT / "scripts" / "test.sh").read_text().splitlines() if "pytest" in x
+               and not x.startswith("#")]  # fmt: skip
+    args = shlex.split(line)
+    args = args[args.index("pytest") :]  # after `python -m pytest`
+    assert args[args.index("-m") + 1] == "slow or not slow"  # overrides the default
+    assert args[args.index("--dist") + 1] == "loadgroup"  # xdist groups are kept whole
 
 
 RAY = ('backend="ray"', '"--backend", "ray"', "cluster_utils")
