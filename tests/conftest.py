@@ -59,6 +59,14 @@ def small_config(out, **fields):
     return TrainConfig(**{**base, **fields})
 
 
+def small_rnn(**fields):
+    """The small recurrent core the tests train (a 16-unit GRU, 8-dim embeddings, windows
+    of 8, 8 of them a batch); ``fields`` override any of it (``rnn="lstm"``, say)."""
+    from guidedrl.config import RecurrentConfig
+
+    return RecurrentConfig(**{**dict(rnn_hidden=16, embed_dim=8, seq_len=8, seq_batch=8), **fields})
+
+
 def random_batch(rng, n, history_dim, state_dim, act_dim, lead=(), terminated=None):
     """A Batch of standard-normal histories, states and rewards, tanh actions."""
     from guidedrl.algos import Batch

@@ -12,7 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import random_batch
+from conftest import random_batch, small_rnn
 
 from guidedrl.algos import Batch, Settings
 from guidedrl.algos.belief import (
@@ -31,7 +31,6 @@ from guidedrl.config import (
     ConfigError,
     DistillConfig,
     GuidedSACConfig,
-    RecurrentConfig,
     SACConfig,
     TrainConfig,
 )
@@ -231,7 +230,7 @@ def test_guided_sac_carries_the_head_on_its_control_actor_beside_tgrl():
     assert algo.actor_names == ("control", "guide", "ref")  # the head does not act
 
 
-SMALL_RNN = RecurrentConfig(rnn_hidden=16, embed_dim=8, seq_len=6, seq_batch=8)
+SMALL_RNN = small_rnn(seq_len=6)
 
 
 def hidden_bit_windows(rng, b=8, length=6, padded=0):

@@ -25,13 +25,10 @@ def runs(tmp_path_factory):
     """A finished tiny run of guided SAC (history 4) and of recurrent SAC (a small GRU,
     as test_export's: the default 128-unit one took ~60 % longer to train, for nothing
     that these tests read)."""
-    from conftest import small_config
-
-    from guidedrl.config import RecurrentConfig
+    from conftest import small_config, small_rnn
 
     root = tmp_path_factory.mktemp("deploy")
-    small_rnn = RecurrentConfig(rnn_hidden=16, embed_dim=8, seq_len=8, seq_batch=8)
-    fields = {"guided-sac": {}, "recurrent-sac": {"recurrent": small_rnn}}
+    fields = {"guided-sac": {}, "recurrent-sac": {"recurrent": small_rnn()}}
     return {
         algo: train(small_config(root / algo, algo=algo, **extra)) for algo, extra in fields.items()
     }

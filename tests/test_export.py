@@ -44,16 +44,13 @@ VARIANTS = {
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    from conftest import small_config
-
-    from guidedrl.config import RecurrentConfig
+    from conftest import small_config, small_rnn
 
     root = tmp_path_factory.mktemp("export")
-    small = dict(rnn_hidden=16, embed_dim=8, seq_len=8, seq_batch=8)
     out = {}
     for name, fields in VARIANTS.items():
         if "recurrent" in fields:
-            fields = {**fields, "recurrent": RecurrentConfig(**small, **fields["recurrent"])}
+            fields = {**fields, "recurrent": small_rnn(**fields["recurrent"])}
         out[name] = train(small_config(root / name, **fields))
     return out
 
