@@ -52,26 +52,32 @@ def _logged(run: RunDir, column: str) -> tuple[np.ndarray, np.ndarray]:
     return run.steps[kept], values[kept]
 
 
+def _critic_loss_ends(run: RunDir) -> tuple[int, float, int, float] | None:
+    """(step, loss) of the smallest of the first three logged critic losses and of the
+    last one; None with fewer than four logged."""
+    steps, loss = _logged(run, "critic_loss")
+    if len(loss) < 4:
+        return None
+    first = int(np.argmin(loss[:3]))
+    return int(steps[first]), float(loss[first]), int(steps[-1]), float(loss[-1])
+
+
 def critic_loss_growth(run: RunDir) -> float | None:
     """The last logged critic loss over the smallest of the first three (the quantity
     ``critic-diverged`` thresholds); None with fewer than four logged."""
-    _, loss = _logged(run, "critic_loss")
-    if len(loss) < 4:
-        return None
-    return float(loss[-1]) / max(float(np.min(loss[:3])), 1e-12)
+    ends = _critic_loss_ends(run)
+    return None if ends is None else ends[3] / max(ends[1], 1e-12)
 
 
 def critic_diverged(run: RunDir) -> Finding | None:
     growth = critic_loss_growth(run)
     if growth is None or not growth >= DIVERGENCE_FACTOR:
         return None
-    steps, loss = _logged(run, "critic_loss")
-    first = int(np.argmin(loss[:3]))
-    early, last = float(loss[first]), float(loss[-1])
+    early_step, early, last_step, last = _critic_loss_ends(run)
     return Finding(
         "critic-diverged",
-        f"critic loss {early:.3g} at step {int(steps[first]):,} and {last:.3g} "
-        f"at step {int(steps[-1]):,} ({growth:,.0f}×)",
+        f"critic loss {early:.3g} at step {early_step:,} and {last:.3g} "
+        f"at step {last_step:,} ({growth:,.0f}×)",
     )
 
 
