@@ -62,18 +62,25 @@ def _critic_loss_ends(run: RunDir) -> tuple[int, float, int, float] | None:
     return int(steps[first]), float(loss[first]), int(steps[-1]), float(loss[-1])
 
 
+def _growth(early: float, last: float) -> float:
+    return last / max(early, 1e-12)
+
+
 def critic_loss_growth(run: RunDir) -> float | None:
     """The last logged critic loss over the smallest of the first three (the quantity
     ``critic-diverged`` thresholds); None with fewer than four logged."""
     ends = _critic_loss_ends(run)
-    return None if ends is None else ends[3] / max(ends[1], 1e-12)
+    return None if ends is None else _growth(ends[1], ends[3])
 
 
 def critic_diverged(run: RunDir) -> Finding | None:
-    growth = critic_loss_growth(run)
-    if growth is None or not growth >= DIVERGENCE_FACTOR:
+    ends = _critic_loss_ends(run)  # the column read once
+    if ends is None:
         return None
-    early_step, early, last_step, last = _critic_loss_ends(run)
+    early_step, early, last_step, last = ends
+    growth = _growth(early, last)
+    if not growth >= DIVERGENCE_FACTOR:
+        return None
     return Finding(
         "critic-diverged",
         f"critic loss {early:.3g} at step {early_step:,} and {last:.3g} "
