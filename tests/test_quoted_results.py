@@ -100,12 +100,12 @@ ONE_M = ROOT / "results" / "pomdp-1m"
 
 
 def test_the_1m_readmes_table_is_its_runs_and_counts_them():
-    """results/pomdp-1m/README.md's "Finished so far": a row a finished run, its final
+    """results/pomdp-1m/README.md's "The runs": a row a finished run, its final
     return, best evaluation with its step and return at 100k from the run's progress.csv."""
     text = (ONE_M / "README.md").read_text()
     runs = evaluations(ONE_M)
     done = {k: v for k, v in runs.items() if v and v[-1][0] == 1_000_000}
-    total = int(found(r"## Finished so far: (\d+) of 21 runs", text)[1])
+    total = int(found(r"## The runs: (\d+) of 21", text)[1])
     rows = re.findall(
         r"^\| (\w+) PO \| ([\w-]+) \| (\d) \| (−?[\d.]+) \| (−?[\d.]+) \(([\d,]+)\) \| "
         r"(−?[\d.]+) \|",
