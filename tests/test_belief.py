@@ -335,6 +335,25 @@ def test_a_run_with_the_head_resumes_exactly_mid_way(small, tmp_path, algo, env,
         assert not [k for k in f.keys() if "belief" in k]  # noqa: SIM118
 
 
+@pytest.mark.parametrize(
+    "algo,extra",
+    [("asym-sac", {}), ("guided-sac", {"guided": GuidedSACConfig(tgrl=True)})],
+)
+def test_on_the_fully_observable_task_the_hidden_side_is_empty_not_a_divergence(small, algo, extra):
+    """On PedestrianCrossing-v2 the sensor always sees the pedestrian (``seen`` is 1), so
+    every batch's NLL where ``seen`` is 0 is NaN: a sparse metric whose column stays
+    empty, not a NaN loss that stops the run (issue 44's FO result runs stopped at their
+    first update on it)."""
+    from guidedrl.training import train
+
+    sac = SACConfig(belief_weight=1.0, tune_alpha=True)
+    run = train(small("fo", algo=algo, env="guidedrl/PedestrianCrossing-v2", steps=400,
+                      eval_every=400, sac=sac, **extra))  # fmt: skip
+    last = rows(run / "progress.csv")[-1]
+    assert last["belief_nll_seen0"] == "" and math.isfinite(float(last["belief_nll_seen1"]))
+    assert (run / "policy.safetensors").exists()
+
+
 def test_bad_belief_settings_are_one_line():
     with pytest.raises(ConfigError, match=r"--belief-weight must be >= 0, got -1"):
         SACConfig(belief_weight=-1)

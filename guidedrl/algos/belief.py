@@ -129,9 +129,16 @@ class Belief:
     @property
     def metric_names(self) -> tuple[str, ...]:
         names = ("belief_nll", "belief_r2", *(f"belief_r2_{k}" for k in range(self.state_dim)))
-        if self.split is not None:
-            names += tuple(f"belief_nll_{self.split[0]}{b}" for b in (0, 1))
-        return names
+        return names + self.split_names
+
+    @property
+    def split_names(self) -> tuple[str, ...]:
+        """The NLL where the split's entry is 0 and where it is 1: NaN in a step whose batch
+        has no sample on a side (the fully observable driving task always sees the
+        pedestrian), so sparse metrics, not divergence."""
+        if self.split is None:
+            return ()
+        return tuple(f"belief_nll_{self.split[0]}{b}" for b in (0, 1))
 
     def init_head(self, key: jax.Array, feature_dim: int, state_dim: int):
         """The head's parameters for a trunk ``feature_dim`` wide (its own key: the others
@@ -212,6 +219,10 @@ class CarriesBelief:
     @property
     def metric_names(self) -> tuple[str, ...]:
         return self.base_metrics + (self.belief.metric_names if self.belief else ())
+
+    @property
+    def sparse_metrics(self) -> tuple[str, ...]:
+        return super().sparse_metrics + (self.belief.split_names if self.belief else ())
 
     def split_metrics_by(self, name: str, index: int) -> None:
         """The belief head's NLL, also where the 0/1 input entry ``index`` is 0 and 1."""

@@ -182,6 +182,12 @@ class GuidedSAC(Algorithm):
         return self.base_metrics + extra + tuple(m for s in self.signals for m in s.metric_names)
 
     @property
+    def sparse_metrics(self) -> tuple[str, ...]:
+        """Each signal's metrics split by a 0/1 input (NaN where a batch has no sample on
+        a side)."""
+        return tuple(m for s in self.signals for m in s.split_names)
+
+    @property
     def remedied(self) -> bool:
         """Whether a signal that logs beta is on."""
         return any(s.logs_beta for s in self.signals)

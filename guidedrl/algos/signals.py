@@ -116,6 +116,12 @@ class Signal:
     def metric_names(self) -> tuple[str, ...]:
         return ()
 
+    @property
+    def split_names(self) -> tuple[str, ...]:
+        """Those of :attr:`metric_names` split by :meth:`split_by`'s entry: NaN in a step
+        whose batch has no sample on a side (sparse metrics, not divergence)."""
+        return ()
+
     def init_actors(self, core, k_f: jax.Array, width: int, state_dim: int) -> dict[str, Any]:
         return {}
 
@@ -185,10 +191,13 @@ class Advisor(Signal):
 
     @property
     def metric_names(self) -> tuple[str, ...]:
-        names = ("imitation_weight", "aux_imitation_loss")
-        if self.split is not None:
-            names += tuple(f"imitation_weight_{self.split[0]}{b}" for b in (0, 1))
-        return names
+        return ("imitation_weight", "aux_imitation_loss") + self.split_names
+
+    @property
+    def split_names(self) -> tuple[str, ...]:
+        if self.split is None:
+            return ()
+        return tuple(f"imitation_weight_{self.split[0]}{b}" for b in (0, 1))
 
     def split_by(self, name: str, index: int) -> None:
         self.split = (name, index)
@@ -385,6 +394,10 @@ class BeliefSignal(Signal):
     @property
     def metric_names(self) -> tuple[str, ...]:
         return self.belief.metric_names
+
+    @property
+    def split_names(self) -> tuple[str, ...]:
+        return self.belief.split_names
 
     def split_by(self, name: str, index: int) -> None:
         self.belief.split_by(name, index)
