@@ -175,14 +175,20 @@ def split_means(
     per sample): only the samples where it is 1."""
     on = (h[:, index] > 0.5).astype(values.dtype)
     out = {}
-    sides = ((0, 1.0 - on), (1, on))
+    masks = (1.0 - on, on)
     if weight is not None:
-        sides = tuple((bit, m * weight) for bit, m in sides)
-    for bit, m in sides:
+        masks = tuple(m * weight for m in masks)
+    for name, m in zip(split_names(prefix), masks, strict=True):
         n = jnp.sum(m)
         mean = jnp.sum(m * values) / jnp.maximum(n, 1.0)
-        out[f"{prefix}{bit}"] = jnp.where(n > 0, mean, jnp.nan)
+        out[name] = jnp.where(n > 0, mean, jnp.nan)
     return out
+
+
+def split_names(prefix: str) -> tuple[str, str]:
+    """The names :func:`split_means` gives its two means (``{prefix}0``, ``{prefix}1``):
+    sparse metrics, NaN in a step whose batch has no sample on a side."""
+    return f"{prefix}0", f"{prefix}1"
 
 
 def copy_tree(tree):

@@ -36,7 +36,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from guidedrl.algos.base import adam_step, split_means
+from guidedrl.algos.base import adam_step, split_means, split_names
 
 LOGVAR_MIN, LOGVAR_MAX = -10.0, 5.0
 """Clip of the predicted log-variance (of the normalised state: 0 is "as wide as the data")."""
@@ -136,9 +136,7 @@ class Belief:
         """The NLL where the split's entry is 0 and where it is 1: NaN in a step whose batch
         has no sample on a side (the fully observable driving task always sees the
         pedestrian), so sparse metrics, not divergence."""
-        if self.split is None:
-            return ()
-        return tuple(f"belief_nll_{self.split[0]}{b}" for b in (0, 1))
+        return () if self.split is None else split_names(f"belief_nll_{self.split[0]}")
 
     def init_head(self, key: jax.Array, feature_dim: int, state_dim: int):
         """The head's parameters for a trunk ``feature_dim`` wide (its own key: the others

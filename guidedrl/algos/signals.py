@@ -51,7 +51,13 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from guidedrl.algos.base import adam_step, clipped_double_q, sac_actor_loss, split_means
+from guidedrl.algos.base import (
+    adam_step,
+    clipped_double_q,
+    sac_actor_loss,
+    split_means,
+    split_names,
+)
 from guidedrl.algos.belief import Belief, fresh_stats, normalise, update_stats
 from guidedrl.algos.imitation import (
     IMITATION,
@@ -195,9 +201,7 @@ class Advisor(Signal):
 
     @property
     def split_names(self) -> tuple[str, ...]:
-        if self.split is None:
-            return ()
-        return tuple(f"imitation_weight_{self.split[0]}{b}" for b in (0, 1))
+        return () if self.split is None else split_names(f"imitation_weight_{self.split[0]}")
 
     def split_by(self, name: str, index: int) -> None:
         self.split = (name, index)
