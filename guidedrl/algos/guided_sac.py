@@ -184,8 +184,8 @@ class GuidedSAC(Algorithm):
     @property
     def sparse_metrics(self) -> tuple[str, ...]:
         """Each signal's metrics split by a 0/1 input (NaN where a batch has no sample on
-        a side)."""
-        return tuple(m for s in self.signals for m in s.split_names)
+        a side), beside the base's."""
+        return super().sparse_metrics + tuple(m for s in self.signals for m in s.split_names)
 
     @property
     def remedied(self) -> bool:
